@@ -1,0 +1,262 @@
+#!/usr/bin/env node
+// The two set-up commands: `npm start` (node scripts/setup.mjs start) and `npm test` (... test).
+// Node built-ins only: this runs on a fresh clone before node_modules exists.
+//
+// Each install step runs only when its output is missing or its inputs changed since it last succeeded:
+// a stamp file holds a hash of the inputs and is written after the step succeeds.
+//   Python env   .venv/.exprgen-stamp          <- requirements.lock, pyproject.toml
+//   npm packages node_modules/.exprgen-stamp   <- package-lock.json
+//   web build    web/dist/.exprgen-stamp       <- every file under web/ (but web/dist), package-lock.json
+// `test` also makes sure Debian's chromium is at /usr/bin/chromium (the browser tests drive it).
+
+import { spawn, spawnSync } from 'node:child_process';
+import { createHash } from 'node:crypto';
+import { existsSync, readdirSync, readFileSync, writeFileSync } from 'node:fs';
+import { constants } from 'node:os';
+import { dirname, join, relative } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+const ROOT = join(dirname(fileURLToPath(import.meta.url)), '..');
+const VENV = join(ROOT, '.venv');
+const VENV_PYTHON = join(VENV, 'bin', 'python');
+const EXPRGEN = join(VENV, 'bin', 'exprgen');
+const NODE_MODULES = join(ROOT, 'node_modules');
+const WEB = join(ROOT, 'web');
+const WEB_DIST = join(WEB, 'dist');
+const VITE_CONFIG = join(WEB, 'vite.config.js');
+const CHROMIUM = '/usr/bin/chromium';
+const STAMP = '.exprgen-stamp';
+
+class SetupError extends Error {}
+
+const log = (message) => console.log(`[setup] ${message}`);
+
+/** Run a command with inherited stdio; return its exit status (or throw SetupError if it cannot start). */
+function run(command, args, { env = {}, fix } = {}) {
+  const result = spawnSync(command, args, { cwd: ROOT, stdio: 'inherit', env: { ...process.env, ...env } });
+  if (result.error) {
+    throw new SetupError(`cannot run ${command}: ${result.error.message}${fix ? `. ${fix}` : ''}`);
+  }
+  return result.status ?? 128 + (constants.signals[result.signal] ?? 0);
+}
+
+/** Run a command that must succeed. */
+function must(command, args, { env, fix }) {
+  const status = run(command, args, { env, fix });
+  if (status !== 0) {
+    throw new SetupError(`\`${[command, ...args].join(' ')}\` failed (exit ${status}). ${fix}`);
+  }
+}
+
+/** Whether `python` starts (a venv whose base interpreter went away does not). */
+function pythonWorks(python) {
+  const result = spawnSync(python, ['-c', 'import sys'], { stdio: 'ignore' });
+  return !result.error && result.status === 0;
+}
+
+function hashFiles(files) {
+  const hash = createHash('sha256');
+  for (const file of files) {
+    hash.update(relative(ROOT, file));
+    hash.update('\0');
+    hash.update(existsSync(file) ? readFileSync(file) : Buffer.from('(missing)'));
+    hash.update('\0');
+  }
+  return hash.digest('hex');
+}
+
+function filesUnder(folder, skip) {
+  if (!existsSync(folder)) return [];
+  const files = [];
+  for (const entry of readdirSync(folder, { withFileTypes: true })) {
+    const path = join(folder, entry.name);
+    if (skip.includes(path)) continue;
+    if (entry.isDirectory()) files.push(...filesUnder(path, skip));
+    else if (entry.isFile()) files.push(path);
+  }
+  return files.sort();
+}
+
+function stampMatches(folder, hash) {
+  const stamp = join(folder, STAMP);
+  return existsSync(stamp) && readFileSync(stamp, 'utf8').trim() === hash;
+}
+
+function writeStamp(folder, hash) {
+  writeFileSync(join(folder, STAMP), `${hash}\n`);
+}
+
+// ---- steps
+
+function ensurePython() {
+  const hash = hashFiles([join(ROOT, 'requirements.lock'), join(ROOT, 'pyproject.toml')]);
+  const healthy = existsSync(EXPRGEN) && pythonWorks(VENV_PYTHON);
+  if (healthy && stampMatches(VENV, hash)) return;
+  log('installing the Python environment in .venv (pip install -r requirements.lock, then the project)...');
+  if (!pythonWorks(VENV_PYTHON)) {
+    const python = process.env.PYTHON || 'python3';
+    const fix = 'Install Python 3.11 or newer with its venv module (Debian: apt-get install -y python3 python3-venv), '
+      + 'or point PYTHON at one.';
+    const version = spawnSync(python, ['-c', 'import sys; print(sys.version_info >= (3, 11))'], { encoding: 'utf8' });
+    if (version.error || version.stdout.trim() !== 'True') {
+      throw new SetupError(`${python} is missing or older than 3.11. ${fix}`);
+    }
+    must(python, ['-m', 'venv', VENV], { fix });
+  }
+  const fix = 'Check the network to PyPI and requirements.lock; delete .venv to start over.';
+  const env = { PIP_DISABLE_PIP_VERSION_CHECK: '1' };
+  must(VENV_PYTHON, ['-m', 'pip', 'install', '-r', join(ROOT, 'requirements.lock')], { env, fix });
+  must(VENV_PYTHON, ['-m', 'pip', 'install', '--no-deps', '-e', ROOT], { env, fix });
+  writeStamp(VENV, hash);
+}
+
+function ensureNodeModules() {
+  const lock = join(ROOT, 'package-lock.json');
+  const hash = hashFiles([lock]);
+  if (existsSync(NODE_MODULES) && stampMatches(NODE_MODULES, hash)) return;
+  const hasLock = existsSync(lock);
+  log(`installing npm packages (npm ${hasLock ? 'ci' : 'install'})...`);
+  const npm = process.env.npm_execpath && process.env.npm_execpath.endsWith('.js')
+    ? [process.execPath, process.env.npm_execpath]
+    : ['npm'];
+  must(npm[0], [...npm.slice(1), hasLock ? 'ci' : 'install', '--no-audit', '--no-fund'], {
+    env: { PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD: '1' },
+    fix: 'Check the network to the npm registry and package-lock.json (npm install updates it); '
+      + 'delete node_modules to start over.',
+  });
+  writeStamp(NODE_MODULES, hashFiles([lock]));
+}
+
+function ensureWebBuild() {
+  if (!existsSync(VITE_CONFIG)) {
+    log('no web/vite.config.js yet: skipping the web build (the server answers / with 503 until it exists).');
+    return;
+  }
+  const hash = hashFiles([...filesUnder(WEB, [WEB_DIST, join(WEB, 'node_modules')]), join(ROOT, 'package-lock.json')]);
+  if (existsSync(join(WEB_DIST, 'index.html')) && stampMatches(WEB_DIST, hash)) return;
+  log('building the web app into web/dist (vite build)...');
+  must(join(NODE_MODULES, '.bin', 'vite'), ['build', '--config', VITE_CONFIG], {
+    fix: 'Fix the build error above (web/ sources or web/vite.config.js); delete node_modules if vite is broken.',
+  });
+  if (!existsSync(WEB_DIST)) {
+    throw new SetupError('vite build wrote no web/dist: web/vite.config.js must set build.outDir to web/dist.');
+  }
+  writeStamp(WEB_DIST, hash);
+}
+
+function ensureChromium() {
+  if (existsSync(CHROMIUM)) return;
+  log(`installing Debian's chromium (apt-get install -y chromium) for the browser tests...`);
+  const fix = `Install it by hand (as root: apt-get update && apt-get install -y chromium) so that ${CHROMIUM} exists.`;
+  if (typeof process.getuid === 'function' && process.getuid() !== 0) {
+    throw new SetupError(`${CHROMIUM} is missing and installing it needs root. ${fix}`);
+  }
+  const env = { DEBIAN_FRONTEND: 'noninteractive' };
+  must('apt-get', ['update'], { env, fix });
+  must('apt-get', ['install', '-y', 'chromium'], { env, fix });
+  if (!existsSync(CHROMIUM)) throw new SetupError(`apt-get installed chromium but ${CHROMIUM} is missing. ${fix}`);
+}
+
+function checkNode() {
+  const [major, minor] = process.versions.node.split('.').map(Number);
+  if (major < 20 || (major === 20 && minor < 19)) {
+    throw new SetupError(`Node ${process.versions.node} is too old: vite needs 20.19 or newer. Install a newer Node.js.`);
+  }
+}
+
+function install({ forTests }) {
+  checkNode();
+  ensurePython();
+  ensureNodeModules();
+  ensureWebBuild();
+  if (forTests) ensureChromium();
+}
+
+// ---- commands
+
+function start() {
+  install({ forTests: false });
+  log(`starting the server: .venv/bin/exprgen serve (HOST=${process.env.HOST ?? '127.0.0.1'}, `
+    + `PORT=${process.env.PORT ?? '8000'})`);
+  const server = spawn(EXPRGEN, ['serve'], { cwd: ROOT, stdio: 'inherit' });
+  // Stop the server once, gracefully, whatever stops us. It is forwarded as SIGTERM: a terminal's Ctrl-C
+  // also reaches the server itself (same process group), and uvicorn takes a second SIGINT as "force quit".
+  let received = null;
+  for (const signal of ['SIGINT', 'SIGTERM', 'SIGHUP']) {
+    process.on(signal, () => {
+      if (received === null && server.exitCode === null) server.kill('SIGTERM');
+      received ??= signal;
+    });
+  }
+  server.on('error', (error) => {
+    console.error(`[setup] cannot start ${EXPRGEN}: ${error.message}. Delete .venv and run npm start again.`);
+    process.exit(1);
+  });
+  server.on('exit', (code, signal) => {
+    const stoppedBy = received ?? signal;
+    process.exit(code ?? 128 + (constants.signals[stoppedBy] ?? 0));
+  });
+}
+
+function testFiles(folder, pattern) {
+  return filesUnder(folder, []).filter((file) => pattern.test(file));
+}
+
+function test() {
+  install({ forTests: true });
+  const suites = [
+    {
+      name: 'python (pytest)',
+      command: VENV_PYTHON,
+      args: ['-m', 'pytest'],
+      // pytest exits 5 when it collected no test: that is a failure here.
+    },
+    {
+      name: 'web units (vitest)',
+      command: join(NODE_MODULES, '.bin', 'vitest'),
+      args: ['run', '--config', join(ROOT, 'vitest.config.js')],
+    },
+    {
+      name: 'browser end-to-end (node --test)',
+      command: process.execPath,
+      // Node's own naming conventions for test files, listed here so any Node version runs the same set.
+      args: ['--test', ...testFiles(join(ROOT, 'tests', 'e2e'), /([.\-_]test|\/test(-[^/]*)?)\.[cm]?js$/)],
+      empty: 'no test files (*.test.js, *.test.mjs, ...) under tests/e2e',
+    },
+  ];
+  const results = [];
+  for (const suite of suites) {
+    log(`running ${suite.name}...`);
+    const started = Date.now();
+    let status;
+    if (suite.empty && suite.args.length === 1) {
+      console.error(`[setup] ${suite.empty}: nothing to run`);
+      status = 1;
+    } else {
+      status = run(suite.command, suite.args);
+    }
+    results.push({ ...suite, status, seconds: (Date.now() - started) / 1000 });
+  }
+  console.log('');
+  for (const { name, status, seconds } of results) {
+    const verdict = status === 0 ? 'ok' : `FAILED (exit ${status})`;
+    log(`${name.padEnd(34)} ${verdict} in ${seconds.toFixed(1)} s`);
+  }
+  const failed = results.filter((result) => result.status !== 0).length;
+  log(`test suites: ${results.length - failed} of ${results.length} ok`);
+  process.exitCode = failed ? 1 : 0;
+}
+
+const command = process.argv[2];
+try {
+  if (command === 'start') start();
+  else if (command === 'test') test();
+  else {
+    console.error('usage: node scripts/setup.mjs start|test');
+    process.exitCode = 2;
+  }
+} catch (error) {
+  if (!(error instanceof SetupError)) throw error;
+  console.error(`[setup] ${error.message}`);
+  process.exitCode = 1;
+}

@@ -1,0 +1,1 @@
+"""ExprGen's thin web server: the built web app, `models/`, and a small JSON API under `/api/`."""

@@ -1,0 +1,1 @@
+"""The JSON API, one router per module, all under `/api/`."""

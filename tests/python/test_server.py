@@ -1,0 +1,482 @@
+"""The server: static serving (headers, caching, content types, 404s, traversal), health, settings, `exprgen serve`."""
+
+import hashlib
+import http.client
+import os
+import subprocess
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import anyio
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import text
+
+from exprgen_server.config import Settings
+from exprgen_server.db import create_db_engine
+from exprgen_server.main import create_app
+
+SECRET = "top secret, outside every served folder"
+IMMUTABLE = "public, max-age=31536000, immutable"
+INDEX = "<!doctype html><title>ExprGen</title>"
+
+
+@pytest.fixture
+def site(tmp_path: Path) -> SimpleNamespace:
+    """A fake web/dist and models/ in tmp_path, with a secret beside them and symlinks pointing out."""
+    (tmp_path / "secret.txt").write_text(SECRET)
+    (tmp_path / "outside").mkdir()
+    (tmp_path / "outside" / "secret.txt").write_text(SECRET)
+
+    dist = tmp_path / "dist"
+    (dist / "assets").mkdir(parents=True)
+    (dist / "index.html").write_text(INDEX)
+    (dist / "render.html").write_text("<!doctype html><title>render</title>")
+    (dist / "favicon.svg").write_text("<svg xmlns='http://www.w3.org/2000/svg'/>")
+    (dist / "assets" / "app-abc123.js").write_text("export const app = 1;\n")
+    (dist / "assets" / "worker-def456.mjs").write_text("export const worker = 1;\n")
+    (dist / "assets" / "ort-wasm-simd-threaded-0a1b2c.wasm").write_bytes(b"\0asm\x01\0\0\0")
+    (dist / "assets" / "style-9f8e7d.css").write_text("body{}")
+    (dist / ".stamp").write_text("hidden")
+    (dist / "escape.html").symlink_to(tmp_path / "secret.txt")
+
+    models = tmp_path / "models"
+    (models / "characters").mkdir(parents=True)
+    (models / "manifest.json").write_text('{"classes": []}')
+    (models / "characters" / "mira.glb").write_bytes(b"glTF\x02\0\0\0" + bytes(range(256)) * 8)
+    (models / "net.onnx").write_bytes(b"\x08\x07onnx")
+    (models / ".hidden.json").write_text("{}")
+    (models / "escape.txt").symlink_to(tmp_path / "secret.txt")
+    (models / "escape-dir").symlink_to(tmp_path / "outside", target_is_directory=True)
+    (models / "alias.glb").symlink_to(models / "characters" / "mira.glb")
+
+    settings = Settings(
+        host="127.0.0.1",
+        port=0,
+        models_dir=models,
+        web_dist_dir=dist,
+        database_url=f"sqlite:///{tmp_path / 'var' / 'test.sqlite3'}",
+        environment="development",
+    )
+    return SimpleNamespace(root=tmp_path, dist=dist, models=models, settings=settings)
+
+
+@pytest.fixture
+def client(site) -> TestClient:
+    with TestClient(create_app(site.settings)) as test_client:
+        yield test_client
+
+
+def raw_request(app, path: str, method: str = "GET", headers: dict[str, str] | None = None):
+    """Send `path` to the ASGI app exactly as given (HTTP clients normalise `..` away before sending)."""
+    messages = []
+
+    async def receive():
+        return {"type": "http.request", "body": b"", "more_body": False}
+
+    async def send(message):
+        messages.append(message)
+
+    scope = {
+        "type": "http",
+        "asgi": {"version": "3.0", "spec_version": "2.4"},
+        "http_version": "1.1",
+        "method": method,
+        "scheme": "http",
+        "path": path,
+        "raw_path": path.encode("utf-8", "surrogateescape"),
+        "root_path": "",
+        "query_string": b"",
+        "headers": [(k.lower().encode(), v.encode()) for k, v in (headers or {}).items()],
+        "client": ("127.0.0.1", 50000),
+        "server": ("testserver", 80),
+    }
+    anyio.run(app, scope, receive, send)
+    start = messages[0]
+    body = b"".join(m.get("body", b"") for m in messages[1:] if m["type"] == "http.response.body")
+    for m in messages[1:]:
+        if m["type"] == "http.response.pathsend":
+            body += Path(m["path"]).read_bytes()
+    return start["status"], {k.decode(): v.decode() for k, v in start["headers"]}, body
+
+
+# ---- the web app
+
+def test_index_is_html_revalidated_and_cross_origin_isolated(client):
+    response = client.get("/")
+    assert response.status_code == 200
+    assert response.text == INDEX
+    assert response.headers["content-type"] == "text/html; charset=utf-8"
+    assert response.headers["cache-control"] == "no-cache"
+    assert response.headers["cross-origin-opener-policy"] == "same-origin"
+    assert response.headers["cross-origin-embedder-policy"] == "require-corp"
+    etag = response.headers["etag"]
+    assert etag.startswith('"') and etag.endswith('"') and not etag.startswith("W/")
+    assert "last-modified" in response.headers
+
+
+def test_other_pages_by_name_and_without_extension(client):
+    for path in ("/render.html", "/render"):
+        response = client.get(path)
+        assert response.status_code == 200
+        assert "<title>render</title>" in response.text
+        assert response.headers["content-type"] == "text/html; charset=utf-8"
+        assert response.headers["cross-origin-embedder-policy"] == "require-corp"
+    assert client.get("/index.html").text == INDEX
+
+
+def test_hashed_assets_are_immutable_and_isolated(client):
+    response = client.get("/assets/app-abc123.js")
+    assert response.status_code == 200
+    assert response.headers["cache-control"] == IMMUTABLE
+    assert response.headers["cross-origin-opener-policy"] == "same-origin"
+    assert response.headers["cross-origin-embedder-policy"] == "require-corp"
+    assert "etag" in response.headers
+
+
+def test_unhashed_files_outside_assets_are_revalidated(client):
+    response = client.get("/favicon.svg")
+    assert response.status_code == 200
+    assert response.headers["cache-control"] == "no-cache"
+    assert response.headers["content-type"] == "image/svg+xml"
+
+
+@pytest.mark.parametrize(
+    ("path", "content_type"),
+    [
+        ("/assets/app-abc123.js", "text/javascript; charset=utf-8"),
+        ("/assets/worker-def456.mjs", "text/javascript; charset=utf-8"),
+        ("/assets/ort-wasm-simd-threaded-0a1b2c.wasm", "application/wasm"),
+        ("/assets/style-9f8e7d.css", "text/css; charset=utf-8"),
+        ("/models/characters/mira.glb", "model/gltf-binary"),
+        ("/models/net.onnx", "application/octet-stream"),
+        ("/models/manifest.json", "application/json"),
+    ],
+)
+def test_content_types(client, path, content_type):
+    response = client.get(path)
+    assert response.status_code == 200
+    assert response.headers["content-type"] == content_type
+    assert response.headers["x-content-type-options"] == "nosniff"
+
+
+# ---- models/
+
+def test_models_are_revalidated_and_loadable_from_other_origins(client, site):
+    response = client.get("/models/characters/mira.glb", headers={"Origin": "https://widget.example"})
+    assert response.status_code == 200
+    assert response.content == (site.models / "characters" / "mira.glb").read_bytes()
+    assert response.headers["cache-control"] == "no-cache"
+    assert response.headers["access-control-allow-origin"] == "*"
+    assert response.headers["cross-origin-resource-policy"] == "cross-origin"
+    assert "etag" in response.headers["access-control-expose-headers"].lower()
+    assert "cross-origin-embedder-policy" not in response.headers
+
+
+def test_models_preflight(client):
+    response = client.options(
+        "/models/characters/mira.glb",
+        headers={
+            "Origin": "https://widget.example",
+            "Access-Control-Request-Method": "GET",
+            "Access-Control-Request-Headers": "range, if-none-match",
+        },
+    )
+    assert response.status_code == 204
+    assert response.content == b""
+    assert response.headers["access-control-allow-origin"] == "*"
+    assert "GET" in response.headers["access-control-allow-methods"]
+    assert "HEAD" in response.headers["access-control-allow-methods"]
+    assert response.headers["access-control-allow-headers"] == "range, if-none-match"
+    assert int(response.headers["access-control-max-age"]) > 0
+
+
+def test_models_404_still_carries_cors(client):
+    response = client.get("/models/characters/nobody.glb")
+    assert response.status_code == 404
+    assert response.json() == {"detail": "Not Found"}
+    assert response.headers["access-control-allow-origin"] == "*"
+
+
+def test_symlink_inside_the_folder_is_served(client, site):
+    response = client.get("/models/alias.glb")
+    assert response.status_code == 200
+    assert response.content == (site.models / "characters" / "mira.glb").read_bytes()
+    assert response.headers["content-type"] == "model/gltf-binary"
+
+
+# ---- ETag, 304, HEAD
+
+@pytest.mark.parametrize("path", ["/", "/assets/app-abc123.js", "/models/characters/mira.glb"])
+def test_etag_revalidation(client, path):
+    first = client.get(path)
+    etag = first.headers["etag"]
+    for if_none_match in (etag, f"W/{etag}", f'"other", {etag}', "*"):
+        again = client.get(path, headers={"If-None-Match": if_none_match})
+        assert again.status_code == 304, if_none_match
+        assert again.content == b""
+        assert again.headers["etag"] == etag
+        assert again.headers["cache-control"] == first.headers["cache-control"]
+    assert client.get(path, headers={"If-None-Match": '"stale"'}).status_code == 200
+
+
+def test_etag_is_the_content(site):
+    # Two servers (or a restart) agree; a change of content changes the tag.
+    one = TestClient(create_app(site.settings)).get("/models/net.onnx").headers["etag"]
+    two = TestClient(create_app(site.settings)).get("/models/net.onnx").headers["etag"]
+    assert one == two == f'"{hashlib.sha256((site.models / "net.onnx").read_bytes()).hexdigest()[:32]}"'
+    (site.models / "net.onnx").write_bytes(b"changed")
+    os.utime(site.models / "net.onnx", ns=(1, 1))
+    three = TestClient(create_app(site.settings)).get("/models/net.onnx").headers["etag"]
+    assert three != one
+
+
+def test_if_modified_since(client):
+    last_modified = client.get("/models/manifest.json").headers["last-modified"]
+    assert client.get("/models/manifest.json", headers={"If-Modified-Since": last_modified}).status_code == 304
+    old = "Mon, 01 Jan 2001 00:00:00 GMT"
+    assert client.get("/models/manifest.json", headers={"If-Modified-Since": old}).status_code == 200
+
+
+@pytest.mark.parametrize("path", ["/", "/assets/app-abc123.js", "/models/characters/mira.glb"])
+def test_head(client, path):
+    get = client.get(path)
+    head = client.head(path)
+    assert head.status_code == 200
+    assert head.content == b""
+    assert head.headers["content-length"] == str(len(get.content))
+    for name in ("etag", "content-type", "cache-control"):
+        assert head.headers[name] == get.headers[name]
+
+
+# ---- 404s and methods
+
+@pytest.mark.parametrize(
+    "path",
+    [
+        "/nope",
+        "/nope.html",
+        "/assets/app-zzz999.js",
+        "/assets/",
+        "/assets",
+        "/api/nope",
+        "/models",
+        "/models/",
+        "/models/characters",
+        "/models/characters/",
+        "/models/nope.onnx",
+        "/.stamp",
+        "/models/.hidden.json",
+        "/pyproject.toml",
+    ],
+)
+def test_unknown_paths_are_404(client, path):
+    response = client.get(path)
+    assert response.status_code == 404
+    assert response.json() == {"detail": "Not Found"}
+
+
+def test_other_methods(client):
+    assert client.post("/index.html").status_code == 405
+    assert client.post("/models/net.onnx").status_code == 405
+    assert client.post("/nope").status_code == 404
+    assert client.delete("/models/nope").status_code == 404
+
+
+# ---- path traversal
+
+TRAVERSALS = [
+    "/models/../secret.txt",
+    "/models/../../secret.txt",
+    "/models/characters/../../secret.txt",
+    "/models/characters/../mira.glb",
+    "/models/./manifest.json",
+    "/models/..",
+    "/models/../",
+    "/../secret.txt",
+    "/assets/../../secret.txt",
+    "/models/..\\secret.txt",
+    "/models\\..\\secret.txt",
+    "/models/characters\\..\\..\\secret.txt",
+    "/models//etc/passwd",
+    "/models///etc/passwd",
+    "//etc/passwd",
+    "/models/" + str(Path(__file__).resolve()),
+    "/models/escape.txt",
+    "/models/escape-dir/secret.txt",
+    "/escape.html",
+    "/escape",
+    "/models/manifest.json\x00.png",
+    "/models/\x00",
+    "/\x00index.html",
+]
+
+
+@pytest.mark.parametrize("path", TRAVERSALS)
+@pytest.mark.parametrize("method", ["GET", "HEAD"])
+def test_traversal_raw(site, path, method):
+    status, headers, body = raw_request(create_app(site.settings), path, method)
+    assert status == 404, (path, status)
+    assert SECRET.encode() not in body
+    assert b"[project]" not in body and b"root:" not in body
+
+
+ENCODED_TRAVERSALS = [
+    "/models/%2e%2e/secret.txt",
+    "/models/%2e%2e%2fsecret.txt",
+    "/models/%2E%2E%2Fsecret.txt",
+    "/models/..%2fsecret.txt",
+    "/models/%2e%2e%2f%2e%2e%2fpyproject.toml",
+    "/models/%2e%2e%5csecret.txt",
+    "/models/..%5csecret.txt",
+    "/models/%5c..%5csecret.txt",
+    "/models/%2fetc%2fpasswd",
+    "/models/%252e%252e%252fsecret.txt",
+    "/models/manifest.json%00",
+    "/models/%00",
+    "/%2e%2e/secret.txt",
+    "/assets/%2e%2e/%2e%2e/secret.txt",
+    "/models/%2e/manifest.json",
+    "/models/%2ehidden.json",
+]
+
+
+@pytest.mark.parametrize("path", ENCODED_TRAVERSALS)
+def test_traversal_encoded(client, path):
+    response = client.get(path)
+    assert response.status_code == 404, path
+    assert SECRET not in response.text
+
+
+# ---- web/dist missing
+
+def test_missing_dist_answers_503_but_models_and_health_work(site, tmp_path):
+    settings = site.settings.model_copy(update={"web_dist_dir": tmp_path / "not-built"})
+    with TestClient(create_app(settings)) as client:
+        for path in ("/", "/render.html", "/assets/app-abc123.js"):
+            response = client.get(path)
+            assert response.status_code == 503
+            assert "npm start" in response.json()["detail"]
+        assert client.get("/models/manifest.json").status_code == 200
+        assert client.get("/api/health").json() == {"status": "ok", "database": "ok"}
+        assert client.get("/%2e%2e/secret.txt").status_code == 404
+
+
+# ---- health and the database
+
+def test_health(client, site):
+    response = client.get("/api/health")
+    assert response.status_code == 200
+    assert response.json() == {"status": "ok", "database": "ok"}
+    assert (site.root / "var" / "test.sqlite3").exists()
+
+
+def test_health_without_database(site, tmp_path):
+    # A folder where the SQLite file should be: the database cannot be opened.
+    (tmp_path / "db-is-a-folder").mkdir()
+    settings = site.settings.model_copy(update={"database_url": f"sqlite:///{tmp_path / 'db-is-a-folder'}"})
+    with TestClient(create_app(settings)) as client:
+        response = client.get("/api/health")
+    assert response.status_code == 503
+    body = response.json()
+    assert body["status"] == "error" and body["database"] == "unreachable"
+    assert "DATABASE_URL" in body["detail"]
+
+
+def test_sqlite_gets_wal_and_foreign_keys(tmp_path):
+    engine = create_db_engine(f"sqlite:///{tmp_path / 'new' / 'folder' / 'db.sqlite3'}")
+    with engine.connect() as connection:
+        assert connection.execute(text("PRAGMA journal_mode")).scalar_one() == "wal"
+        assert connection.execute(text("PRAGMA foreign_keys")).scalar_one() == 1
+    engine.dispose()
+    assert (tmp_path / "new" / "folder" / "db.sqlite3").exists()
+
+
+# ---- settings
+
+def test_settings_defaults_and_environment(monkeypatch):
+    for name in ("HOST", "PORT", "DATABASE_URL", "EXPRGEN_MODELS_DIR", "EXPRGEN_WEB_DIST_DIR", "EXPRGEN_ENV"):
+        monkeypatch.delenv(name, raising=False)
+    defaults = Settings()
+    assert (defaults.host, defaults.port, defaults.environment) == ("127.0.0.1", 8000, "development")
+    assert defaults.models_dir.name == "models"
+    assert defaults.web_dist_dir.parts[-2:] == ("web", "dist")
+    assert defaults.database_url.startswith("sqlite:///") and defaults.database_url.endswith("var/exprgen.sqlite3")
+
+    monkeypatch.setenv("HOST", "0.0.0.0")
+    monkeypatch.setenv("PORT", "9123")
+    monkeypatch.setenv("DATABASE_URL", "sqlite:///:memory:")
+    monkeypatch.setenv("EXPRGEN_ENV", "production")
+    monkeypatch.setenv("ENVIRONMENT", "this is not ours")
+    settings = Settings()
+    assert (settings.host, settings.port, settings.database_url) == ("0.0.0.0", 9123, "sqlite:///:memory:")
+    assert settings.environment == "production"
+
+
+def test_production_hides_api_docs(site):
+    development = TestClient(create_app(site.settings))
+    production = TestClient(create_app(site.settings.model_copy(update={"environment": "production"})))
+    assert development.get("/api/openapi.json").status_code == 200
+    assert production.get("/api/openapi.json").status_code == 404
+
+
+# ---- the real `exprgen serve`
+
+def test_exprgen_serve(site, free_port, exprgen_command):
+    env = {
+        **os.environ,
+        "HOST": "127.0.0.2",  # --host wins over HOST
+        "PORT": "1",  # --port wins over PORT
+        "EXPRGEN_MODELS_DIR": str(site.models),
+        "EXPRGEN_WEB_DIST_DIR": str(site.dist),
+        "DATABASE_URL": f"sqlite:///{site.root / 'serve' / 'db.sqlite3'}",
+    }
+    command = [*exprgen_command, "serve", "--host", "127.0.0.1", "--port", str(free_port)]
+    server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        def get(path, headers=None):
+            connection = http.client.HTTPConnection("127.0.0.1", free_port, timeout=5)
+            try:
+                connection.request("GET", path, headers=headers or {})  # sent as written, `..` included
+                response = connection.getresponse()
+                return response.status, dict(response.getheaders()), response.read()
+            finally:
+                connection.close()
+
+        deadline = time.monotonic() + 30
+        while True:
+            assert server.poll() is None, f"exprgen serve exited:\n{server.stdout.read()}"
+            try:
+                status, _, body = get("/api/health")
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "exprgen serve did not answer within 30 s"
+                time.sleep(0.1)
+        assert status == 200
+        assert body == b'{"status":"ok","database":"ok"}'
+
+        status, headers, body = get("/models/characters/mira.glb")
+        assert status == 200
+        assert body == (site.models / "characters" / "mira.glb").read_bytes()
+        assert headers["content-type"] == "model/gltf-binary"
+        assert headers["access-control-allow-origin"] == "*"
+        status, headers, _ = get("/models/characters/mira.glb", {"If-None-Match": headers["etag"]})
+        assert status == 304
+
+        status, headers, body = get("/")
+        assert (status, body) == (200, INDEX.encode())
+        assert headers["cross-origin-embedder-policy"] == "require-corp"
+
+        for path in ("/models/../secret.txt", "/models/%2e%2e%2fsecret.txt", "/models/..%5csecret.txt",
+                     "/models/escape.txt", "/../../pyproject.toml"):
+            status, _, body = get(path)
+            assert status in (400, 404), path
+            assert SECRET.encode() not in body
+    finally:
+        server.terminate()
+        try:
+            server.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()

@@ -1,0 +1,37 @@
+"""The `exprgen` command line: one subcommand per module, each registered by that module."""
+
+import argparse
+import sys
+
+from exprgen.characters.cli import add_characters_command
+from exprgen.errors import UserError
+from exprgen.render.cli import add_render_command
+from exprgen_server.cli import add_serve_command
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="exprgen",
+        description="Turn human faces into stylized 3D character expressions.",
+    )
+    commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    add_characters_command(commands)
+    add_render_command(commands)
+    add_serve_command(commands)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except KeyboardInterrupt:
+        return 130
+    except UserError as error:
+        print(f"exprgen {args.command}: {error}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

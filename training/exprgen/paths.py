@@ -1,0 +1,10 @@
+"""Where things live in a checkout. Every module asks here instead of building paths itself."""
+
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+MODELS_DIR = REPO_ROOT / "models"
+CHARACTERS_DIR = MODELS_DIR / "characters"
+MANIFEST_PATH = MODELS_DIR / "manifest.json"
+WEB_DIST_DIR = REPO_ROOT / "web" / "dist"
+SHARED_DIR = REPO_ROOT.parent / "shared"

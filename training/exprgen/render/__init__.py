@@ -1,0 +1,1 @@
+"""Renders characters with the viewer's three.js stage in headless Chromium."""

@@ -1,0 +1,168 @@
+"""`exprgen render`: images of characters at given rigs, with the viewer's look."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import os
+from pathlib import Path
+
+from PIL import Image, ImageDraw, ImageFont
+from tqdm import tqdm
+
+from exprgen.errors import UserError
+from exprgen.render.renderer import CharacterRenderer
+from exprgen.render.rigs import character_entry, read_manifest, read_rig_file, read_rig_lines
+
+DEFAULT_SIZE = 256
+MAX_SIZE = 4096
+
+# Rigs handed to the renderer at a time in batch mode: bounds memory and keeps the progress bar moving;
+# the renderer batches again per round trip to the page.
+WRITE_CHUNK = 512
+
+# Contact sheet: label strip under each image.
+LABEL_HEIGHT = 18
+SHEET_BACKGROUND = (255, 255, 255)
+SHEET_INK = (30, 30, 30)
+
+
+def add_render_command(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "render",
+        help="render characters at given rigs as PNG images (headless Chromium, the viewer's look)",
+        description=(
+            "Render a character at one rig (--rig RIG.json --out OUT.png), at every rig of a JSON Lines file "
+            "(--rigs FILE.jsonl --out-dir DIR: DIR/000000.png, ...), or every key pose of every character "
+            "(--key-poses --out-dir DIR: DIR/NAME/POSE.png and a contact sheet DIR/key-poses.png). A rig is a "
+            "JSON object of parameter name to a value in [0, 1]; missing parameters are 0."
+        ),
+    )
+    parser.add_argument("--character", help="character name from models/manifest.json (with --key-poses: only this one)")
+    what = parser.add_mutually_exclusive_group(required=True)
+    what.add_argument("--rig", type=Path, metavar="RIG.json", help="one rig, a JSON object")
+    what.add_argument("--rigs", type=Path, metavar="FILE.jsonl", help="one rig object per line")
+    what.add_argument("--key-poses", action="store_true", help="every key pose of every character")
+    parser.add_argument("--out", type=Path, metavar="OUT.png", help="output image (with --rig)")
+    parser.add_argument("--out-dir", type=Path, metavar="DIR", help="output folder (with --rigs or --key-poses)")
+    parser.add_argument("--size", type=int, default=DEFAULT_SIZE, help=f"image width and height in pixels (default {DEFAULT_SIZE})")
+    parser.set_defaults(run=run_render)
+
+
+def run_render(args: argparse.Namespace) -> int:
+    if not 1 <= args.size <= MAX_SIZE:
+        raise UserError(f"--size must be between 1 and {MAX_SIZE} pixels, got {args.size}")
+    manifest = read_manifest()
+    if args.key_poses:
+        _require(args.out_dir, "--key-poses needs --out-dir DIR")
+        _refuse(args.out, "--out goes with --rig; --key-poses writes into --out-dir")
+        entries = [character_entry(manifest, args.character)] if args.character else manifest["characters"]
+        render_key_poses(entries, manifest["classes"], args.out_dir, args.size)
+        return 0
+
+    _require(args.character, "--character NAME is required with --rig and --rigs")
+    entry = character_entry(manifest, args.character)
+    parameters = [parameter["name"] for parameter in entry["parameters"]]
+    if args.rig is not None:
+        _require(args.out, "--rig needs --out OUT.png")
+        if args.out.suffix.lower() != ".png":
+            raise UserError(f"--out must name a .png file, got {args.out}")
+        _refuse(args.out_dir, "--out-dir goes with --rigs or --key-poses; --rig writes one --out file")
+        rig = read_rig_file(args.rig, parameters)
+        with CharacterRenderer() as renderer:
+            [png] = renderer.render(entry["name"], [rig], args.size)
+        write_atomically(args.out, png)
+        print(args.out)
+        return 0
+
+    _require(args.out_dir, "--rigs needs --out-dir DIR")
+    _refuse(args.out, "--out goes with --rig; --rigs writes numbered files into --out-dir")
+    rigs = read_rig_lines(args.rigs, parameters)
+    digits = max(6, len(str(len(rigs) - 1)))
+    with CharacterRenderer() as renderer, tqdm(total=len(rigs), unit="image", desc=entry["name"]) as progress:
+        for start in range(0, len(rigs), WRITE_CHUNK):
+            pngs = renderer.render(entry["name"], rigs[start : start + WRITE_CHUNK], args.size)
+            for index, png in enumerate(pngs, start=start):
+                write_atomically(args.out_dir / f"{index:0{digits}d}.png", png)
+            progress.update(len(pngs))
+    print(f"{len(rigs)} images in {args.out_dir}")
+    return 0
+
+
+def render_key_poses(entries: list[dict], classes: list[str], out_dir: Path, size: int) -> None:
+    """DIR/NAME/POSE.png for every key pose of `entries`, and DIR/key-poses.png showing them all."""
+    sheet_rows: list[tuple[str, list[list[tuple[str, bytes] | None]]]] = []
+    with CharacterRenderer() as renderer:
+        for entry in entries:
+            poses = entry["keyPoses"]
+            pngs = renderer.render(entry["name"], [pose["rig"] for pose in poses], size)
+            for pose, png in zip(poses, pngs):
+                write_atomically(out_dir / entry["name"] / f"{pose['name']}.png", png)
+            sheet_rows.append((entry["title"], _grid_by_class(poses, pngs, classes)))
+    sheet = out_dir / "key-poses.png"
+    write_atomically(sheet, contact_sheet(sheet_rows, classes, size))
+    print(f"{sum(len(entry['keyPoses']) for entry in entries)} key poses in {out_dir}; all at once: {sheet}")
+
+
+def _grid_by_class(poses: list[dict], pngs: list[bytes], classes: list[str]) -> list[list[tuple[str, bytes] | None]]:
+    """Columns are classes (manifest order), rows go up in intensity; None where a class has fewer poses."""
+    columns = [
+        sorted(((pose, png) for pose, png in zip(poses, pngs) if pose["class"] == name), key=lambda item: item[0]["intensity"])
+        for name in classes
+    ]
+    depth = max((len(column) for column in columns), default=0)
+    return [
+        [(column[row][0]["name"], column[row][1]) if row < len(column) else None for column in columns]
+        for row in range(depth)
+    ]
+
+
+def contact_sheet(characters: list[tuple[str, list[list[tuple[str, bytes] | None]]]], classes: list[str], size: int) -> bytes:
+    """One PNG: a header row of class names, then per character a title and its grid of labelled images."""
+    font = ImageFont.load_default(size=13)
+    cell_height = size + LABEL_HEIGHT
+    height = LABEL_HEIGHT + sum(LABEL_HEIGHT + len(rows) * cell_height for _, rows in characters)
+    sheet = Image.new("RGB", (len(classes) * size, height), SHEET_BACKGROUND)
+    draw = ImageDraw.Draw(sheet)
+    for column, name in enumerate(classes):
+        draw.text((column * size + 4, 3), name, fill=SHEET_INK, font=font)
+    y = LABEL_HEIGHT
+    for title, rows in characters:
+        draw.text((4, y + 3), title, fill=SHEET_INK, font=font)
+        y += LABEL_HEIGHT
+        for row in rows:
+            for column, cell in enumerate(row):
+                if cell is None:
+                    continue
+                label, png = cell
+                sheet.paste(Image.open(io.BytesIO(png)), (column * size, y))
+                draw.text((column * size + 4, y + size + 3), label, fill=SHEET_INK, font=font)
+            y += cell_height
+    out = io.BytesIO()
+    sheet.save(out, format="PNG")
+    return out.getvalue()
+
+
+def write_atomically(path: Path, data: bytes) -> None:
+    """Writes `data` to a temporary file beside `path`, then renames it: `path` is whole or absent."""
+    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary.write_bytes(data)
+        os.replace(temporary, path)
+    except OSError as error:
+        temporary.unlink(missing_ok=True)
+        raise UserError(f"cannot write {path}: {error.strerror or error}") from None
+    except BaseException:
+        temporary.unlink(missing_ok=True)
+        raise
+
+
+def _require(value: object, message: str) -> None:
+    if value is None:
+        raise UserError(message)
+
+
+def _refuse(value: object, message: str) -> None:
+    if value is not None:
+        raise UserError(message)

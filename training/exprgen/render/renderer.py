@@ -1,0 +1,183 @@
+"""Renders characters at given rigs with the viewer's own three.js stage, in headless Chromium."""
+
+from __future__ import annotations
+
+import base64
+import io
+import posixpath
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+from urllib.parse import unquote, urlsplit
+
+import numpy as np
+from PIL import Image
+from playwright.sync_api import Browser, Error as PlaywrightError, Page, Playwright, Route, sync_playwright
+
+from exprgen import paths
+from exprgen.errors import UserError
+
+CHROMIUM = "/usr/bin/chromium"
+# SwiftShader (software WebGL) on a machine without a GPU; nothing that phones home or updates itself.
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--no-first-run",
+]
+
+# The page is served on a made-up origin through `page.route`, answered from web/dist and models/ in this
+# process: no port to pick or leak, no server process to start or wait for, nothing listening on the
+# machine, and the renderer works without the FastAPI app. The origin only has to be one the page never
+# reaches for real.
+ORIGIN = "http://exprgen-render.invalid"
+
+# Rigs per round trip to the page. Larger batches amortise the call's overhead; 64 frames at 512 px are
+# 64 MiB of pixels, so the batch shrinks with the image size.
+MAX_BATCH_PIXELS = 64 * 128 * 128 * 8
+MAX_BATCH = 256
+
+# Fast zlib level: rendered frames are smooth images that compress nearly as well at level 1 as at 6,
+# and encoding is a large share of the time per image.
+PNG_COMPRESS_LEVEL = 1
+
+
+class CharacterRenderer:
+    """Headless Chromium showing `web/dist/render.html`, which draws through the viewer's CharacterStage.
+
+    Use it as a context manager, or call `open()` and `close()`::
+
+        with CharacterRenderer() as renderer:
+            [png] = renderer.render("mira", [{"jawOpen": 0.5}], size=256)
+    """
+
+    def __init__(self, web_dist: Path = paths.WEB_DIST_DIR, models_dir: Path = paths.MODELS_DIR) -> None:
+        self.web_dist = Path(web_dist)
+        self.models_dir = Path(models_dir)
+        self._playwright: Playwright | None = None
+        self._browser: Browser | None = None
+        self._page: Page | None = None
+        self._loaded: tuple[str, int] | None = None
+        self._page_errors: list[str] = []
+
+    def __enter__(self) -> CharacterRenderer:
+        return self.open()
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        traceback: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    def open(self) -> CharacterRenderer:
+        """Starts Chromium and loads the render page.
+
+        Raises UserError when the web app is not built or Chromium is missing.
+        """
+        if self._page is not None:
+            return self
+        render_page = self.web_dist / "render.html"
+        if not render_page.is_file():
+            raise UserError(f"the web app is not built ({render_page} is missing); run `npm run build` (or `npm start`)")
+        if not Path(CHROMIUM).is_file():
+            raise UserError(f"{CHROMIUM} is missing; install Debian's chromium (`npm test` does it)")
+        self._playwright = sync_playwright().start()
+        try:
+            self._browser = self._playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+            self._page = self._browser.new_page()
+            self._page.on("pageerror", lambda error: self._page_errors.append(str(error)))
+            self._page.route(f"{ORIGIN}/**", self._serve)
+            self._page.goto(f"{ORIGIN}/render.html")
+            self._page.wait_for_function("() => window.exprgenRender !== undefined")
+        except BaseException:
+            self.close()
+            raise
+        if self._page_errors:
+            message = "; ".join(self._page_errors)
+            self.close()
+            raise RuntimeError(f"the render page failed to start: {message}")
+        return self
+
+    def close(self) -> None:
+        """Closes Chromium. The renderer can be opened again."""
+        if self._browser is not None:
+            self._browser.close()
+        if self._playwright is not None:
+            self._playwright.stop()
+        self._playwright = self._browser = self._page = None
+        self._loaded = None
+
+    def load(self, character: str, size: int) -> list[str]:
+        """Puts a character on stage at `size` x `size` pixels; returns its rig parameter names in order.
+
+        Raises UserError for an unknown character (listing the known ones) or a file that does not load.
+        """
+        page = self._require_page()
+        if not isinstance(size, int) or size < 1:
+            raise UserError(f"size must be a positive whole number of pixels, got {size!r}")
+        try:
+            loaded = page.evaluate("([name, size]) => window.exprgenRender.load(name, size)", [character, size])
+        except PlaywrightError as error:
+            raise UserError(_page_message(error)) from error
+        self._loaded = (character, size)
+        return loaded["parameters"]
+
+    def render_frames(self, character: str, rigs: Sequence[Mapping[str, float]], size: int) -> np.ndarray:
+        """Renders one frame per rig: an array of shape (len(rigs), size, size, 3), uint8 sRGB, top row first.
+
+        A rig maps parameter names to values in [0, 1]; missing parameters are 0. Raises UserError for a
+        bad rig, naming its index and the problem.
+        """
+        page = self._require_page()
+        if self._loaded != (character, size):
+            self.load(character, size)
+        frames = np.empty((len(rigs), size, size, 3), dtype=np.uint8)
+        batch = max(1, min(MAX_BATCH, MAX_BATCH_PIXELS // (size * size)))
+        for start in range(0, len(rigs), batch):
+            chunk = [dict(rig) for rig in rigs[start : start + batch]]
+            try:
+                encoded = page.evaluate("([rigs, first]) => window.exprgenRender.render(rigs, first)", [chunk, start])
+            except PlaywrightError as error:
+                raise UserError(_page_message(error)) from error
+            rgba = np.frombuffer(base64.b64decode(encoded), dtype=np.uint8).reshape(len(chunk), size, size, 4)
+            # WebGL reads rows bottom first.
+            frames[start : start + len(chunk)] = rgba[:, ::-1, :, :3]
+        return frames
+
+    def render(self, character: str, rigs: Sequence[Mapping[str, float]], size: int = 256) -> list[bytes]:
+        """Renders one PNG per rig (RGB, `size` x `size`). See `render_frames`."""
+        return [encode_png(frame) for frame in self.render_frames(character, rigs, size)]
+
+    def _require_page(self) -> Page:
+        if self._page is None:
+            raise RuntimeError("CharacterRenderer: call open() (or use it in a with block) before rendering")
+        return self._page
+
+    def _serve(self, route: Route) -> None:
+        path = posixpath.normpath(unquote(urlsplit(route.request.url).path))
+        if path.startswith("/models/"):
+            root, relative = self.models_dir, path.removeprefix("/models/")
+        else:
+            root, relative = self.web_dist, path.lstrip("/")
+        file = (root / relative).resolve()
+        if file.is_file() and file.is_relative_to(root.resolve()):
+            route.fulfill(path=file)
+        else:
+            route.fulfill(status=404, body=f"not found: {path}")
+
+
+def encode_png(frame: np.ndarray) -> bytes:
+    """PNG bytes of an (height, width, 3) uint8 frame."""
+    out = io.BytesIO()
+    Image.fromarray(frame, mode="RGB").save(out, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
+    return out.getvalue()
+
+
+def _page_message(error: PlaywrightError) -> str:
+    """The page's own error message (e.g. `CharacterModel: ...`) without Playwright's wrapping."""
+    return error.message.removeprefix("Error: ").split("\n")[0]

@@ -1,0 +1,9 @@
+// Web unit tests (npm test runs them): tests/web/**/*.test.js in Node. The app's build config is web/vite.config.js.
+import { defineConfig } from 'vitest/config';
+
+export default defineConfig({
+  test: {
+    include: ['tests/web/**/*.test.js'],
+    environment: 'node',
+  },
+});

@@ -1,0 +1,170 @@
+import { Manifest } from '../Manifest.js';
+import { CharacterPanel } from './CharacterPanel.js';
+import { ModelFilePicker } from './ModelFilePicker.js';
+
+/** Key of the panel that shows the user's own file. */
+const FILE_PANEL_KEY = 'file';
+
+/**
+ * The viewer page: the characters of the manifest side by side (or those named by `?characters=a,b`),
+ * plus a panel for a glTF file the user opens.
+ */
+export class ViewerApp {
+  /**
+   * @param {{manifestUrl?: string, search?: string}} [options] - Where the manifest is, and the page's
+   *   query string (`characters=mira,finn` picks characters; default: all of them).
+   */
+  constructor({ manifestUrl = Manifest.DEFAULT_URL, search = '' } = {}) {
+    /**
+     * The panels by key: character name, or `file` for the user's file.
+     *
+     * @type {Map<string, CharacterPanel>}
+     */
+    this.panels = new Map();
+
+    /**
+     * The manifest, once loaded.
+     *
+     * @type {?Manifest}
+     */
+    this.manifest = null;
+
+    /**
+     * Settles when every panel has loaded its character or shown why not.
+     *
+     * @type {Promise<void>}
+     */
+    this.ready = Promise.resolve();
+
+    this.#manifestUrl = manifestUrl;
+    this.#requested = new URLSearchParams(search)
+      .get('characters')
+      ?.split(',')
+      .map((name) => name.trim())
+      .filter(Boolean);
+    if (this.#requested) this.#requested = [...new Set(this.#requested)];
+    this.#picker = new ModelFilePicker(
+      (file) => this.openFile(file),
+      (message) => this.#filePanel('Your file').showError(message),
+    );
+  }
+
+  #manifestUrl;
+  #requested;
+  #picker;
+  #grid = null;
+
+  /**
+   * Builds the page inside `root` and starts loading the characters.
+   *
+   * @param {HTMLElement} root - The viewer's container; files dropped anywhere on the page are opened.
+   */
+  connect(root) {
+    const toolbar = document.createElement('div');
+    toolbar.className = 'viewer-toolbar';
+    toolbar.append(this.#picker.element);
+    this.#grid = document.createElement('div');
+    this.#grid.className = 'panels';
+    root.append(toolbar, this.#grid);
+    this.#picker.connect(root.ownerDocument.body);
+    this.ready = this.#loadCharacters();
+  }
+
+  /**
+   * The panel of a character (or `file`).
+   *
+   * @param {string} key - Character name, or `file`.
+   * @returns {CharacterPanel|undefined}
+   */
+  panel(key) {
+    return this.panels.get(key);
+  }
+
+  /**
+   * Shows a glTF file in the file panel, replacing the previous file.
+   *
+   * @param {File} file - A .glb (or self-contained .gltf) file.
+   * @returns {Promise<boolean>} Whether it is on screen.
+   */
+  async openFile(file) {
+    const panel = this.#filePanel(file.name);
+    let bytes;
+    try {
+      bytes = await file.arrayBuffer();
+    } catch (error) {
+      panel.showError(`Could not read ${file.name}: ${error.message}`);
+      return false;
+    }
+    return panel.load(bytes);
+  }
+
+  /**
+   * Stops listening and removes the panels (their WebGL contexts are freed).
+   */
+  disconnect() {
+    this.#picker.disconnect();
+    for (const panel of this.panels.values()) panel.dispose();
+    this.panels.clear();
+  }
+
+  /**
+   * Like {@link ViewerApp#disconnect}, and removes the page's elements.
+   */
+  dispose() {
+    this.disconnect();
+    this.#picker.dispose();
+    this.#grid?.parentElement?.remove();
+  }
+
+  async #loadCharacters() {
+    try {
+      this.manifest = await Manifest.load(this.#manifestUrl);
+    } catch (error) {
+      this.#addPanel(new CharacterPanel({ key: 'manifest', title: 'Characters' })).showError(
+        `${error.message}. The server serves the models at /models/; run \`npm start\`.`,
+      );
+      return;
+    }
+    const names = this.#requested ?? this.manifest.names;
+    const loads = names.map((name) => {
+      let entry;
+      try {
+        entry = this.manifest.character(name);
+      } catch (error) {
+        this.#addPanel(new CharacterPanel({ key: name, title: name })).showError(error.message);
+        return false;
+      }
+      const panel = this.#addPanel(
+        new CharacterPanel({
+          key: entry.name,
+          title: entry.title,
+          subtitle: [entry.role, entry.description].filter(Boolean).join(' · '),
+          classes: this.manifest.classes,
+        }),
+      );
+      return panel.load(this.manifest.fileUrl(entry));
+    });
+    await Promise.all(loads);
+  }
+
+  #filePanel(title) {
+    const panel = this.#addPanel(
+      new CharacterPanel({
+        key: FILE_PANEL_KEY,
+        title,
+        subtitle: 'Opened from your computer',
+        classes: this.manifest?.classes ?? [],
+      }),
+    );
+    panel.element.scrollIntoView({ block: 'nearest' });
+    return panel;
+  }
+
+  #addPanel(panel) {
+    const key = panel.element.dataset.character;
+    this.panels.get(key)?.dispose();
+    this.panels.set(key, panel);
+    panel.connect(this.#grid);
+    return panel;
+  }
+}
