@@ -52,6 +52,8 @@ def test_committed_characters_are_what_the_generator_writes(rebuilt, manifest):
         assert (rebuilt / "characters" / f"{name}.glb").read_bytes() == committed, (
             f"models/characters/{name}.glb is stale: run `exprgen characters build`"
         )
+    reference = (rebuilt / "characters" / "README.md").read_text()
+    assert reference == (MODELS_DIR / "characters" / "README.md").read_text()
     fresh = json.loads((rebuilt / "manifest.json").read_text())
     assert fresh["characters"] == manifest["characters"]
     assert fresh["classes"] == manifest["classes"] == list(CLASSES)

@@ -61,6 +61,9 @@ class ActionField:
         beta = face.labels["beta"]
         self.upper = np.where(np.isnan(beta), 0.0, smoothstep(-0.2, 0.25, np.sin(np.nan_to_num(beta))))
         self.lower = np.where(np.isnan(beta), 0.0, smoothstep(0.2, -0.25, np.sin(np.nan_to_num(beta))))
+        # How far the jaw carries each point of the lower lip: all of the middle, none of the corners, so
+        # the open mouth is an oval rather than a box.
+        self.jaw_lip = np.where(np.isnan(beta), 0.0, np.clip(-np.sin(np.nan_to_num(beta)), 0.0, 1.0) ** 0.6)
         self.soft = self.skin | self.cavity  # flesh that stretches with the mouth
         eye_y = min(model.anchors["eye_center_L"][1], model.anchors["eye_center_R"][1])
         self.mouth_y = model.anchors["mouth_center"][1]
@@ -257,7 +260,7 @@ class ActionField:
         below = smoothstep(center[1] + 0.08, center[1] - 0.3, self.p[:, 1])
         front = smoothstep(hinge[2] - 0.3, hinge[2] + 0.4, self.p[:, 2])
         far_from_mouth = below * front
-        weight = np.where(self.soft, self.mouth * self.lower + (1.0 - self.mouth) * far_from_mouth, 0.0)
+        weight = np.where(self.soft, self.mouth * self.jaw_lip + (1.0 - self.mouth) * far_from_mouth, 0.0)
         weight = np.where(self.cavity & (self.mouth > 0.999) & np.isnan(model.face.labels["beta"]), 0.5, weight)
         jaw_parts = (self.region == Region.TEETH_LOWER) | (self.region == Region.TONGUE)
         weight = np.where(jaw_parts, 1.0, weight)

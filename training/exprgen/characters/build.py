@@ -119,8 +119,27 @@ def write_characters(models_dir: Path) -> list[Path]:
     )
     manifest.setdefault("networks", [])
     _write_atomically(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())
-    written.append(manifest_path)
-    return written
+    readme = models_dir / "characters" / "README.md"
+    _write_atomically(readme, rig_reference(built).encode())
+    return written + [manifest_path, readme]
+
+
+def rig_reference(built: list[BuiltCharacter]) -> str:
+    """A readable reference of every rig, for animators: written next to the GLBs by the build."""
+    lines = [
+        "# Character rigs",
+        "",
+        "Written by `exprgen characters build` from `training/exprgen/characters/specs.py`; do not edit.",
+        "Every parameter ranges over [0, 1] (0 is the rest pose); a rig is `{parameter: value}`.",
+        "",
+    ]
+    for character in built:
+        d = character.description
+        lines += [f"## {d['title']} (`{d['name']}`, {d['role']})", "", d["description"], "",
+                  "| parameter | action units | what it does | region |", "|---|---|---|---|"]
+        lines += [f"| `{p['name']}` | {p['au']} | {p['description']} | {p['region']} |" for p in d["parameters"]]
+        lines += ["", "Key poses: " + ", ".join(f"`{p['name']}` ({p['intensity']})" for p in d["keyPoses"]), ""]
+    return "\n".join(lines)
 
 
 def _write_atomically(path: Path, data: bytes) -> None:

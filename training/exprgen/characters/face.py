@@ -295,7 +295,8 @@ class FaceBuilder:
                 + np.outer(np.sin(beta) * height * half_width, self.b)
             )
             cav_pos.append(ring)
-            cav_col.append(uniform_colour(cols, self.colours["lip" if depth < 0.1 else "cavity"]))
+            inner_lip = 0.5 * (self.colours["lip"] + self.colours["cavity"])  # the wet inner lip, darker
+            cav_col.append(uniform_colour(cols, inner_lip if depth < 0.1 else self.colours["cavity"]))
         cav_pos, cav_col = cav_pos[::-1], cav_col[::-1]  # deepest first
 
         positions = np.concatenate([np.concatenate(cav_pos), head_pos.reshape(-1, 3)])

@@ -19,7 +19,8 @@ class Control:
     actions: tuple[tuple[str, float], ...]  # (action name, weight at value 1)
 
     def as_manifest(self) -> dict:
-        return {"name": self.name, "au": self.au, "description": self.description, "region": self.region}
+        return {"name": self.name, "au": self.au, "description": self.description, "region": self.region,
+                "range": [0.0, 1.0]}
 
 
 def control(name: str, au: str, description: str, region: str, **actions: float) -> Control:
@@ -69,13 +70,15 @@ def key_poses(controls: list[Control], deltas: dict[str, np.ndarray],
     # they actually move the face, not by their count.
     basis = np.stack([deltas[n].ravel() for n in names], 1)  # [vertices * 3, actions]
     targets = morph_targets(controls, deltas).reshape(len(controls), -1).T  # [vertices * 3, controls]
-    moving = np.any(basis != 0, axis=1) | np.any(targets != 0, axis=1)
-    basis, targets = basis[moving], targets[moving]
+    # min ||T c - B a|| over c in [0, 1] equals min ||L^T c - L^-1 T^T B a|| with T^T T = L L^T, a system
+    # of size [controls, controls] instead of [vertices * 3, controls].
+    gram = np.linalg.cholesky(targets.T @ targets)
+    project = np.linalg.solve(gram, targets.T @ basis)  # [controls, actions]
     poses = []
     for expression in CLASSES:
         for variant, prototype in enumerate(PROTOTYPES[expression], start=1):
-            wanted = basis @ np.array([prototype["actions"].get(n, 0.0) for n in names])
-            fit = lsq_linear(targets, wanted, bounds=(0.0, 1.0)).x if wanted.any() else np.zeros(len(controls))
+            wanted = project @ np.array([prototype["actions"].get(n, 0.0) for n in names])
+            fit = lsq_linear(gram.T, wanted, bounds=(0.0, 1.0)).x if wanted.any() else np.zeros(len(controls))
             rig = {c.name: round(float(v), 3) for c, v in zip(controls, fit) if v >= 0.005}
             for name, value in (extras or {}).get(expression, [{}] * 3)[variant - 1].items():
                 rig[name] = value
