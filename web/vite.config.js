@@ -42,6 +42,8 @@ export default defineConfig({
   build: {
     outDir: resolve(webDir, 'dist'),
     emptyOutDir: true,
+    // three.js is one chunk of about 620 kB (160 kB gzipped) that both pages need whole.
+    chunkSizeWarningLimit: 700,
     rolldownOptions: {
       input: {
         index: resolve(webDir, 'index.html'),

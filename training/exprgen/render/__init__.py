@@ -1,1 +1,1 @@
-"""Renders characters with the viewer's three.js stage in headless Chromium."""
+"""Renders characters with the viewer's three.js stage in headless Chromium (`exprgen render`)."""

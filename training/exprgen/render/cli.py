@@ -6,20 +6,18 @@ import argparse
 import io
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from PIL import Image, ImageDraw, ImageFont
-from tqdm import tqdm
 
 from exprgen.errors import UserError
-from exprgen.render.renderer import CharacterRenderer
 from exprgen.render.rigs import character_entry, read_manifest, read_rig_file, read_rig_lines
+
+if TYPE_CHECKING:
+    from exprgen.render.renderer import CharacterRenderer
 
 DEFAULT_SIZE = 256
 MAX_SIZE = 4096
-
-# Rigs handed to the renderer at a time in batch mode: bounds memory and keeps the progress bar moving;
-# the renderer batches again per round trip to the page.
-WRITE_CHUNK = 512
 
 # Contact sheet: label strip under each image.
 LABEL_HEIGHT = 18
@@ -46,10 +44,21 @@ def add_render_command(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--out", type=Path, metavar="OUT.png", help="output image (with --rig)")
     parser.add_argument("--out-dir", type=Path, metavar="DIR", help="output folder (with --rigs or --key-poses)")
     parser.add_argument("--size", type=int, default=DEFAULT_SIZE, help=f"image width and height in pixels (default {DEFAULT_SIZE})")
+    parser.add_argument(
+        "--no-antialias",
+        dest="antialias",
+        action="store_false",
+        help="jagged edges instead of the viewer's smooth ones, for about 2-3x the speed (large data sets)",
+    )
     parser.set_defaults(run=run_render)
 
 
 def run_render(args: argparse.Namespace) -> int:
+    # Imported here: Playwright and numpy take a third of a second, which every other command would pay.
+    from tqdm import tqdm
+
+    from exprgen.render.renderer import CharacterRenderer
+
     if not 1 <= args.size <= MAX_SIZE:
         raise UserError(f"--size must be between 1 and {MAX_SIZE} pixels, got {args.size}")
     manifest = read_manifest()
@@ -57,7 +66,8 @@ def run_render(args: argparse.Namespace) -> int:
         _require(args.out_dir, "--key-poses needs --out-dir DIR")
         _refuse(args.out, "--out goes with --rig; --key-poses writes into --out-dir")
         entries = [character_entry(manifest, args.character)] if args.character else manifest["characters"]
-        render_key_poses(entries, manifest["classes"], args.out_dir, args.size)
+        with CharacterRenderer(antialias=args.antialias) as renderer:
+            render_key_poses(renderer, entries, manifest["classes"], args.out_dir, args.size)
         return 0
 
     _require(args.character, "--character NAME is required with --rig and --rigs")
@@ -69,7 +79,7 @@ def run_render(args: argparse.Namespace) -> int:
             raise UserError(f"--out must name a .png file, got {args.out}")
         _refuse(args.out_dir, "--out-dir goes with --rigs or --key-poses; --rig writes one --out file")
         rig = read_rig_file(args.rig, parameters)
-        with CharacterRenderer() as renderer:
+        with CharacterRenderer(antialias=args.antialias) as renderer:
             [png] = renderer.render(entry["name"], [rig], args.size)
         write_atomically(args.out, png)
         print(args.out)
@@ -79,26 +89,23 @@ def run_render(args: argparse.Namespace) -> int:
     _refuse(args.out, "--out goes with --rig; --rigs writes numbered files into --out-dir")
     rigs = read_rig_lines(args.rigs, parameters)
     digits = max(6, len(str(len(rigs) - 1)))
-    with CharacterRenderer() as renderer, tqdm(total=len(rigs), unit="image", desc=entry["name"]) as progress:
-        for start in range(0, len(rigs), WRITE_CHUNK):
-            pngs = renderer.render(entry["name"], rigs[start : start + WRITE_CHUNK], args.size)
-            for index, png in enumerate(pngs, start=start):
-                write_atomically(args.out_dir / f"{index:0{digits}d}.png", png)
-            progress.update(len(pngs))
+    with CharacterRenderer(antialias=args.antialias) as renderer, tqdm(total=len(rigs), unit="image", desc=entry["name"]) as progress:
+        for index, png in enumerate(renderer.iter_render(entry["name"], rigs, args.size)):
+            write_atomically(args.out_dir / f"{index:0{digits}d}.png", png)
+            progress.update()
     print(f"{len(rigs)} images in {args.out_dir}")
     return 0
 
 
-def render_key_poses(entries: list[dict], classes: list[str], out_dir: Path, size: int) -> None:
+def render_key_poses(renderer: CharacterRenderer, entries: list[dict], classes: list[str], out_dir: Path, size: int) -> None:
     """DIR/NAME/POSE.png for every key pose of `entries`, and DIR/key-poses.png showing them all."""
     sheet_rows: list[tuple[str, list[list[tuple[str, bytes] | None]]]] = []
-    with CharacterRenderer() as renderer:
-        for entry in entries:
-            poses = entry["keyPoses"]
-            pngs = renderer.render(entry["name"], [pose["rig"] for pose in poses], size)
-            for pose, png in zip(poses, pngs):
-                write_atomically(out_dir / entry["name"] / f"{pose['name']}.png", png)
-            sheet_rows.append((entry["title"], _grid_by_class(poses, pngs, classes)))
+    for entry in entries:
+        poses = entry["keyPoses"]
+        pngs = renderer.render(entry["name"], [pose["rig"] for pose in poses], size)
+        for pose, png in zip(poses, pngs):
+            write_atomically(out_dir / entry["name"] / f"{pose['name']}.png", png)
+        sheet_rows.append((entry["title"], _grid_by_class(poses, pngs, classes)))
     sheet = out_dir / "key-poses.png"
     write_atomically(sheet, contact_sheet(sheet_rows, classes, size))
     print(f"{sum(len(entry['keyPoses']) for entry in entries)} key poses in {out_dir}; all at once: {sheet}")

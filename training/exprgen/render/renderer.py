@@ -5,7 +5,9 @@ from __future__ import annotations
 import base64
 import io
 import posixpath
-from collections.abc import Mapping, Sequence
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from types import TracebackType
 from urllib.parse import unquote, urlsplit
@@ -35,14 +37,35 @@ CHROMIUM_ARGS = [
 # reaches for real.
 ORIGIN = "http://exprgen-render.invalid"
 
-# Rigs per round trip to the page. Larger batches amortise the call's overhead; 64 frames at 512 px are
-# 64 MiB of pixels, so the batch shrinks with the image size.
-MAX_BATCH_PIXELS = 64 * 128 * 128 * 8
-MAX_BATCH = 256
+# Pixels per round trip to the page (32 frames at 128 x 128, 2 MiB of RGBA): large enough that the call's
+# overhead is small, small enough that PNG encoding of one batch overlaps the drawing of the next.
+MAX_BATCH_PIXELS = 32 * 128 * 128
 
 # Fast zlib level: rendered frames are smooth images that compress nearly as well at level 1 as at 6,
 # and encoding is a large share of the time per image.
 PNG_COMPRESS_LEVEL = 1
+
+
+class _Driver:
+    """One Playwright driver per process, shared by every open renderer: the sync API allows only one
+    per thread, and each renderer still gets a browser of its own."""
+
+    playwright: Playwright | None = None
+    users = 0
+
+    @classmethod
+    def acquire(cls) -> Playwright:
+        if cls.playwright is None:
+            cls.playwright = sync_playwright().start()
+        cls.users += 1
+        return cls.playwright
+
+    @classmethod
+    def release(cls) -> None:
+        cls.users -= 1
+        if cls.users == 0 and cls.playwright is not None:
+            cls.playwright.stop()
+            cls.playwright = None
 
 
 class CharacterRenderer:
@@ -54,9 +77,17 @@ class CharacterRenderer:
             [png] = renderer.render("mira", [{"jawOpen": 0.5}], size=256)
     """
 
-    def __init__(self, web_dist: Path = paths.WEB_DIST_DIR, models_dir: Path = paths.MODELS_DIR) -> None:
+    def __init__(
+        self,
+        web_dist: Path = paths.WEB_DIST_DIR,
+        models_dir: Path = paths.MODELS_DIR,
+        antialias: bool = True,
+    ) -> None:
+        """`antialias=False` trades smooth edges for about three times the speed under software WebGL; the
+        default is the viewer's look."""
         self.web_dist = Path(web_dist)
         self.models_dir = Path(models_dir)
+        self.antialias = antialias
         self._playwright: Playwright | None = None
         self._browser: Browser | None = None
         self._page: Page | None = None
@@ -86,13 +117,13 @@ class CharacterRenderer:
             raise UserError(f"the web app is not built ({render_page} is missing); run `npm run build` (or `npm start`)")
         if not Path(CHROMIUM).is_file():
             raise UserError(f"{CHROMIUM} is missing; install Debian's chromium (`npm test` does it)")
-        self._playwright = sync_playwright().start()
+        self._playwright = _Driver.acquire()
         try:
             self._browser = self._playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
             self._page = self._browser.new_page()
             self._page.on("pageerror", lambda error: self._page_errors.append(str(error)))
             self._page.route(f"{ORIGIN}/**", self._serve)
-            self._page.goto(f"{ORIGIN}/render.html")
+            self._page.goto(f"{ORIGIN}/render.html?antialias={int(self.antialias)}")
             self._page.wait_for_function("() => window.exprgenRender !== undefined")
         except BaseException:
             self.close()
@@ -108,7 +139,7 @@ class CharacterRenderer:
         if self._browser is not None:
             self._browser.close()
         if self._playwright is not None:
-            self._playwright.stop()
+            _Driver.release()
         self._playwright = self._browser = self._page = None
         self._loaded = None
 
@@ -133,11 +164,37 @@ class CharacterRenderer:
         A rig maps parameter names to values in [0, 1]; missing parameters are 0. Raises UserError for a
         bad rig, naming its index and the problem.
         """
+        frames = np.empty((len(rigs), size, size, 3), dtype=np.uint8)
+        start = 0
+        for batch in self._frame_batches(character, rigs, size):
+            frames[start : start + len(batch)] = batch
+            start += len(batch)
+        return frames
+
+    def render(self, character: str, rigs: Sequence[Mapping[str, float]], size: int = 256) -> list[bytes]:
+        """Renders one PNG per rig (RGB, `size` x `size`). See `render_frames`."""
+        return list(self.iter_render(character, rigs, size))
+
+    def iter_render(self, character: str, rigs: Sequence[Mapping[str, float]], size: int = 256) -> Iterator[bytes]:
+        """Like `render`, one PNG at a time as batches finish, so a caller can write files as they come."""
+        # PNG encoding (zlib, which lets go of the GIL) of one batch runs in a thread while the page draws
+        # the next one and the caller handles the one before.
+        with ThreadPoolExecutor(max_workers=1) as encoder:
+            pending = None
+            for batch in self._frame_batches(character, rigs, size):
+                encoding = encoder.submit(_encode_batch, batch)
+                if pending is not None:
+                    yield from pending.result()
+                pending = encoding
+            if pending is not None:
+                yield from pending.result()
+
+    def _frame_batches(self, character: str, rigs: Sequence[Mapping[str, float]], size: int) -> Iterator[np.ndarray]:
+        """Frames of `rigs` one page round trip at a time: arrays (batch, size, size, 3), top row first."""
         page = self._require_page()
         if self._loaded != (character, size):
             self.load(character, size)
-        frames = np.empty((len(rigs), size, size, 3), dtype=np.uint8)
-        batch = max(1, min(MAX_BATCH, MAX_BATCH_PIXELS // (size * size)))
+        batch = max(1, MAX_BATCH_PIXELS // (size * size))
         for start in range(0, len(rigs), batch):
             chunk = [dict(rig) for rig in rigs[start : start + batch]]
             try:
@@ -146,12 +203,7 @@ class CharacterRenderer:
                 raise UserError(_page_message(error)) from error
             rgba = np.frombuffer(base64.b64decode(encoded), dtype=np.uint8).reshape(len(chunk), size, size, 4)
             # WebGL reads rows bottom first.
-            frames[start : start + len(chunk)] = rgba[:, ::-1, :, :3]
-        return frames
-
-    def render(self, character: str, rigs: Sequence[Mapping[str, float]], size: int = 256) -> list[bytes]:
-        """Renders one PNG per rig (RGB, `size` x `size`). See `render_frames`."""
-        return [encode_png(frame) for frame in self.render_frames(character, rigs, size)]
+            yield rgba[:, ::-1, :, :3]
 
     def _require_page(self) -> Page:
         if self._page is None:
@@ -171,13 +223,19 @@ class CharacterRenderer:
             route.fulfill(status=404, body=f"not found: {path}")
 
 
+def _encode_batch(frames: np.ndarray) -> list[bytes]:
+    return [encode_png(frame) for frame in frames]
+
+
 def encode_png(frame: np.ndarray) -> bytes:
     """PNG bytes of an (height, width, 3) uint8 frame."""
     out = io.BytesIO()
-    Image.fromarray(frame, mode="RGB").save(out, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
+    Image.fromarray(frame).save(out, format="PNG", compress_level=PNG_COMPRESS_LEVEL)
     return out.getvalue()
 
 
 def _page_message(error: PlaywrightError) -> str:
-    """The page's own error message (e.g. `CharacterModel: ...`) without Playwright's wrapping."""
-    return error.message.removeprefix("Error: ").split("\n")[0]
+    """The page's own error message (e.g. `CharacterModel: ...`) without Playwright's wrapping
+    (`Page.evaluate: RangeError: ...`) or the stack."""
+    first_line = error.message.split("\n", 1)[0]
+    return re.sub(r"^(?:Page\.evaluate: )?(?:[A-Za-z]*Error: )?", "", first_line)

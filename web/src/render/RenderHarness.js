@@ -9,22 +9,24 @@ const MAX_SIZE = 4096;
  * What the headless renderer (`training/exprgen/render/`) drives: one character on the viewer's own
  * {@link CharacterStage}, many rigs per call, frames returned as raw pixels.
  *
- * Frames travel as one base64 string of RGBA bytes rather than one PNG each: a single readback buffer and
- * a single string cross the page boundary per batch, and PNG encoding happens in native code on the
- * Python side instead of in the browser's canvas encoder.
+ * Frames travel as one base64 string of raw RGBA bytes per batch rather than one PNG each
+ * (`canvas.toDataURL`): the Python side gets pixel arrays it can use without decoding anything, and it
+ * encodes PNGs in a thread while the page draws the next batch, where the canvas encoder would hold up
+ * the drawing.
  */
 export class RenderHarness {
   /**
    * @param {HTMLCanvasElement} canvas - The canvas the stage draws into.
-   * @param {string} [manifestUrl=Manifest.DEFAULT_URL] - Where the manifest is.
+   * @param {{antialias?: boolean}} [options] - `antialias` as in {@link CharacterStage} (default true: the
+   *   viewer's look).
    */
-  constructor(canvas, manifestUrl = Manifest.DEFAULT_URL) {
+  constructor(canvas, { antialias = true } = {}) {
     /**
      * The stage, the same one the viewer uses.
      *
      * @type {CharacterStage}
      */
-    this.stage = new CharacterStage(canvas);
+    this.stage = new CharacterStage(canvas, { antialias });
 
     /**
      * The loaded character, or null before {@link RenderHarness#load}.
@@ -32,11 +34,8 @@ export class RenderHarness {
      * @type {?CharacterModel}
      */
     this.model = null;
-
-    this.#manifestUrl = manifestUrl;
   }
 
-  #manifestUrl;
   #manifest = null;
   #size = 0;
 
@@ -53,7 +52,7 @@ export class RenderHarness {
     if (!Number.isInteger(size) || size < 1 || size > MAX_SIZE) {
       throw new RangeError(`RenderHarness: size must be a whole number of pixels in [1, ${MAX_SIZE}], got ${size}`);
     }
-    this.#manifest ??= await Manifest.load(this.#manifestUrl);
+    this.#manifest ??= await Manifest.load();
     const entry = this.#manifest.character(name);
     const model = await CharacterModel.load(this.#manifest.fileUrl(entry));
     this.model?.dispose();

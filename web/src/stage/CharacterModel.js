@@ -1,11 +1,11 @@
-import { Box3, Sphere } from 'three';
+import { Box3, Vector3 } from 'three';
 import { GLTFLoader } from 'three/examples/jsm/loaders/GLTFLoader.js';
 import { RigSchema } from './RigSchema.js';
 
 /** Vertical field of view, in degrees, of the camera framed around a rig that brings no `view`. */
 const FOREIGN_FOV = 30;
 
-/** Margin around the bounding sphere when framing a rig that brings no `view`. */
+/** Margin around the bounding box when framing a rig that brings no `view`. */
 const FOREIGN_FRAMING_MARGIN = 1.1;
 
 /** Region given to controls derived from morph target names: a foreign rig says nothing about regions. */
@@ -182,11 +182,15 @@ export class CharacterModel {
 
   #viewFromBounds() {
     this.root.updateWorldMatrix(true, true);
-    const sphere = new Box3().setFromObject(this.root, true).getBoundingSphere(new Sphere());
+    // Geometry bounds (not `precise`): they include how far the morph targets reach, so no pose leaves the frame.
+    const box = new Box3().setFromObject(this.root);
+    const size = box.getSize(new Vector3());
     const halfFov = (FOREIGN_FOV / 2) * (Math.PI / 180);
-    const distance = (sphere.radius * FOREIGN_FRAMING_MARGIN) / Math.sin(halfFov);
+    // Far enough that the front face of the box fits the (square) view, plus half its depth.
+    const halfExtent = (Math.max(size.x, size.y) / 2) * FOREIGN_FRAMING_MARGIN;
+    const distance = halfExtent / Math.tan(halfFov) + size.z / 2;
     if (!(distance > 0)) throw new Error('CharacterModel: the model has no extent to frame');
-    return { target: sphere.center.toArray(), distance, fov: FOREIGN_FOV };
+    return { target: box.getCenter(new Vector3()).toArray(), distance, fov: FOREIGN_FOV };
   }
 }
 

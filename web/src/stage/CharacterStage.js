@@ -28,13 +28,16 @@ const BACKDROP_STEPS = 64;
 export class CharacterStage {
   /**
    * @param {HTMLCanvasElement} canvas - The canvas to draw into; the stage owns its WebGL context.
+   * @param {{antialias?: boolean}} [options] - `antialias` (default true, the viewer's look): multisampled
+   *   edges. Software WebGL shades every sample, so turning it off makes frames about three times cheaper
+   *   at the price of jagged edges; only the renderer offers that, for data sets that need speed.
    * @throws {Error} `CharacterStage: ...` when the browser cannot create a WebGL 2 context.
    */
-  constructor(canvas) {
+  constructor(canvas, { antialias = true } = {}) {
     let renderer;
     try {
       // No preserveDrawingBuffer: the renderer reads pixels back in the same task as it draws.
-      renderer = new WebGLRenderer({ canvas, antialias: true, alpha: false, powerPreference: 'high-performance' });
+      renderer = new WebGLRenderer({ canvas, antialias, alpha: false, powerPreference: 'high-performance' });
     } catch (error) {
       throw new Error(`CharacterStage: this browser cannot draw 3D (WebGL 2): ${error.message}`, { cause: error });
     }

@@ -6,9 +6,10 @@ import { BufferAttribute, DynamicDrawUsage } from 'three';
  *
  * three.js normally blends morph targets in the vertex shader, fetching every target of every vertex
  * from a texture. With software WebGL (SwiftShader, the only WebGL on a machine without a GPU) that
- * shader doubles the cost of a frame, while the same sums in JavaScript take a millisecond and only
- * touch the targets whose weight is not 0. The result is the formula three.js' shader uses, so the
- * picture is the same; the stage bakes for the viewer and the renderer alike so both draw the same way.
+ * shader doubles the cost of a frame, while the same sums in JavaScript take about a millisecond: each
+ * target is kept as the few vertices it moves, and only targets whose weight is not 0 are added. The
+ * result is three.js' formula, so the picture is the same; the stage bakes for the viewer and the
+ * renderer alike so both draw the same way.
  */
 export class MorphBaker {
   /**
@@ -31,13 +32,14 @@ export class MorphBaker {
     geometry.computeBoundingSphere();
 
     this.#original = { attributes: {}, morphAttributes: geometry.morphAttributes };
-    this.#relative = geometry.morphTargetsRelative;
     for (const [name, targets] of Object.entries(geometry.morphAttributes)) {
       const attribute = geometry.attributes[name];
       if (!attribute || targets.length === 0) continue;
-      const baked = new BufferAttribute(new Float32Array(attribute.count * attribute.itemSize), attribute.itemSize);
+      const base = toFloat32(attribute);
+      const baked = new BufferAttribute(base.slice(), attribute.itemSize);
       baked.setUsage(DynamicDrawUsage);
-      this.#channels.push({ name, baked, base: toFloat32(attribute), targets: targets.map(toFloat32) });
+      const deltas = targets.map((target) => sparseDelta(toFloat32(target), base, attribute.itemSize, geometry.morphTargetsRelative));
+      this.#channels.push({ baked, base, deltas, itemSize: attribute.itemSize });
       this.#original.attributes[name] = attribute;
       geometry.setAttribute(name, baked);
     }
@@ -47,7 +49,6 @@ export class MorphBaker {
   }
 
   #original;
-  #relative;
   #channels = [];
   #bakedWeights = null;
 
@@ -59,15 +60,16 @@ export class MorphBaker {
     const weights = this.mesh.morphTargetInfluences;
     if (this.#bakedWeights && weights.every((weight, index) => weight === this.#bakedWeights[index])) return;
     this.#bakedWeights = [...weights];
-    // three.js: relative targets add to the base; absolute ones replace a share of it.
-    const baseWeight = this.#relative ? 1 : 1 - weights.reduce((sum, weight) => sum + weight, 0);
-    for (const { baked, base, targets } of this.#channels) {
+    for (const { baked, base, deltas, itemSize } of this.#channels) {
       const out = baked.array;
-      for (let i = 0; i < out.length; i += 1) out[i] = base[i] * baseWeight;
+      out.set(base);
       weights.forEach((weight, index) => {
-        if (weight === 0 || index >= targets.length) return;
-        const delta = targets[index];
-        for (let i = 0; i < out.length; i += 1) out[i] += weight * delta[i];
+        if (weight === 0 || index >= deltas.length) return;
+        const { vertices, values } = deltas[index];
+        for (let k = 0; k < vertices.length; k += 1) {
+          const at = vertices[k] * itemSize;
+          for (let c = 0; c < itemSize; c += 1) out[at + c] += weight * values[k * itemSize + c];
+        }
       });
       baked.needsUpdate = true;
     }
@@ -83,6 +85,27 @@ export class MorphBaker {
     geometry.dispose();
     this.#channels = [];
   }
+}
+
+/**
+ * The vertices a target moves and by how much. An absolute target (`morphTargetsRelative` false) becomes
+ * its difference from the base: `base * (1 - sum(w)) + sum(w * target)` is `base + sum(w * (target - base))`.
+ */
+function sparseDelta(target, base, itemSize, relative) {
+  const vertices = [];
+  const values = [];
+  for (let vertex = 0; vertex < target.length / itemSize; vertex += 1) {
+    const delta = [];
+    for (let c = 0; c < itemSize; c += 1) {
+      const at = vertex * itemSize + c;
+      delta.push(relative ? target[at] : target[at] - base[at]);
+    }
+    if (delta.some((value) => value !== 0)) {
+      vertices.push(vertex);
+      values.push(...delta);
+    }
+  }
+  return { vertices: Uint32Array.from(vertices), values: Float32Array.from(values) };
 }
 
 /** The components of an attribute as floats: interleaved, normalized or integer storage all read the same. */

@@ -1,0 +1,303 @@
+// The viewer page in Chromium against the real server (`exprgen serve`): every character renders, sliders
+// and key poses move the rig and the pixels, and every way loading can fail ends in a message.
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync, readFileSync } from 'node:fs';
+import { createServer } from 'node:net';
+import { after, before, describe, test } from 'node:test';
+import { fileURLToPath } from 'node:url';
+import { chromium } from 'playwright-core';
+
+const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+const EXPRGEN = `${ROOT}.venv/bin/exprgen`;
+const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
+const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
+const CHROMIUM_ARGS = [
+  '--headless',
+  '--no-sandbox',
+  '--disable-gpu',
+  '--disable-background-networking',
+  '--disable-component-update',
+  '--disable-sync',
+  '--no-first-run',
+];
+// Software WebGL draws four characters slowly; loading them all takes seconds, not milliseconds.
+const LOAD_TIMEOUT_MS = 60_000;
+
+let server;
+let serverLog = '';
+let browser;
+let origin;
+
+function freePort() {
+  return new Promise((resolve, reject) => {
+    const probe = createServer();
+    probe.once('error', reject);
+    probe.listen(0, '127.0.0.1', () => {
+      const { port } = probe.address();
+      probe.close(() => resolve(port));
+    });
+  });
+}
+
+async function waitForServer(url, deadline) {
+  for (;;) {
+    if (server.exitCode !== null) throw new Error(`exprgen serve exited (${server.exitCode}):\n${serverLog}`);
+    try {
+      if ((await fetch(url)).ok) return;
+    } catch {
+      // Not listening yet.
+    }
+    if (Date.now() > deadline) throw new Error(`exprgen serve did not answer ${url} in time:\n${serverLog}`);
+    await new Promise((resolve) => setTimeout(resolve, 200));
+  }
+}
+
+before(async () => {
+  assert.ok(existsSync(`${ROOT}web/dist/index.html`), 'web/dist is missing: run `npm run build` (or `npm start`) first');
+  assert.ok(existsSync(EXPRGEN), '.venv/bin/exprgen is missing: run `npm test` (it installs the Python environment)');
+  const port = await freePort();
+  origin = `http://127.0.0.1:${port}`;
+  server = spawn(EXPRGEN, ['serve', '--host', '127.0.0.1', '--port', String(port)], { cwd: ROOT });
+  server.stdout.on('data', (chunk) => (serverLog += chunk));
+  server.stderr.on('data', (chunk) => (serverLog += chunk));
+  await waitForServer(`${origin}/models/manifest.json`, Date.now() + 30_000);
+  browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args: CHROMIUM_ARGS });
+});
+
+after(async () => {
+  await browser?.close();
+  server?.kill('SIGTERM');
+});
+
+/** A fresh page on the viewer, with `route` applied before it loads, once every panel has settled. */
+async function openViewer(query = '', { route } = {}) {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+  const errors = [];
+  page.on('pageerror', (error) => errors.push(error.message));
+  if (route) await route(page);
+  await page.goto(`${origin}/${query}`);
+  await page.waitForFunction(() => window.exprgenViewer !== undefined);
+  await page.evaluate(() => window.exprgenViewer.ready);
+  page.errors = errors;
+  return page;
+}
+
+const panel = (page, key) => page.locator(`.character-panel[data-character="${key}"]`);
+
+/** Waits until the panel has drawn whatever was asked of it (two animation frames). */
+function settle(page) {
+  return page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve))));
+}
+
+/** RGBA pixels of what the panel's canvas shows on screen (a screenshot, decoded in the page). */
+async function canvasPixels(page, key) {
+  const png = await panel(page, key).locator('canvas').screenshot();
+  return page.evaluate(async (base64) => {
+    const blob = await (await fetch(`data:image/png;base64,${base64}`)).blob();
+    const bitmap = await createImageBitmap(blob);
+    const context = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
+    context.drawImage(bitmap, 0, 0);
+    return Array.from(context.getImageData(0, 0, bitmap.width, bitmap.height).data);
+  }, png.toString('base64'));
+}
+
+function luminanceVariance(rgba) {
+  let sum = 0;
+  let squares = 0;
+  const count = rgba.length / 4;
+  for (let i = 0; i < rgba.length; i += 4) {
+    const y = 0.2126 * rgba[i] + 0.7152 * rgba[i + 1] + 0.0722 * rgba[i + 2];
+    sum += y;
+    squares += y * y;
+  }
+  const mean = sum / count;
+  return squares / count - mean * mean;
+}
+
+function changedPixels(a, b) {
+  assert.equal(a.length, b.length);
+  let changed = 0;
+  for (let i = 0; i < a.length; i += 4) {
+    if (Math.abs(a[i] - b[i]) + Math.abs(a[i + 1] - b[i + 1]) + Math.abs(a[i + 2] - b[i + 2]) > 12) changed += 1;
+  }
+  return changed;
+}
+
+/** The weight of morph target `name` on the first mesh that has it: what the GPU draws with. */
+function morphWeight(page, key, name) {
+  return page.evaluate(
+    ([panelKey, parameter]) => {
+      const { model } = window.exprgenViewer.panel(panelKey);
+      const mesh = model.morphMeshes.find((candidate) => parameter in candidate.morphTargetDictionary);
+      return mesh.morphTargetInfluences[mesh.morphTargetDictionary[parameter]];
+    },
+    [key, name],
+  );
+}
+
+describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  test('shows every character of the manifest, each drawn (not a blank canvas)', async () => {
+    const page = await openViewer();
+    const names = MANIFEST.characters.map((entry) => entry.name);
+    assert.deepEqual(await page.locator('.character-panel').evaluateAll((panels) => panels.map((p) => p.dataset.character)), names);
+    for (const name of names) {
+      assert.equal(await panel(page, name).getAttribute('data-state'), 'ready', `${name} did not load`);
+      const variance = luminanceVariance(await canvasPixels(page, name));
+      // A flat backdrop has a variance near 0; a face on it has hundreds.
+      assert.ok(variance > 100, `${name}'s canvas looks blank (luminance variance ${variance.toFixed(1)})`);
+    }
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('?characters= picks characters, in that order', async () => {
+    const page = await openViewer('?characters=finn,mira');
+    const keys = await page.locator('.character-panel').evaluateAll((panels) => panels.map((p) => p.dataset.character));
+    assert.deepEqual(keys, ['finn', 'mira']);
+    await page.close();
+  });
+
+  test('moving a slider changes the morph weight and the pixels', async () => {
+    const page = await openViewer('?characters=mira');
+    await settle(page);
+    const before = await canvasPixels(page, 'mira');
+    assert.equal(await morphWeight(page, 'mira', 'jawOpen'), 0);
+    await panel(page, 'mira').locator('input[type=range][name="jawOpen"]').fill('0.9');
+    assert.equal(await morphWeight(page, 'mira', 'jawOpen'), 0.9);
+    assert.equal(await panel(page, 'mira').locator('input[name="jawOpen"] + output').textContent(), '0.90');
+    await settle(page);
+    const changed = changedPixels(before, await canvasPixels(page, 'mira'));
+    assert.ok(changed > 200, `opening the jaw changed only ${changed} pixels`);
+    await page.close();
+  });
+
+  test('a key pose button animates smoothly to the pose; reset goes back to rest', async () => {
+    const page = await openViewer('?characters=mira');
+    const pose = MANIFEST.characters.find((entry) => entry.name === 'mira').keyPoses.find((p) => p.name === 'joy-3');
+    const [parameter, target] = Object.entries(pose.rig).sort((a, b) => b[1] - a[1])[0];
+    // Click, then read the rig once per frame until the animation ends (read after the panel's own frame).
+    const seen = await page.evaluate(
+      ([name]) =>
+        new Promise((resolve) => {
+          const viewerPanel = window.exprgenViewer.panel('mira');
+          const values = [];
+          const sample = () => {
+            values.push(viewerPanel.model.getRig()[name]);
+            if (viewerPanel.animator.isAnimating) requestAnimationFrame(sample);
+            else resolve(values);
+          };
+          viewerPanel.element.querySelector('button[data-pose="joy-3"]').click();
+          requestAnimationFrame(sample);
+        }),
+      [parameter],
+    );
+    const between = seen.filter((value) => value > 0 && value < target);
+    assert.ok(between.length > 0, `${parameter} jumped instead of animating: ${seen.join(', ')}`);
+    assert.deepEqual([...seen].sort((a, b) => a - b), seen, `${parameter} did not move steadily toward the pose`);
+    const rig = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
+    for (const [name, value] of Object.entries(rig)) assert.equal(value, pose.rig[name] ?? 0, name);
+
+    await panel(page, 'mira').locator('button[data-action="reset"]').click();
+    await page.waitForFunction(() => !window.exprgenViewer.panel('mira').animator.isAnimating);
+    const rest = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
+    assert.ok(Object.values(rest).every((value) => value === 0), 'reset did not return to rest');
+    assert.equal(await panel(page, 'mira').locator(`input[name="${parameter}"]`).inputValue(), '0');
+    await page.close();
+  });
+
+  test('dragging a view orbits its camera; reset puts it back', async () => {
+    const page = await openViewer('?characters=bolt');
+    const cameraPosition = () => page.evaluate(() => window.exprgenViewer.panel('bolt').stage.camera.position.toArray());
+    const start = await cameraPosition();
+    await settle(page);
+    const before = await canvasPixels(page, 'bolt');
+    const box = await panel(page, 'bolt').locator('canvas').boundingBox();
+    await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+    await page.mouse.down();
+    await page.mouse.move(box.x + box.width / 2 + 60, box.y + box.height / 2, { steps: 4 });
+    await page.mouse.up();
+    const turned = await cameraPosition();
+    assert.ok(Math.abs(turned[0] - start[0]) > 0.5, `the camera did not orbit: ${start} -> ${turned}`);
+    await settle(page);
+    assert.ok(changedPixels(before, await canvasPixels(page, 'bolt')) > 200, 'orbiting did not change the picture');
+    await panel(page, 'bolt').locator('button[data-action="reset"]').click();
+    const back = await cameraPosition();
+    back.forEach((value, axis) => assert.ok(Math.abs(value - start[axis]) < 1e-9, `reset left the camera at ${back}`));
+    await page.close();
+  });
+
+  test('an unknown character gets a message naming the known ones, the others still load', async () => {
+    const page = await openViewer('?characters=mira,nobody');
+    const message = panel(page, 'nobody').locator('.message');
+    assert.equal(await panel(page, 'nobody').getAttribute('data-state'), 'error');
+    assert.match(await message.textContent(), /unknown character "nobody"; known characters: mira, bruno, finn, bolt/);
+    assert.ok(await message.isVisible());
+    assert.equal(await panel(page, 'nobody').locator('canvas').count(), 0);
+    assert.equal(await panel(page, 'mira').getAttribute('data-state'), 'ready');
+    await page.close();
+  });
+
+  test('a corrupt GLB and a missing GLB each get a message in their panel', async () => {
+    const page = await openViewer('?characters=finn,bolt,mira', {
+      route: async (target) => {
+        await target.route('**/models/characters/finn.glb', (route) =>
+          route.fulfill({ status: 200, contentType: 'model/gltf-binary', body: 'glTF, but not really' }),
+        );
+        await target.route('**/models/characters/bolt.glb', (route) => route.fulfill({ status: 404, body: 'Not Found' }));
+      },
+    });
+    assert.equal(await panel(page, 'finn').getAttribute('data-state'), 'error');
+    assert.match(await panel(page, 'finn').locator('.message').textContent(), /^CharacterModel: could not load .*finn\.glb: /);
+    assert.equal(await panel(page, 'bolt').getAttribute('data-state'), 'error');
+    assert.match(await panel(page, 'bolt').locator('.message').textContent(), /bolt\.glb.*404/);
+    assert.equal(await panel(page, 'mira').getAttribute('data-state'), 'ready');
+    await page.close();
+  });
+
+  test('a manifest that fails to load gets a message', async () => {
+    const page = await openViewer('', {
+      route: (target) => target.route('**/models/manifest.json', (route) => route.fulfill({ status: 500, body: 'boom' })),
+    });
+    const panels = page.locator('.character-panel');
+    assert.equal(await panels.count(), 1);
+    assert.equal(await panels.getAttribute('data-state'), 'error');
+    assert.match(await panels.locator('.message').textContent(), /^Manifest: could not fetch \/models\/manifest\.json: HTTP 500/);
+    await page.close();
+  });
+
+  test('a .glb opened from disk shows its own controls: RobotExpressive, no key poses', async () => {
+    const page = await openViewer('?characters=finn');
+    await page.locator('input[type=file]').setInputFiles(ROBOT);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    const robot = panel(page, 'file');
+    assert.equal(await robot.locator('h2').textContent(), 'RobotExpressive.glb');
+    const sliders = await robot.locator('input[type=range]').evaluateAll((inputs) => inputs.map((input) => input.name));
+    assert.deepEqual(sliders, ['Angry', 'Surprised', 'Sad']);
+    assert.equal(await robot.locator('button[data-pose]').count(), 0);
+    await settle(page);
+    const variance = luminanceVariance(await canvasPixels(page, 'file'));
+    assert.ok(variance > 100, `the robot's canvas looks blank (variance ${variance.toFixed(1)})`);
+    await robot.locator('input[name="Surprised"]').fill('1');
+    assert.equal(await morphWeight(page, 'file', 'Surprised'), 1);
+
+    // A file that is not glTF is refused with a message, not thrown away silently.
+    await page.locator('input[type=file]').setInputFiles({ name: 'notes.txt', mimeType: 'text/plain', buffer: Buffer.from('hi') });
+    assert.equal(await panel(page, 'file').getAttribute('data-state'), 'error');
+    assert.match(await panel(page, 'file').locator('.message').textContent(), /"notes\.txt" is not a glTF file/);
+
+    // Dropped on the page, the same file opens too.
+    await page.evaluate((base64) => {
+      const bytes = Uint8Array.from(atob(base64), (char) => char.charCodeAt(0));
+      const transfer = new DataTransfer();
+      transfer.items.add(new File([bytes], 'dropped.glb', { type: 'model/gltf-binary' }));
+      document.body.dispatchEvent(new DragEvent('dragover', { dataTransfer: transfer, bubbles: true, cancelable: true }));
+      document.body.dispatchEvent(new DragEvent('drop', { dataTransfer: transfer, bubbles: true, cancelable: true }));
+    }, readFileSync(ROBOT).toString('base64'));
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await panel(page, 'file').locator('h2').textContent(), 'dropped.glb');
+    assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 1, 'a new file replaces the last one');
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+});

@@ -1,0 +1,114 @@
+import { readFileSync } from 'node:fs';
+import { afterEach, describe, expect, it, vi } from 'vitest';
+import { Manifest } from '../../web/src/Manifest.js';
+
+const URL_BASE = 'http://exprgen.test/models/manifest.json';
+const committed = JSON.parse(readFileSync(new URL('../../models/manifest.json', import.meta.url), 'utf8'));
+
+function manifestJson() {
+  return {
+    classes: ['joy', 'sadness'],
+    characters: [
+      {
+        name: 'tiny',
+        title: 'Tiny',
+        file: 'characters/tiny.glb',
+        parameters: [
+          { name: 'smile', region: 'mouth' },
+          { name: 'frown', region: 'mouth' },
+        ],
+        keyPoses: [{ name: 'joy-1', class: 'joy', intensity: 0.5, rig: { smile: 0.5 } }],
+        view: { target: [0, 0, 0], distance: 5, fov: 30 },
+      },
+    ],
+  };
+}
+
+function broken(change) {
+  const json = manifestJson();
+  change(json, json.characters[0]);
+  return () => new Manifest(json, URL_BASE);
+}
+
+describe('Manifest', () => {
+  afterEach(() => vi.unstubAllGlobals());
+
+  it('accepts the committed models/manifest.json', () => {
+    const manifest = new Manifest(committed, URL_BASE);
+    expect(manifest.names).toEqual(committed.characters.map((entry) => entry.name));
+    expect(manifest.classes).toEqual(['anger', 'disgust', 'fear', 'joy', 'neutral', 'sadness', 'surprise']);
+  });
+
+  it('finds characters and resolves their files against its own URL', () => {
+    const manifest = new Manifest(manifestJson(), URL_BASE);
+    expect(manifest.character('tiny').title).toBe('Tiny');
+    expect(manifest.fileUrl(manifest.character('tiny'))).toBe('http://exprgen.test/models/characters/tiny.glb');
+  });
+
+  it('names the known characters when asked for an unknown one', () => {
+    const manifest = new Manifest(manifestJson(), URL_BASE);
+    expect(() => manifest.character('nobody')).toThrow('Manifest: unknown character "nobody"; known characters: tiny');
+  });
+
+  it.each([
+    ['not an object', () => new Manifest([], URL_BASE), 'Manifest: the manifest must be an object'],
+    ['no classes', broken((json) => delete json.classes), 'Manifest: classes must be a non-empty array of strings'],
+    ['no characters', broken((json) => (json.characters = [])), 'Manifest: characters must be a non-empty array'],
+    ['a nameless character', broken((_, entry) => delete entry.name), 'Manifest: characters[0].name must be a non-empty string'],
+    ['no file', broken((_, entry) => (entry.file = '')), 'Manifest: characters[0].file must be a non-empty string'],
+    ['a character twice', broken((json, entry) => json.characters.push(entry)), 'Manifest: character "tiny" is listed twice'],
+    ['no parameters', broken((_, entry) => (entry.parameters = [])), 'Manifest: character "tiny".parameters must be a non-empty array'],
+    [
+      'a parameter twice',
+      broken((_, entry) => entry.parameters.push({ name: 'smile', region: 'mouth' })),
+      'Manifest: character "tiny" lists parameter "smile" twice',
+    ],
+    [
+      'a parameter without region',
+      broken((_, entry) => delete entry.parameters[1].region),
+      'Manifest: character "tiny".parameters[1].region must be a non-empty string',
+    ],
+    [
+      'a key pose of an unknown class',
+      broken((_, entry) => (entry.keyPoses[0].class = 'glee')),
+      'Manifest: character "tiny".keyPoses[0].class is "glee", not one of joy, sadness',
+    ],
+    [
+      'a key pose with an unknown parameter',
+      broken((_, entry) => (entry.keyPoses[0].rig = { grin: 1 })),
+      'Manifest: character "tiny".keyPoses[0].rig: unknown parameter "grin"; known parameters: smile, frown',
+    ],
+    [
+      'a key pose outside [0, 1]',
+      broken((_, entry) => (entry.keyPoses[0].rig = { smile: 3 })),
+      'Manifest: character "tiny".keyPoses[0].rig: parameter "smile" is 3, outside [0, 1]',
+    ],
+    ['a view without target', broken((_, entry) => (entry.view.target = [0, 0])), 'Manifest: character "tiny".view.target must be three numbers'],
+    ['a view at distance 0', broken((_, entry) => (entry.view.distance = 0)), 'Manifest: character "tiny".view.distance must be a positive number'],
+    ['a view with fov 180', broken((_, entry) => (entry.view.fov = 180)), 'Manifest: character "tiny".view.fov must be degrees between 0 and 180'],
+  ])('refuses a manifest with %s', (_, make, message) => {
+    expect(make).toThrow(message);
+  });
+
+  it('load() fetches and validates', async () => {
+    vi.stubGlobal('fetch', vi.fn(async () => new Response(JSON.stringify(manifestJson()), { status: 200 })));
+    const manifest = await Manifest.load(URL_BASE);
+    expect(fetch).toHaveBeenCalledWith(URL_BASE);
+    expect(manifest.names).toEqual(['tiny']);
+  });
+
+  it('load() says when the server answers with an error', async () => {
+    vi.stubGlobal('fetch', vi.fn(async () => new Response('missing', { status: 404, statusText: 'Not Found' })));
+    await expect(Manifest.load(URL_BASE)).rejects.toThrow(`Manifest: could not fetch ${URL_BASE}: HTTP 404 Not Found`);
+  });
+
+  it('load() says when the answer is not JSON', async () => {
+    vi.stubGlobal('fetch', vi.fn(async () => new Response('<html>', { status: 200 })));
+    await expect(Manifest.load(URL_BASE)).rejects.toThrow(`Manifest: ${URL_BASE} is not valid JSON`);
+  });
+
+  it('load() says when the network fails', async () => {
+    vi.stubGlobal('fetch', vi.fn(async () => Promise.reject(new TypeError('fetch failed'))));
+    await expect(Manifest.load(URL_BASE)).rejects.toThrow(`Manifest: could not fetch ${URL_BASE}: fetch failed`);
+  });
+});
