@@ -233,3 +233,24 @@ def test_landmarks_are_named_and_where_they_should_be(character):
 
 def test_build_is_deterministic():
     assert build_character(MIRA).glb == build_character(MIRA).glb
+
+
+def test_surfaces_face_outward_so_back_faces_can_be_culled(character):
+    """The materials are single-sided, so every surface must wind outward or it would vanish."""
+    from exprgen.characters.geometry import vertex_normals
+
+    _, model, _, _ = character
+    face = model.face
+    normals = vertex_normals(face.positions, face.triangles)
+    region = face.labels["region"]
+    scalp = (region == Region.SKIN) & (face.labels["mouth"] < 0.05)
+    assert np.mean(np.sum(normals[scalp] * face.positions[scalp], axis=1) > 0) > 0.99
+    for side, name in ((1, "L"), (-1, "R")):
+        center = model.anchors[f"eye_center_{name}"]
+        for lid in (Region.LID_UPPER, Region.LID_LOWER):
+            mine = (region == lid) & (face.labels["side"] == side)
+            assert np.mean(np.sum(normals[mine] * (face.positions[mine] - center), axis=1) > 0) > 0.9
+        eye = model.eyes
+        eye_normals = vertex_normals(eye.positions, eye.triangles)
+        near = np.linalg.norm(eye.positions - center, axis=1) < model.spec.eye_radius * 1.1
+        assert np.all(np.sum(eye_normals[near] * (eye.positions[near] - center), axis=1) > 0)

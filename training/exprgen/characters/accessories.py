@@ -7,7 +7,16 @@ actions of their own (rigid rotations about their base).
 import numpy as np
 
 from exprgen.characters.face import HeadShape, Region, direction
-from exprgen.characters.geometry import Part, ellipsoid, normalize, smoothstep, srgb, sweep, uniform_colour
+from exprgen.characters.geometry import (
+    Part,
+    ellipsoid,
+    normalize,
+    smoothstep,
+    srgb,
+    sweep,
+    two_sided,
+    uniform_colour,
+)
 
 
 def rotation(axis: np.ndarray, angle: float) -> np.ndarray:
@@ -77,7 +86,7 @@ class Fins:
         ribs = 0.8 + 0.2 * np.cos(np.linspace(0.0, 9.0 * np.pi, cols)) ** 2
         shade = (ribs[None, :] * (1.0 - 0.25 * v[:, None])).ravel()
         part = Part(positions, triangles, uniform_colour(len(positions), self.colour) * shade[:, None])
-        return part.label("region", Region.EXTRA).label("fin_v", np.repeat(v, cols))
+        return two_sided(part.label("region", Region.EXTRA).label("fin_v", np.repeat(v, cols)))
 
     def dorsal(self) -> Part:
         u = np.linspace(0.0, 1.0, 16)

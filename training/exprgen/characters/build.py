@@ -56,7 +56,7 @@ def build_character(spec: CharacterSpec) -> BuiltCharacter:
     }
 
     writer = GlbWriter()
-    writer.add_material(MaterialData("skin", spec.look.roughness, spec.look.metalness, double_sided=True))
+    writer.add_material(MaterialData("skin", spec.look.roughness, spec.look.metalness, double_sided=False))
     writer.add_material(MaterialData("eyes", spec.look.eye_roughness, 0.0, double_sided=False))
     writer.add_mesh(
         MeshData(

@@ -21,6 +21,7 @@ from exprgen.characters.geometry import (
     grid_triangles,
     merge,
     normalize,
+    outward,
     smoothstep,
     spherical_cap,
     srgb,
@@ -103,8 +104,8 @@ class FaceSpec:
     brow_square: bool = False  # rectangular bars (a robot) instead of rounded strands
     brow_travel: float = 1.0  # scales how far brows move
     # render framing
-    view_target: tuple[float, float, float] = (0.0, -0.1, 0.0)
-    view_distance: float = 5.6
+    view_target: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    view_distance: float = 6.3
     view_fov: float = 30.0
     # resolution
     head_rings: int = 54
@@ -315,7 +316,7 @@ class FaceBuilder:
                 fan_triangles(pole, np.arange(cols) + (total_rows - 1) * cols),
             ]
         )
-        part = Part(positions, triangles, colours)
+        part = outward(Part(positions, triangles, colours))
         region = np.concatenate([np.full(n_cav * cols, Region.CAVITY), np.full(rings * cols, Region.SKIN)])
         part.label("region", np.concatenate([region, [Region.CAVITY, Region.SKIN]]))
         part.label("beta", np.concatenate([np.tile(beta, total_rows), [np.nan, np.nan]]))
@@ -413,7 +414,7 @@ class FaceBuilder:
         lash = np.arange(len(shell.row)) < lash_rows * self.LID_COLUMNS
         colours = np.where(lash[:, None], self.colours["lash"], self.colours["skin"])
         triangles = grid_triangles(self.LID_ROWS + 1, self.LID_COLUMNS, wrap=False)
-        part = Part(shell.positions(0.0), triangles, colours)
+        part = outward(Part(shell.positions(0.0), triangles, colours), center)
         part.label("region", Region.LID_UPPER if upper else Region.LID_LOWER).label("side", side)
         return part.label("lid_row", shell.row)
 

@@ -93,6 +93,30 @@ class Part:
 LABEL_FILL = {"region": -1.0, "side": 0.0}
 
 
+def signed_volume(positions: np.ndarray, triangles: np.ndarray) -> float:
+    """Volume enclosed by a closed mesh: positive when its triangles wind counter-clockwise outward."""
+    p0, p1, p2 = (positions[triangles[:, i]] for i in range(3))
+    return float(np.sum(p0 * np.cross(p1, p2)) / 6.0)
+
+
+def outward(part: Part, center=None) -> Part:
+    """The part wound so that its faces look outward: away from its inside if closed (center None), else
+    away from `center` (open shells such as lids and iris caps). Front faces are what the renderer keeps
+    when it culls back faces, which halves the work of software WebGL."""
+    if center is None:
+        inside_out = signed_volume(part.positions, part.triangles) < 0.0
+    else:
+        p0, p1, p2 = (part.positions[part.triangles[:, i]] for i in range(3))
+        facing = np.sum(np.cross(p1 - p0, p2 - p0) * ((p0 + p1 + p2) / 3.0 - np.asarray(center)), axis=1)
+        inside_out = facing.sum() < 0.0
+    return part.flipped() if inside_out else part
+
+
+def two_sided(part: Part) -> Part:
+    """A thin sheet (a fin) as two coincident layers facing opposite ways, so it shows from both sides."""
+    return merge([part, part.flipped()])
+
+
 def merge(parts: list[Part]) -> Part:
     """Concatenate parts into one; labels missing from a part are filled (NaN unless LABEL_FILL says)."""
     names = sorted({name for part in parts for name in part.labels})
@@ -127,7 +151,7 @@ def ellipsoid(center, radii, rows: int, cols: int, colour: np.ndarray) -> Part:
     top, bottom = len(unit) - 2, len(unit) - 1
     first, last = np.arange(cols), np.arange(cols) + (rows - 3) * cols
     triangles = np.concatenate([body, fan_triangles(top, first), fan_triangles(bottom, last, reverse=True)])
-    return Part(positions, triangles, uniform_colour(len(positions), colour))
+    return outward(Part(positions, triangles, uniform_colour(len(positions), colour)))
 
 
 def spherical_cap(center, radius: float, axis, half_angle: float, rings: int, cols: int, colour) -> Part:
@@ -147,10 +171,9 @@ def spherical_cap(center, radius: float, axis, half_angle: float, rings: int, co
     positions = np.concatenate([np.asarray(center) + radius * dirs, [np.asarray(center) + radius * axis]])
     apex = len(positions) - 1
     triangles = np.concatenate(
-        [grid_triangles(rings, cols, wrap=True) , fan_triangles(apex, np.arange(cols))]
+        [grid_triangles(rings, cols, wrap=True), fan_triangles(apex, np.arange(cols), reverse=True)]
     )
-    triangles = triangles[:, [0, 2, 1]]
-    return Part(positions, triangles, uniform_colour(len(positions), colour))
+    return outward(Part(positions, triangles, uniform_colour(len(positions), colour)), center)
 
 
 def sweep(path: np.ndarray, frames_up: np.ndarray, half_widths: np.ndarray, half_heights: np.ndarray,
@@ -180,5 +203,5 @@ def sweep(path: np.ndarray, frames_up: np.ndarray, half_widths: np.ndarray, half
         ]
     )
     along = np.concatenate([np.repeat(np.linspace(0.0, 1.0, k), sides), [0.0, 1.0]])
-    part = Part(positions, triangles, uniform_colour(len(positions), colour))
+    part = outward(Part(positions, triangles, uniform_colour(len(positions), colour)))
     return part.label("along", along)
