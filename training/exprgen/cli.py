@@ -5,6 +5,7 @@ import sys
 
 from exprgen.characters.cli import add_characters_command
 from exprgen.errors import UserError
+from exprgen.face.cli import add_face_command
 from exprgen.render.cli import add_render_command
 from exprgen_server.cli import add_serve_command
 
@@ -16,6 +17,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     commands = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     add_characters_command(commands)
+    add_face_command(commands)
     add_render_command(commands)
     add_serve_command(commands)
     return parser

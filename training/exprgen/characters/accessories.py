@@ -34,7 +34,7 @@ def hair(shape: HeadShape, colour: str, hairline: float, bottom_front: float, bo
          thickness: float, fringe: float = 0.0) -> Part:
     """A hair shell over the head. Where there is no hair the shell dives under the skin, so the hairline
     is a smooth edge rather than a cut."""
-    sphere = ellipsoid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 44, 72, srgb(colour))
+    sphere = ellipsoid((0.0, 0.0, 0.0), (1.0, 1.0, 1.0), 30, 48, srgb(colour))
     dirs = sphere.positions
     yaw = np.arctan2(dirs[:, 0], dirs[:, 2])
     pitch = np.arcsin(np.clip(dirs[:, 1], -1.0, 1.0))
@@ -63,8 +63,8 @@ def bust(neck_colour: str, shirt_colour: str, neck_radius: float, top: float = -
     k = 8
     path = np.stack([np.zeros(k), np.linspace(top, -1.6, k), np.full(k, -0.14)], 1)
     up = np.tile([0.0, 0.0, 1.0], (k, 1))
-    neck = sweep(path, up, np.full(k, neck_radius), np.full(k, neck_radius * 0.92), 24, srgb(neck_colour))
-    torso = ellipsoid((0.0, -1.95, -0.15), (1.25, 0.55, 0.6), 14, 32, srgb(shirt_colour))
+    neck = sweep(path, up, np.full(k, neck_radius), np.full(k, neck_radius * 0.92), 16, srgb(neck_colour))
+    torso = ellipsoid((0.0, -1.95, -0.15), (1.25, 0.55, 0.6), 10, 24, srgb(shirt_colour))
     return [neck, torso]
 
 

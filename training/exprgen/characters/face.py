@@ -108,8 +108,8 @@ class FaceSpec:
     view_distance: float = 6.3
     view_fov: float = 30.0
     # resolution
-    head_rings: int = 54
-    head_columns: int = 80
+    head_rings: int = 40
+    head_columns: int = 64  # a multiple of 4: landmarks sit on the columns at 0, 90, 180 and 270 degrees
 
 
 @dataclass
@@ -330,7 +330,7 @@ class FaceBuilder:
     def _teeth(self, center: np.ndarray, half_width: float) -> list[Part]:
         parts = []
         for sign, region in ((1.0, Region.TEETH_UPPER), (-1.0, Region.TEETH_LOWER)):
-            s = np.linspace(-1.0, 1.0, 23)
+            s = np.linspace(-1.0, 1.0, 17)
             path = (
                 center
                 + np.outer(s * 0.74 * half_width, self.a)
@@ -339,13 +339,13 @@ class FaceBuilder:
             )
             up = np.tile(self.b, (len(s), 1))
             teeth = sweep(path, up, np.full(len(s), 0.05 * half_width), np.full(len(s), 0.12 * half_width),
-                          8, self.colours["teeth"])
+                          6, self.colours["teeth"])
             parts.append(teeth.label("region", region).label("side", np.sign(np.round(teeth.positions[:, 0], 6))))
         return parts
 
     def _tongue(self, center: np.ndarray, half_width: float) -> Part:
         c = center - self.m * 0.42 * half_width - self.b * 0.2 * half_width
-        tongue = ellipsoid(c, (0.55 * half_width, 0.14 * half_width, 0.35 * half_width), 10, 20,
+        tongue = ellipsoid(c, (0.55 * half_width, 0.14 * half_width, 0.35 * half_width), 8, 14,
                            self.colours["tongue"])
         return tongue.label("region", Region.TONGUE).label("side", np.sign(np.round(tongue.positions[:, 0], 6)))
 
@@ -367,9 +367,9 @@ class FaceBuilder:
         gaze = normalize(camera - center)
         r = spec.eye_radius
         eye = [
-            ellipsoid(center, (r, r, r), 18, 28, self.colours["sclera"]),
-            spherical_cap(center, r * 1.006, gaze, spec.iris_angle, 6, 32, self.colours["iris"]),
-            spherical_cap(center, r * 1.012, gaze, spec.pupil_angle, 3, 32, self.colours["pupil"]),
+            ellipsoid(center, (r, r, r), 14, 22, self.colours["sclera"]),
+            spherical_cap(center, r * 1.006, gaze, spec.iris_angle, 5, 24, self.colours["iris"]),
+            spherical_cap(center, r * 1.012, gaze, spec.pupil_angle, 3, 24, self.colours["pupil"]),
         ]
         lids = [
             self._lid(center, basis, side, upper=True),
@@ -377,8 +377,8 @@ class FaceBuilder:
         ]
         return eye, lids, center
 
-    LID_COLUMNS = 25
-    LID_ROWS = 12
+    LID_COLUMNS = 19  # odd: the middle column is the lid's centre landmark
+    LID_ROWS = 9
 
     def _lid_shell(self, center: np.ndarray, basis: np.ndarray, upper: bool) -> LidShell:
         """A lid shell: rows from the edge (row 0) to a fixed far end, columns across the eye.
@@ -432,7 +432,7 @@ class FaceBuilder:
     # --- brows ----------------------------------------------------------------------------------------
     def _brow(self, side: int) -> Part:
         spec = self.spec
-        s = np.linspace(0.0, 1.0, 24)
+        s = np.linspace(0.0, 1.0, 18)
         (yi, pi_), (yo, po) = spec.brow_inner, spec.brow_outer
         yaw = side * (yi + (yo - yi) * s)
         pitch = pi_ + (po - pi_) * s + spec.brow_arch * np.sin(np.pi * s**0.8)
@@ -440,7 +440,7 @@ class FaceBuilder:
         normal = self.shape.normal(d)
         path = self.shape.point(d) + normal * 0.012
         thickness = spec.brow_thickness * (1.0 - 0.45 * s**1.5) * (1.0 if spec.brow_square else 0.6 + 0.4 * np.sin(np.pi * (0.15 + 0.85 * s)))
-        sides = 4 if spec.brow_square else 10
+        sides = 4 if spec.brow_square else 8
         brow = sweep(path, normal, thickness, np.full(len(s), 0.022), sides, self.colours["brow"])
         return brow.label("region", Region.BROW).label("side", side)
 

@@ -1,0 +1,138 @@
+import { alignedCrop, cropMatrix } from './align.js';
+import { BlazeFace } from './BlazeFace.js';
+import { FaceMesh } from './FaceMesh.js';
+import { readPixels } from './pixels.js';
+import { compositeOverBlack } from './warp.js';
+
+/**
+ * @typedef {Object} FacePipelineOptions
+ * @property {string|Uint8Array|ArrayBuffer} [detectorModel=FacePipeline.DETECTOR_URL] - The detector ONNX
+ *   file: URL, file path under Node, or bytes.
+ * @property {string|Uint8Array|ArrayBuffer} [landmarkModel=FacePipeline.LANDMARKER_URL] - The face-mesh ONNX
+ *   file; loaded only when `landmarks` is set.
+ * @property {number} [cropSize=48] - Side of the aligned crop in pixels (8..1024).
+ * @property {boolean} [grayscale=true] - Crop in gray (BT.601 luma, as FER2013) rather than RGB.
+ * @property {boolean} [equalize=false] - Equalize the crop's histogram as Pillow's ImageOps.equalize does.
+ * @property {boolean} [landmarks=false] - Also run the face mesh for 468 landmarks.
+ * @property {number} [minScore=0.5] - Detections scoring lower are dropped.
+ * @property {number} [nmsThreshold=0.3] - Detections overlapping a stronger one by this IoU are merged.
+ */
+
+/**
+ * @typedef {Object} Face
+ * @property {number[]} box - `[x0, y0, x1, y1]` in image pixels; may reach past the edge for a cut face.
+ * @property {number} score - Detector confidence in [0, 1].
+ * @property {number} count - How many faces the image has (this is the largest).
+ * @property {number[][]} keypoints - Six `[x, y]`, the person's right eye first (BlazeFace.js).
+ * @property {import('./align.js').Crop} crop - The aligned crop.
+ * @property {number[][]} cropMatrix - 2x3, maps crop coordinates to image coordinates.
+ * @property {number[][]|null} landmarks - 468 `[x, y, z]` when the `landmarks` option is set.
+ */
+
+const DEFAULTS = {
+  detectorModel: '/models/face_detection_short_range.onnx',
+  landmarkModel: '/models/face_landmark.onnx',
+  cropSize: 48,
+  grayscale: true,
+  equalize: false,
+  landmarks: false,
+  minScore: 0.5,
+  nmsThreshold: 0.3,
+};
+
+/**
+ * The face pipeline in the browser: the largest face of a photo, aligned for the expression network, with
+ * the same numbers as Python's FacePipeline (training/exprgen/face/pipeline.py).
+ *
+ * ```js
+ * const pipeline = await FacePipeline.create({ equalize: true });
+ * const face = await pipeline.detect(file); // null: no face found
+ * await pipeline.close();
+ * ```
+ *
+ * onnxruntime-web is configured through `ort.env` by the page (threads, WASM paths).
+ */
+export class FacePipeline {
+  /** Where the server (and vite's dev server) serve the detector. @type {string} */
+  static DETECTOR_URL = DEFAULTS.detectorModel;
+
+  /** Where the server serves the face mesh. @type {string} */
+  static LANDMARKER_URL = DEFAULTS.landmarkModel;
+
+  /**
+   * @param {FacePipelineOptions} [options]
+   * @returns {Promise<FacePipeline>}
+   * @throws {Error} `FacePipeline: ...` for a bad option; `BlazeFace: ...`, `FaceMesh: ...` when a model
+   *   cannot be loaded.
+   */
+  static async create(options = {}) {
+    const settings = { ...DEFAULTS, ...options };
+    const unknown = Object.keys(options).filter((key) => !(key in DEFAULTS));
+    if (unknown.length > 0) throw new Error(`FacePipeline: unknown option ${unknown.join(', ')}`);
+    if (!Number.isInteger(settings.cropSize) || settings.cropSize < 8 || settings.cropSize > 1024) {
+      throw new Error(`FacePipeline: cropSize must be an integer in 8..1024, not ${settings.cropSize}`);
+    }
+    const { minScore, nmsThreshold } = settings;
+    if (!(minScore > 0 && minScore < 1) || !(nmsThreshold > 0 && nmsThreshold <= 1)) {
+      throw new Error('FacePipeline: minScore must be in (0, 1) and nmsThreshold in (0, 1]');
+    }
+    const detector = await BlazeFace.create(settings.detectorModel, settings);
+    const mesh = settings.landmarks ? await FaceMesh.create(settings.landmarkModel) : null;
+    return new FacePipeline(settings, detector, mesh);
+  }
+
+  /**
+   * Use FacePipeline.create().
+   *
+   * @param {Required<FacePipelineOptions>} options
+   * @param {BlazeFace} detector
+   * @param {FaceMesh|null} mesh
+   */
+  constructor(options, detector, mesh) {
+    /** The options in force, defaults filled in. @type {Required<FacePipelineOptions>} */
+    this.options = options;
+    /** @type {BlazeFace|null} */
+    this.detector = detector;
+    /** @type {FaceMesh|null} */
+    this.mesh = mesh;
+  }
+
+  /**
+   * The largest face of an image.
+   *
+   * @param {Parameters<typeof readPixels>[0]} source - A photo file, something drawable, or RGBA pixels.
+   * @returns {Promise<Face|null>} null when no face is found.
+   * @throws {Error} `FacePipeline: ...` after close(); `pixels: ...` for an image that cannot be read.
+   */
+  async detect(source) {
+    if (!this.detector) throw new Error('FacePipeline: detect() after close()');
+    const image = compositeOverBlack(await readPixels(source));
+    const detections = await this.detector.detect(image);
+    if (detections.length === 0) return null;
+    const area = ({ box }) => (box[2] - box[0]) * (box[3] - box[1]);
+    const largest = detections.reduce((best, detection) => (area(detection) > area(best) ? detection : best));
+    const { cropSize, grayscale, equalize } = this.options;
+    const matrix = cropMatrix(largest.keypoints, cropSize);
+    return {
+      box: largest.box,
+      score: largest.score,
+      count: detections.length,
+      keypoints: largest.keypoints,
+      crop: alignedCrop(image, matrix, cropSize, grayscale, equalize),
+      cropMatrix: matrix,
+      landmarks: this.mesh ? await this.mesh.landmarks(image, largest) : null,
+    };
+  }
+
+  /**
+   * Releases the networks; detect() fails after this.
+   *
+   * @returns {Promise<void>}
+   */
+  async close() {
+    const { detector, mesh } = this;
+    this.detector = null;
+    this.mesh = null;
+    await Promise.all([detector?.close(), mesh?.close()]);
+  }
+}
