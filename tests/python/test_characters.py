@@ -248,8 +248,9 @@ def test_surfaces_face_outward_so_back_faces_can_be_culled(character):
     for side, name in ((1, "L"), (-1, "R")):
         center = model.anchors[f"eye_center_{name}"]
         for lid in (Region.LID_UPPER, Region.LID_LOWER):
-            mine = (region == lid) & (face.labels["side"] == side)
-            assert np.mean(np.sum(normals[mine] * (face.positions[mine] - center), axis=1) > 0) > 0.9
+            # The rim (lid_row 0) is the lid's edge, facing along the shell rather than out of it.
+            mine = (region == lid) & (face.labels["side"] == side) & (face.labels["lid_row"] > 0)
+            assert np.all(np.sum(normals[mine] * (face.positions[mine] - center), axis=1) > 0)
         eye = model.eyes
         eye_normals = vertex_normals(eye.positions, eye.triangles)
         near = np.linalg.norm(eye.positions - center, axis=1) < model.spec.eye_radius * 1.1

@@ -47,7 +47,9 @@ def hair(shape: HeadShape, colour: str, hairline: float, bottom_front: float, bo
     sphere.positions = dirs * radius[:, None]
     strands = 0.88 + 0.12 * np.sin(yaw * 26.0) ** 2
     sphere.colours = sphere.colours * strands[:, None]
-    return sphere.label("region", Region.EXTRA)
+    # Triangles wholly under the skin can never be seen; dropping them spares the renderer the overdraw.
+    hidden = np.all(mask[sphere.triangles] < 0.01, axis=1)
+    return sphere.keep_triangles(~hidden).label("region", Region.EXTRA)
 
 
 def ears(shape: HeadShape, colour: str, pitch: float = -0.02) -> list[Part]:

@@ -108,8 +108,8 @@ class FaceSpec:
     view_distance: float = 6.3
     view_fov: float = 30.0
     # resolution
-    head_rings: int = 40
-    head_columns: int = 64  # a multiple of 4: landmarks sit on the columns at 0, 90, 180 and 270 degrees
+    head_rings: int = 32
+    head_columns: int = 48  # a multiple of 4: landmarks sit on the columns at 0, 90, 180 and 270 degrees
 
 
 @dataclass
@@ -367,9 +367,9 @@ class FaceBuilder:
         gaze = normalize(camera - center)
         r = spec.eye_radius
         eye = [
-            ellipsoid(center, (r, r, r), 14, 22, self.colours["sclera"]),
-            spherical_cap(center, r * 1.006, gaze, spec.iris_angle, 5, 24, self.colours["iris"]),
-            spherical_cap(center, r * 1.012, gaze, spec.pupil_angle, 3, 24, self.colours["pupil"]),
+            ellipsoid(center, (r, r, r), 10, 16, self.colours["sclera"]),
+            spherical_cap(center, r * 1.006, gaze, spec.iris_angle, 3, 16, self.colours["iris"]),
+            spherical_cap(center, r * 1.012, gaze, spec.pupil_angle, 2, 16, self.colours["pupil"]),
         ]
         lids = [
             self._lid(center, basis, side, upper=True),
@@ -377,8 +377,8 @@ class FaceBuilder:
         ]
         return eye, lids, center
 
-    LID_COLUMNS = 19  # odd: the middle column is the lid's centre landmark
-    LID_ROWS = 9
+    LID_COLUMNS = 15  # odd: the middle column is the lid's centre landmark
+    LID_ROWS = 7
 
     def _lid_shell(self, center: np.ndarray, basis: np.ndarray, upper: bool) -> LidShell:
         """A lid shell: rows from the edge (row 0) to a fixed far end, columns across the eye.

@@ -81,6 +81,15 @@ class Part:
         """The same part with the opposite winding (normals facing the other way)."""
         return Part(self.positions, self.triangles[:, [0, 2, 1]], self.colours, self.labels)
 
+    def keep_triangles(self, keep: np.ndarray) -> "Part":
+        """The part with only the triangles where `keep` is true, and only the vertices they use."""
+        triangles = self.triangles[keep]
+        used = np.unique(triangles)
+        remap = np.full(self.count, -1)
+        remap[used] = np.arange(len(used))
+        labels = {k: v[used] for k, v in self.labels.items()}
+        return Part(self.positions[used], remap[triangles], self.colours[used], labels)
+
     def mirrored(self) -> "Part":
         """The part reflected through the x = 0 plane, winding fixed so that it still faces outward."""
         positions = self.positions * np.array([-1.0, 1.0, 1.0])
