@@ -48,7 +48,7 @@ def add_render_command(subparsers: argparse._SubParsersAction) -> None:
         "--no-antialias",
         dest="antialias",
         action="store_false",
-        help="jagged edges instead of the viewer's smooth ones, for about 2-3x the speed (large data sets)",
+        help="skip the viewer's edge smoothing (FXAA): jagged edges, somewhat faster",
     )
     parser.set_defaults(run=run_render)
 

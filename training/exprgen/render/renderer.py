@@ -83,8 +83,8 @@ class CharacterRenderer:
         models_dir: Path = paths.MODELS_DIR,
         antialias: bool = True,
     ) -> None:
-        """`antialias=False` trades smooth edges for about three times the speed under software WebGL; the
-        default is the viewer's look."""
+        """`antialias=False` skips the viewer's FXAA pass: jagged edges, a little faster; the default is the
+        viewer's look."""
         self.web_dist = Path(web_dist)
         self.models_dir = Path(models_dir)
         self.antialias = antialias

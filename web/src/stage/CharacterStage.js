@@ -13,6 +13,7 @@ import {
   Vector3,
   WebGLRenderer,
 } from 'three';
+import { FxaaFilter } from './FxaaFilter.js';
 import { MorphBaker } from './MorphBaker.js';
 
 /** Backdrop, top to bottom (sRGB): a mid-tone that reads on a white page and on a dark one. */
@@ -28,16 +29,17 @@ const BACKDROP_STEPS = 64;
 export class CharacterStage {
   /**
    * @param {HTMLCanvasElement} canvas - The canvas to draw into; the stage owns its WebGL context.
-   * @param {{antialias?: boolean}} [options] - `antialias` (default true, the viewer's look): multisampled
-   *   edges. Software WebGL shades every sample, so turning it off makes frames about three times cheaper
-   *   at the price of jagged edges; only the renderer offers that, for data sets that need speed.
+   * @param {{antialias?: boolean}} [options] - `antialias` (default true, the viewer's look): smooth edges
+   *   by {@link FxaaFilter}, one pass over the finished image, rather than multisampling, which software
+   *   WebGL (the headless renderer's) pays for about three times over. Off gives jagged edges; only the
+   *   renderer offers that, for data sets that need every frame per second.
    * @throws {Error} `CharacterStage: ...` when the browser cannot create a WebGL 2 context.
    */
   constructor(canvas, { antialias = true } = {}) {
     let renderer;
     try {
       // No preserveDrawingBuffer: the renderer reads pixels back in the same task as it draws.
-      renderer = new WebGLRenderer({ canvas, antialias, alpha: false, powerPreference: 'high-performance' });
+      renderer = new WebGLRenderer({ canvas, antialias: false, alpha: false, powerPreference: 'high-performance' });
     } catch (error) {
       throw new Error(`CharacterStage: this browser cannot draw 3D (WebGL 2): ${error.message}`, { cause: error });
     }
@@ -69,6 +71,8 @@ export class CharacterStage {
      */
     this.camera = new PerspectiveCamera(30, 1, 0.1, 100);
 
+    this.#fxaa = antialias ? new FxaaFilter() : null;
+
     /**
      * The point the camera looks at (the view's target); orbit controls turn around it.
      *
@@ -85,6 +89,7 @@ export class CharacterStage {
   }
 
   #backdrop;
+  #fxaa;
   #viewFov = 30;
   #bakers = [];
 
@@ -137,6 +142,7 @@ export class CharacterStage {
   render() {
     for (const baker of this.#bakers) baker.update();
     this.renderer.render(this.scene, this.camera);
+    this.#fxaa?.apply(this.renderer);
   }
 
   /**
@@ -158,6 +164,7 @@ export class CharacterStage {
   dispose() {
     this.#removeModel();
     this.#backdrop.dispose();
+    this.#fxaa?.dispose();
     this.renderer.dispose();
     // Browsers cap live WebGL contexts (about 16); give this one back now rather than at garbage collection.
     this.renderer.forceContextLoss();
