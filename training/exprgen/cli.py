@@ -33,6 +33,11 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as error:
         print(f"exprgen {args.command}: {error}", file=sys.stderr)
         return 2
+    except OSError as error:
+        # A file that cannot be read or written (a full disk, a folder without permission): say which.
+        where = f"{error.filename}: " if error.filename else ""
+        print(f"exprgen {args.command}: {where}{error.strerror or error}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

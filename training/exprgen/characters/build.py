@@ -1,7 +1,6 @@
 """Builds every character's GLB and the characters' part of models/manifest.json."""
 
 import hashlib
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +14,7 @@ from exprgen.characters.landmarks import find_landmarks
 from exprgen.characters.poses import CLASSES
 from exprgen.characters.rig import key_poses, morph_targets
 from exprgen.characters.specs import CHARACTERS, CharacterSpec
+from exprgen.manifest import update_manifest, write_atomically
 
 MANIFEST_VERSION = 1
 MAX_GLB_BYTES = 2 * 1024 * 1024
@@ -105,22 +105,16 @@ def write_characters(models_dir: Path) -> list[Path]:
     written = []
     for character in built:
         path = models_dir / character.file_name
-        _write_atomically(path, character.glb)
+        write_atomically(path, character.glb)
         written.append(path)
 
     manifest_path = models_dir / "manifest.json"
-    manifest = json.loads(manifest_path.read_text()) if manifest_path.exists() else {}
-    manifest.update(
-        {
-            "version": MANIFEST_VERSION,
-            "classes": list(CLASSES),
-            "characters": [manifest_entry(c) for c in built],
-        }
+    update_manifest(
+        manifest_path,
+        {"version": MANIFEST_VERSION, "classes": list(CLASSES), "characters": [manifest_entry(c) for c in built]},
     )
-    manifest.setdefault("networks", [])
-    _write_atomically(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())
     readme = models_dir / "characters" / "README.md"
-    _write_atomically(readme, rig_reference(built).encode())
+    write_atomically(readme, rig_reference(built).encode())
     return written + [manifest_path, readme]
 
 
@@ -140,9 +134,3 @@ def rig_reference(built: list[BuiltCharacter]) -> str:
         lines += [f"| `{p['name']}` | {p['au']} | {p['description']} | {p['region']} |" for p in d["parameters"]]
         lines += ["", "Key poses: " + ", ".join(f"`{p['name']}` ({p['intensity']})" for p in d["keyPoses"]), ""]
     return "\n".join(lines)
-
-
-def _write_atomically(path: Path, data: bytes) -> None:
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import argparse
 import io
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 from PIL import Image, ImageDraw, ImageFont
 
 from exprgen.errors import UserError
-from exprgen.render.rigs import character_entry, read_manifest, read_rig_file, read_rig_lines
+from exprgen.manifest import read_manifest, write_atomically
+from exprgen.render.rigs import character_entry, read_rig_file, read_rig_lines
 
 if TYPE_CHECKING:
     from exprgen.render.renderer import CharacterRenderer
@@ -148,21 +148,6 @@ def contact_sheet(characters: list[tuple[str, list[list[tuple[str, bytes] | None
     out = io.BytesIO()
     sheet.save(out, format="PNG")
     return out.getvalue()
-
-
-def write_atomically(path: Path, data: bytes) -> None:
-    """Writes `data` to a temporary file beside `path`, then renames it: `path` is whole or absent."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary.write_bytes(data)
-        os.replace(temporary, path)
-    except OSError as error:
-        temporary.unlink(missing_ok=True)
-        raise UserError(f"cannot write {path}: {error.strerror or error}") from None
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
 
 
 def _require(value: object, message: str) -> None:

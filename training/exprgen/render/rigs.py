@@ -11,18 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from exprgen import paths
 from exprgen.errors import UserError
-
-
-def read_manifest(manifest_path: Path = paths.MANIFEST_PATH) -> dict[str, Any]:
-    """The parsed models/manifest.json; UserError when it is missing or not JSON."""
-    try:
-        return json.loads(manifest_path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise UserError(f"{manifest_path} is missing; run `exprgen characters build`") from None
-    except json.JSONDecodeError as error:
-        raise UserError(f"{manifest_path} is not valid JSON: {error}") from None
 
 
 def character_entry(manifest: dict[str, Any], name: str) -> dict[str, Any]:
