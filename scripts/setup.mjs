@@ -7,7 +7,8 @@
 //   Python env   .venv/.exprgen-stamp          <- requirements.lock, pyproject.toml
 //   npm packages node_modules/.exprgen-stamp   <- package-lock.json
 //   web build    web/dist/.exprgen-stamp       <- every file under web/ (but web/dist), package-lock.json
-// `test` also makes sure Debian's chromium is at /usr/bin/chromium (the browser tests drive it).
+// `test` also makes sure Debian's chromium is at /usr/bin/chromium (the browser tests drive it) and Debian's
+// postgresql is in /usr/lib/postgresql (the API tests start a server of their own).
 
 import { spawn, spawnSync } from 'node:child_process';
 import { createHash } from 'node:crypto';
@@ -25,6 +26,7 @@ const WEB = join(ROOT, 'web');
 const WEB_DIST = join(WEB, 'dist');
 const VITE_CONFIG = join(WEB, 'vite.config.js');
 const CHROMIUM = '/usr/bin/chromium';
+const POSTGRESQL = '/usr/lib/postgresql';
 const STAMP = '.exprgen-stamp';
 
 class SetupError extends Error {}
@@ -144,17 +146,23 @@ function ensureWebBuild() {
   writeStamp(WEB_DIST, hash);
 }
 
-function ensureChromium() {
-  if (existsSync(CHROMIUM)) return;
-  log(`installing Debian's chromium (apt-get install -y chromium) for the browser tests...`);
-  const fix = `Install it by hand (as root: apt-get update && apt-get install -y chromium) so that ${CHROMIUM} exists.`;
+/**
+ * Make sure a Debian package is installed (apt-get, as root), judged by a path it provides. `apt-get update`
+ * runs once per set-up, before the first install.
+ */
+let aptUpdated = false;
+function ensureDebianPackage(pkg, path, purpose) {
+  if (existsSync(path)) return;
+  log(`installing Debian's ${pkg} (apt-get install -y ${pkg}) ${purpose}...`);
+  const fix = `Install it by hand (as root: apt-get update && apt-get install -y ${pkg}) so that ${path} exists.`;
   if (typeof process.getuid === 'function' && process.getuid() !== 0) {
-    throw new SetupError(`${CHROMIUM} is missing and installing it needs root. ${fix}`);
+    throw new SetupError(`${path} is missing and installing it needs root. ${fix}`);
   }
   const env = { DEBIAN_FRONTEND: 'noninteractive' };
-  must('apt-get', ['update'], { env, fix });
-  must('apt-get', ['install', '-y', 'chromium'], { env, fix });
-  if (!existsSync(CHROMIUM)) throw new SetupError(`apt-get installed chromium but ${CHROMIUM} is missing. ${fix}`);
+  if (!aptUpdated) must('apt-get', ['update'], { env, fix });
+  aptUpdated = true;
+  must('apt-get', ['install', '-y', pkg], { env, fix });
+  if (!existsSync(path)) throw new SetupError(`apt-get installed ${pkg} but ${path} is missing. ${fix}`);
 }
 
 function checkNode() {
@@ -169,7 +177,10 @@ function install({ forTests }) {
   ensurePython();
   ensureNodeModules();
   ensureWebBuild();
-  if (forTests) ensureChromium();
+  if (forTests) {
+    ensureDebianPackage('chromium', CHROMIUM, 'for the browser tests');
+    ensureDebianPackage('postgresql', POSTGRESQL, 'for the API tests, which start their own server');
+  }
 }
 
 // ---- commands

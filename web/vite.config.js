@@ -33,7 +33,7 @@ function serveModels() {
 
 export default defineConfig({
   root: webDir,
-  // Two pages, no SPA fallback: an unknown path is a 404, as on the server.
+  // Several pages, no SPA fallback: an unknown path is a 404, as on the server.
   appType: 'mpa',
   // Relative asset URLs: the built pages work wherever they are served from (the server's `/`, or the
   // renderer's fake origin).
@@ -48,6 +48,8 @@ export default defineConfig({
       input: {
         index: resolve(webDir, 'index.html'),
         render: resolve(webDir, 'render.html'),
+        rate: resolve(webDir, 'rate.html'),
+        results: resolve(webDir, 'results.html'),
       },
     },
   },

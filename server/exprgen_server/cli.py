@@ -27,7 +27,10 @@ def run_serve(args: argparse.Namespace) -> int:
     try:
         settings = Settings()
     except ValidationError as error:
-        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in error.errors())
+        problems = "; ".join(
+            f"{'.'.join(map(str, e['loc']))}: {e['msg']}" if e["loc"] else e["msg"].removeprefix("Value error, ")
+            for e in error.errors()
+        )
         raise UserError(f"bad server setting in the environment ({problems})") from None
     overrides = {key: value for key, value in (("host", args.host), ("port", args.port)) if value is not None}
     if "port" in overrides and not 0 <= overrides["port"] <= 65535:

@@ -4,12 +4,13 @@ from functools import lru_cache
 from pathlib import Path
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from exprgen.paths import MODELS_DIR, REPO_ROOT, WEB_DIST_DIR
 
 DEFAULT_DATABASE_PATH = REPO_ROOT / "var" / "exprgen.sqlite3"
+MIN_ADMIN_TOKEN_LENGTH = 24
 
 
 class Settings(BaseSettings):
@@ -26,6 +27,22 @@ class Settings(BaseSettings):
     web_dist_dir: Path = Field(WEB_DIST_DIR, validation_alias="EXPRGEN_WEB_DIST_DIR")
     database_url: str = Field(f"sqlite:///{DEFAULT_DATABASE_PATH}", validation_alias="DATABASE_URL")
     environment: Literal["development", "production"] = Field("development", validation_alias="EXPRGEN_ENV")
+    # The admin API's bearer token. Empty (the default) disables the admin API; production refuses to start
+    # without one of at least MIN_ADMIN_TOKEN_LENGTH characters.
+    admin_token: SecretStr = Field(SecretStr(""), validation_alias="EXPRGEN_ADMIN_TOKEN")
+    upload_max_bytes: int = Field(8 * 1024 * 1024, gt=0, validation_alias="EXPRGEN_UPLOAD_MAX_BYTES")
+    upload_max_pixels: int = Field(4096 * 4096, gt=0, validation_alias="EXPRGEN_UPLOAD_MAX_PIXELS")
+    rater_requests_per_minute: int = Field(240, gt=0, validation_alias="EXPRGEN_RATER_REQUESTS_PER_MINUTE")
+
+    @model_validator(mode="after")
+    def _production_needs_an_admin_token(self) -> "Settings":
+        if self.environment == "production" and len(self.admin_token.get_secret_value()) < MIN_ADMIN_TOKEN_LENGTH:
+            raise ValueError(
+                f"EXPRGEN_ENV=production needs EXPRGEN_ADMIN_TOKEN set to a secret of at least "
+                f"{MIN_ADMIN_TOKEN_LENGTH} characters (for example `python -c 'import secrets; "
+                f"print(secrets.token_urlsafe(32))'`)"
+            )
+        return self
 
 
 @lru_cache(maxsize=1)

@@ -1,22 +1,32 @@
 """Assembles the app: the API routers under `/api/`, then `models/` at `/models/`, then the web app at `/`."""
 
+import logging
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
+from sqlalchemy.exc import SQLAlchemyError
 
+from exprgen_server.body_limit import BodyLimit
 from exprgen_server.config import Settings, get_settings
-from exprgen_server.db import create_db_engine
-from exprgen_server.routes import health
+from exprgen_server.db import Schema, create_db_engine, create_session_factory
+from exprgen_server.ratelimit import RateLimiter
+from exprgen_server.routes import answers, exports, health, raters, results, sessions, stimuli, studies, tasks
 from exprgen_server.static import CROSS_ORIGIN_ISOLATION, StaticFolder
 
+logger = logging.getLogger("exprgen_server")
 NOT_BUILT = "The web app is not built (no {dist}). Run `npm start`, which builds it and starts the server."
 
 
 def create_app(settings: Settings) -> FastAPI:
     engine = create_db_engine(settings.database_url)
+    schema = Schema(engine)
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI):
+        try:
+            schema.ensure()
+        except (SQLAlchemyError, OSError) as error:
+            logger.warning("database not migrated at start (%s); retrying at the first request", error)
         yield
         engine.dispose()
 
@@ -30,8 +40,14 @@ def create_app(settings: Settings) -> FastAPI:
     )
     app.state.settings = settings
     app.state.engine = engine
+    app.state.schema = schema
+    app.state.session_factory = create_session_factory(engine)
+    app.state.rater_limiter = RateLimiter(settings.rater_requests_per_minute)
 
-    app.include_router(health.router, prefix="/api")
+    for router in (health, studies, stimuli, sessions, tasks, answers, exports, results, raters):
+        app.include_router(router.router, prefix="/api")
+    # The largest request there is: an upload of the most renders, every image at its cap, plus the form.
+    app.add_middleware(BodyLimit, max_bytes=(stimuli.MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20))
 
     models = StaticFolder(
         settings.models_dir,

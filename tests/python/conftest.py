@@ -29,3 +29,32 @@ def exprgen_command() -> list[str]:
         return [str(script)]
     found = shutil.which("exprgen")
     return [found] if found else [sys.executable, "-m", "exprgen.cli"]
+
+
+@pytest.fixture(scope="session")
+def postgres_server():
+    """A throwaway PostgreSQL server (see postgres_cluster.py); yields a function that creates a fresh, empty
+    database and returns its SQLAlchemy URL. Fails, never skips, when PostgreSQL is missing."""
+    from postgres_cluster import PostgresUnavailable, TemporaryPostgres
+
+    try:
+        server = TemporaryPostgres()
+    except PostgresUnavailable as error:
+        pytest.fail(str(error))
+    try:
+        server.start()
+    except PostgresUnavailable as error:
+        server.stop()
+        pytest.fail(str(error))
+    try:
+        yield server.new_database
+    finally:
+        server.stop()
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request, tmp_path) -> str:
+    """An empty database: a SQLite file, then (the same test again) a PostgreSQL database."""
+    if request.param == "sqlite":
+        return f"sqlite:///{tmp_path / 'var' / 'studies.sqlite3'}"
+    return request.getfixturevalue("postgres_server")()

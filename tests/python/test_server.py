@@ -396,7 +396,8 @@ def test_sqlite_gets_wal_and_foreign_keys(tmp_path):
 # ---- settings
 
 def test_settings_defaults_and_environment(monkeypatch):
-    for name in ("HOST", "PORT", "DATABASE_URL", "EXPRGEN_MODELS_DIR", "EXPRGEN_WEB_DIST_DIR", "EXPRGEN_ENV"):
+    for name in ("HOST", "PORT", "DATABASE_URL", "EXPRGEN_MODELS_DIR", "EXPRGEN_WEB_DIST_DIR", "EXPRGEN_ENV",
+                 "EXPRGEN_ADMIN_TOKEN"):
         monkeypatch.delenv(name, raising=False)
     defaults = Settings()
     assert (defaults.host, defaults.port, defaults.environment) == ("127.0.0.1", 8000, "development")
@@ -408,6 +409,7 @@ def test_settings_defaults_and_environment(monkeypatch):
     monkeypatch.setenv("PORT", "9123")
     monkeypatch.setenv("DATABASE_URL", "sqlite:///:memory:")
     monkeypatch.setenv("EXPRGEN_ENV", "production")
+    monkeypatch.setenv("EXPRGEN_ADMIN_TOKEN", "a-production-secret-of-enough-length")
     monkeypatch.setenv("ENVIRONMENT", "this is not ours")
     settings = Settings()
     assert (settings.host, settings.port, settings.database_url) == ("0.0.0.0", 9123, "sqlite:///:memory:")

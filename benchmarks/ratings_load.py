@@ -1,0 +1,296 @@
+"""Simulated raters against a real `exprgen serve` on 127.0.0.1: latency, throughput, and crash safety.
+
+For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/postgres_cluster.py):
+1. Load: RATERS raters at once (arriving over the first RAMP seconds), each starting a Prolific session and
+   answering every question until the completion code, pausing THINK seconds (uniform 0.5x-1.5x) before
+   each answer as a person would.
+   Prints p50/p99 latency of the requests, requests per second, and errors (any reply but 200/201).
+2. Crash: the same load; after KILL_AFTER seconds the server gets SIGKILL and is started again on the same
+   port and database. Raters retry requests that got no reply, with the same idempotency key. Then every
+   answer that got a success reply must be stored exactly once.
+Bounded: at most --raters raters (default 500) and --time-limit seconds per run (default 300).
+
+    .venv/bin/python benchmarks/ratings_load.py [--raters 500] [--think 2] [--backends sqlite,postgresql]
+        [--servers 2]  (several server processes over one database; the crash kills one of them)
+"""
+
+import argparse
+import asyncio
+import io
+import itertools
+import json
+import os
+import random
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import httpx
+from PIL import Image
+from sqlalchemy import create_engine, text
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "tests" / "python"))
+from postgres_cluster import TemporaryPostgres  # noqa: E402
+
+ADMIN_TOKEN = "load-test-admin-token-0123456789"
+ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+CONNECTION_ERRORS = (httpx.TransportError,)
+
+
+def png(color: tuple[int, int, int]) -> bytes:
+    buffer = io.BytesIO()
+    Image.new("RGB", (16, 16), color).save(buffer, "PNG")
+    return buffer.getvalue()
+
+
+def free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+class Server:
+    """`exprgen serve` on 127.0.0.1:port over database_url; can be killed and started again."""
+
+    def __init__(self, database_url: str, port: int, log: Path) -> None:
+        self.port = port
+        self.log = log
+        self.env = {**os.environ, "DATABASE_URL": database_url, "EXPRGEN_ADMIN_TOKEN": ADMIN_TOKEN,
+                    "EXPRGEN_RATER_REQUESTS_PER_MINUTE": "600"}
+        self.process = None
+
+    def start(self) -> None:
+        exprgen = Path(sys.executable).parent / "exprgen"
+        self.process = subprocess.Popen(
+            [str(exprgen), "serve", "--host", "127.0.0.1", "--port", str(self.port)], env=self.env,
+            stdout=subprocess.DEVNULL, stderr=self.log.open("ab"))
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                sys.exit(f"ratings_load.py: exprgen serve exited with {self.process.returncode}")
+            try:
+                if httpx.get(f"http://127.0.0.1:{self.port}/api/health", timeout=2).status_code == 200:
+                    return
+            except httpx.TransportError:
+                time.sleep(0.1)
+        sys.exit("ratings_load.py: exprgen serve did not answer within 60 s")
+
+    def kill(self) -> None:
+        self.process.send_signal(signal.SIGKILL)
+        self.process.wait()
+
+    def stop(self) -> None:
+        if self.process and self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                self.kill()
+
+
+def make_study(base: str, stimuli: int) -> int:
+    study = httpx.post(f"{base}/api/studies", headers=ADMIN, json={
+        "title": "Load", "instructions": "Rate.", "consent_text": "I agree.", "ratings_per_stimulus": 1000,
+        "stimuli_per_rater": 2, "attention_check_every": 2,
+        "attention_checks": [{"prompt": "Select joy.", "answer": "joy"}], "completion_code": "LOAD1234",
+    }).json()
+    consent = {"subject": "p", "given_at": "2026-12-01T00:00:00Z", "scope": "load test", "document": "v1"}
+    for index in range(stimuli):
+        files = [("human_image", ("h.png", png((index, 0, 0)), "image/png")),
+                 ("renders", ("r.png", png((0, index, 0)), "image/png"))]
+        data = {"consent": json.dumps(consent), "source": "load", "known_label": "joy",
+                "render_info": json.dumps([{"character": "mira", "method": "exprgen", "rig": {}}])}
+        reply = httpx.post(f"{base}/api/studies/{study['id']}/stimuli", headers=ADMIN, files=files, data=data)
+        assert reply.status_code == 201, reply.text
+    return study["id"]
+
+
+class Load:
+    def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float) -> None:
+        self.bases, self.study_id, self.think, self.ramp, self.deadline = bases, study_id, think, ramp, deadline
+        self.latencies: list[float] = []
+        self.errors: list[str] = []
+        self.acknowledged: list[str] = []  # idempotency keys of answers that got a success reply
+        self.finished = 0
+        self.lost_starts = 0
+        self.record_latency = True
+        self._turn = itertools.count()
+
+    async def call(self, client: httpx.AsyncClient, method: str, path: str, **kwargs) -> httpx.Response | None:
+        """The reply; a request that got none is sent again (same body, so the same key) until the deadline.
+        Each try goes to the next server in turn, as a load balancer would spread them."""
+        while time.monotonic() < self.deadline:
+            base = self.bases[next(self._turn) % len(self.bases)]
+            started = time.perf_counter()
+            try:
+                response = await client.request(method, f"{base}{path}", **kwargs)
+            except CONNECTION_ERRORS:
+                await asyncio.sleep(0.2)
+                continue
+            if self.record_latency:
+                self.latencies.append(time.perf_counter() - started)
+            if response.status_code >= 500:
+                self.errors.append(f"{method} {path}: {response.status_code}")
+                await asyncio.sleep(0.2)
+                continue
+            return response
+        self.errors.append(f"{method} {path}: no reply before the time limit")
+        return None
+
+    async def rater(self, client: httpx.AsyncClient, index: int, delay: float) -> None:
+        await asyncio.sleep(delay)
+        pid = f"load{index}x{uuid.uuid4().hex[:8]}"
+        start = await self.call(client, "POST", f"/api/studies/{self.study_id}/sessions", json={
+            "consent": True, "PROLIFIC_PID": pid, "STUDY_ID": "load", "SESSION_ID": pid})
+        if start is None:
+            return
+        if start.status_code == 409:  # started before a crash, reply lost: that session cannot be resumed
+            self.lost_starts += 1
+            return
+        if start.status_code != 201:
+            self.errors.append(f"start: {start.status_code} {start.text}")
+            return
+        headers = {"X-Rater-Token": start.json()["token"]}
+        step = await self.call(client, "POST", "/api/tasks/next", headers=headers)
+        step = step.json() if step is not None else None
+        while step is not None and step["task"] is not None:
+            task = step["task"]
+            await asyncio.sleep(self.think * random.uniform(0.5, 1.5))
+            body = {"idempotency_key": uuid.uuid4().hex, "kind": task["kind"]}
+            if task["kind"] == "attention":
+                body |= {"check_index": task["check_index"], "label": "joy"}
+            elif task["kind"] == "closeness":
+                body |= {"assignment_id": task["assignment_id"], "closeness": random.randint(1, 5)}
+            else:
+                body |= {"assignment_id": task["assignment_id"], "label": random.choice(["joy", "anger"])}
+            reply = await self.call(client, "POST", "/api/answers", headers=headers, json=body)
+            if reply is None:
+                return
+            if reply.status_code != 200:
+                self.errors.append(f"answer: {reply.status_code} {reply.text[:200]}")
+                return
+            self.acknowledged.append(body["idempotency_key"])
+            step = reply.json()["next"]
+        if step is not None and step["finish"] is not None:
+            self.finished += 1
+
+    async def run(self, raters: int) -> None:
+        limits = httpx.Limits(max_connections=raters, max_keepalive_connections=raters)
+        async with httpx.AsyncClient(limits=limits, timeout=30) as client:
+            await asyncio.gather(*(self.rater(client, index, self.ramp * index / raters) for index in range(raters)))
+
+
+def stored_keys(database_url: str) -> dict[str, int]:
+    engine = create_engine(database_url)
+    with engine.connect() as connection:
+        rows = connection.execute(text(
+            "SELECT idempotency_key, count(*) FROM responses GROUP BY idempotency_key UNION ALL "
+            "SELECT idempotency_key, count(*) FROM attention_check_outcomes GROUP BY idempotency_key")).all()
+    engine.dispose()
+    counts: dict[str, int] = {}
+    for key, n in rows:
+        counts[key] = counts.get(key, 0) + n
+    return counts
+
+
+def percentile(values: list[float], q: float) -> float:
+    return statistics.quantiles(values, n=100, method="inclusive")[q - 1] if len(values) > 1 else values[0]
+
+
+def run_backend(name: str, database_url: str, args) -> None:
+    for phase in ("load", "crash"):
+        servers = [Server(database_url, free_port(), args.log) for _ in range(args.servers)]
+        try:
+            for server in servers:
+                server.start()
+            bases = [f"http://127.0.0.1:{server.port}" for server in servers]
+            study_id = make_study(bases[0], args.stimuli)
+            load = Load(bases, study_id, args.think, args.ramp, time.monotonic() + args.time_limit)
+            if phase == "crash":
+                load.record_latency = False
+
+                async def crash_midway():
+                    await asyncio.sleep(args.kill_after)
+                    await asyncio.to_thread(servers[0].kill)
+                    await asyncio.to_thread(servers[0].start)
+
+                async def both():
+                    await asyncio.gather(load.run(args.raters), crash_midway())
+
+                started = time.perf_counter()
+                asyncio.run(both())
+            else:
+                started = time.perf_counter()
+                asyncio.run(load.run(args.raters))
+            wall = time.perf_counter() - started
+        finally:
+            for server in servers:
+                server.stop()
+        name_servers = f"{name}x{args.servers}" if args.servers > 1 else name
+        if phase == "load":
+            lat = sorted(load.latencies)
+            print(f"{name_servers:12s} load : {args.raters} raters, {len(lat)} requests in {wall:.1f} s = "
+                  f"{len(lat) / wall:.0f} requests/s; latency p50 {percentile(lat, 50) * 1000:.1f} ms, "
+                  f"p99 {percentile(lat, 99) * 1000:.1f} ms, max {lat[-1] * 1000:.1f} ms; "
+                  f"{load.finished} finished; errors {len(load.errors)}")
+        else:
+            counts = stored_keys(database_url)
+            missing = [key for key in load.acknowledged if counts.get(key, 0) == 0]
+            twice = [key for key, n in counts.items() if n > 1]
+            print(f"{name_servers:12s} crash: SIGKILL of a server after {args.kill_after:.0f} s, restarted; "
+                  f"{len(load.acknowledged)} acknowledged answers: {len(missing)} missing, {len(twice)} stored twice; "
+                  f"{load.finished} raters finished, {load.lost_starts} lost their session start in the crash; "
+                  f"errors {len(load.errors)} {load.errors[:3]}")
+        for error in load.errors[:3]:
+            print(f"           e.g. {error}")
+        if load.errors:
+            errors = [line for line in args.log.read_text(errors="replace").splitlines() if "Error" in line]
+            print("           server log:", *errors[-3:], sep="\n             ")
+        if phase == "crash":
+            break
+        if name == "sqlite":
+            Path(database_url.removeprefix("sqlite:///")).unlink()
+            for suffix in ("-wal", "-shm"):
+                Path(database_url.removeprefix("sqlite:///") + suffix).unlink(missing_ok=True)
+        else:
+            database_url = args.postgres.new_database()
+
+
+def main() -> None:
+    # A SIGTERM (from `timeout`, say) unwinds like Ctrl-C, so the servers and clusters started here stop too.
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit("ratings_load.py: terminated"))
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--raters", type=int, default=500, help="simulated raters at once (at most 500)")
+    parser.add_argument("--think", type=float, default=2.0, help="mean seconds a rater takes per answer")
+    parser.add_argument("--ramp", type=float, default=5.0, help="seconds over which the raters arrive")
+    parser.add_argument("--stimuli", type=int, default=20)
+    parser.add_argument("--kill-after", type=float, default=8.0, help="seconds into the crash run to SIGKILL")
+    parser.add_argument("--time-limit", type=float, default=300.0, help="seconds per run at most")
+    parser.add_argument("--backends", default="sqlite,postgresql")
+    parser.add_argument("--servers", type=int, default=1,
+                        help="server processes over the one database, requests spread over them in turn")
+    args = parser.parse_args()
+    if not 1 <= args.raters <= 500:
+        sys.exit("ratings_load.py: --raters must be 1 to 500")
+    backends = args.backends.split(",")
+    with tempfile.TemporaryDirectory(prefix="exprgen-load-") as folder:
+        args.log = Path(folder) / "server.log"
+        if "sqlite" in backends:
+            run_backend("sqlite", f"sqlite:///{folder}/load.sqlite3", args)
+        if "postgresql" in backends:
+            args.postgres = TemporaryPostgres().start()
+            try:
+                run_backend("postgresql", args.postgres.new_database(), args)
+            finally:
+                args.postgres.stop()
+
+
+if __name__ == "__main__":
+    main()

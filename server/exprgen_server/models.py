@@ -1,0 +1,167 @@
+"""The rating studies' tables (SQLAlchemy 2 declarative). Alembic's migrations in `migrations/` create them.
+
+A study has human images (each with the consent its subject gave) and stimuli: one human image with, for one
+character and one method, the character's render and rig. Raters join a study through a platform link; each
+gets assignments (one stimulus each, never the same stimulus twice: a unique constraint) and answers three
+questions per assignment. Images are stored in the database so that several server workers over one
+PostgreSQL serve the same files.
+"""
+
+from datetime import datetime, timezone
+
+from sqlalchemy import (
+    JSON,
+    CheckConstraint,
+    DateTime,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    String,
+    Text,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+EXPRESSIONS = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
+METHODS = ("exprgen", "geometric")
+QUESTIONS = ("character_label", "human_label", "closeness")
+"""Asked in this order per assignment: the character's expression first, while the human face is not in view
+(so the answer is not primed), then the human's, then closeness with both shown."""
+
+
+def utc_now() -> datetime:
+    return datetime.now(timezone.utc)
+
+
+class Base(DeclarativeBase):
+    pass
+
+
+class Study(Base):
+    __tablename__ = "studies"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    title: Mapped[str] = mapped_column(String(200))
+    instructions: Mapped[str] = mapped_column(Text)
+    consent_text: Mapped[str] = mapped_column(Text)
+    ratings_per_stimulus: Mapped[int] = mapped_column(Integer)
+    stimuli_per_rater: Mapped[int] = mapped_column(Integer)
+    attention_check_every: Mapped[int] = mapped_column(Integer)
+    attention_failures_allowed: Mapped[int] = mapped_column(Integer)
+    attention_checks: Mapped[list] = mapped_column(JSON)  # [{"prompt": str, "answer": expression}]
+    completion_code: Mapped[str] = mapped_column(String(64))
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
+
+    stimuli: Mapped[list["Stimulus"]] = relationship(back_populates="study", cascade="all, delete-orphan")
+
+
+class Image(Base):
+    """An uploaded picture (a human face or a character's render), checked to be a real PNG, JPEG or WebP."""
+
+    __tablename__ = "images"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    media_type: Mapped[str] = mapped_column(String(20))
+    width: Mapped[int] = mapped_column(Integer)
+    height: Mapped[int] = mapped_column(Integer)
+    sha256: Mapped[str] = mapped_column(String(64))
+    data: Mapped[bytes] = mapped_column(LargeBinary)
+
+
+class HumanImage(Base):
+    __tablename__ = "human_images"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    image_id: Mapped[int] = mapped_column(ForeignKey("images.id", ondelete="CASCADE"))
+    known_label: Mapped[str | None] = mapped_column(String(20))
+    source: Mapped[str] = mapped_column(String(200))
+    consent: Mapped[dict] = mapped_column(JSON)  # {"subject", "given_at", "scope", "document"}
+    created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
+
+    image: Mapped[Image] = relationship()
+
+
+class Stimulus(Base):
+    __tablename__ = "stimuli"
+    __table_args__ = (
+        UniqueConstraint("human_image_id", "character", "method"),
+        CheckConstraint("assigned_count >= 0"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    human_image_id: Mapped[int] = mapped_column(ForeignKey("human_images.id", ondelete="CASCADE"))
+    character: Mapped[str] = mapped_column(String(64))
+    method: Mapped[str] = mapped_column(String(20))
+    render_image_id: Mapped[int] = mapped_column(ForeignKey("images.id", ondelete="CASCADE"))
+    rig: Mapped[dict] = mapped_column(JSON)
+    # Assignments handed out and not released: the balancing key, raised only while below the plan's
+    # ratings_per_stimulus by one conditional UPDATE (atomic on SQLite and PostgreSQL alike).
+    assigned_count: Mapped[int] = mapped_column(Integer, default=0)
+
+    study: Mapped[Study] = relationship(back_populates="stimuli")
+    human_image: Mapped[HumanImage] = relationship()
+    render_image: Mapped[Image] = relationship()
+
+
+class Rater(Base):
+    __tablename__ = "raters"
+    __table_args__ = (UniqueConstraint("study_id", "platform", "platform_rater_id"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
+    token_hash: Mapped[str] = mapped_column(String(64), unique=True)
+    platform: Mapped[str] = mapped_column(String(20))  # prolific, mturk, direct
+    platform_rater_id: Mapped[str] = mapped_column(String(100))
+    platform_params: Mapped[dict] = mapped_column(JSON)
+    stimulus_order: Mapped[list] = mapped_column(JSON)  # this rater's random order of the study's stimuli
+    status: Mapped[str] = mapped_column(String(20), default="active")  # active, completed, screened_out
+    consented_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
+    started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
+    finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+
+
+class Assignment(Base):
+    __tablename__ = "assignments"
+    __table_args__ = (UniqueConstraint("rater_id", "stimulus_id"), UniqueConstraint("rater_id", "position"))
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rater_id: Mapped[int] = mapped_column(ForeignKey("raters.id", ondelete="CASCADE"), index=True)
+    stimulus_id: Mapped[int] = mapped_column(ForeignKey("stimuli.id", ondelete="CASCADE"), index=True)
+    position: Mapped[int] = mapped_column(Integer)  # 0, 1, ... in the order the rater saw them
+    assigned_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
+    completed_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+
+    stimulus: Mapped[Stimulus] = relationship()
+
+
+class Response(Base):
+    __tablename__ = "responses"
+    __table_args__ = (
+        UniqueConstraint("rater_id", "idempotency_key"),
+        UniqueConstraint("assignment_id", "question"),
+    )
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rater_id: Mapped[int] = mapped_column(ForeignKey("raters.id", ondelete="CASCADE"), index=True)
+    assignment_id: Mapped[int] = mapped_column(ForeignKey("assignments.id", ondelete="CASCADE"))
+    question: Mapped[str] = mapped_column(String(20))
+    label: Mapped[str | None] = mapped_column(String(20))
+    closeness: Mapped[int | None] = mapped_column(Integer)
+    idempotency_key: Mapped[str] = mapped_column(String(64))
+    answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
+
+
+class AttentionCheckOutcome(Base):
+    __tablename__ = "attention_check_outcomes"
+    __table_args__ = (UniqueConstraint("rater_id", "check_index"), UniqueConstraint("rater_id", "idempotency_key"))
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    rater_id: Mapped[int] = mapped_column(ForeignKey("raters.id", ondelete="CASCADE"), index=True)
+    check_index: Mapped[int] = mapped_column(Integer)
+    answer: Mapped[str] = mapped_column(String(20))
+    passed: Mapped[bool] = mapped_column()
+    idempotency_key: Mapped[str] = mapped_column(String(64))
+    answered_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)

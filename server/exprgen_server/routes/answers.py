@@ -1,0 +1,43 @@
+"""Answers: the current rater answers the question being asked now. Idempotent by key: a retry of a stored
+answer (same key, same content) is acknowledged again and not stored twice."""
+
+from fastapi import APIRouter, HTTPException
+from sqlalchemy.exc import IntegrityError
+
+from exprgen_server.deps import RaterDep, SessionDep
+from exprgen_server.models import Study
+from exprgen_server.ratings import NotTheCurrentQuestion, lock_rater, next_step, record_answer, stored_answer
+from exprgen_server.schemas import AnswerIn, AnswerOut
+
+router = APIRouter(prefix="/answers", tags=["answers"])
+
+
+@router.post("", response_model=AnswerOut)
+def submit_answer(answer: AnswerIn, rater: RaterDep, session: SessionDep) -> AnswerOut:
+    rater = lock_rater(session, rater.id)
+    study = session.get(Study, rater.study_id)
+    earlier = stored_answer(session, rater, answer.idempotency_key)
+    if earlier is not None:
+        if earlier != answer:
+            session.rollback()  # let go of the rater's row at once, not when the request is torn down
+            raise HTTPException(422, [{"loc": ["body", "idempotency_key"], "type": "value_error",
+                                       "msg": "this key was used for a different answer; use a new key per answer"}])
+        step = next_step(session, rater, study)
+        session.commit()
+        return AnswerOut(accepted=False, next=step)
+    if rater.status != "active":
+        session.rollback()
+        raise HTTPException(409, "This session has ended; no more answers are taken.")
+    try:
+        record_answer(session, rater, study, answer)
+        session.flush()
+    except NotTheCurrentQuestion:
+        session.rollback()
+        raise HTTPException(409, "That is not the question being asked now (answered already, or not yet "
+                                 "reached); POST /api/tasks/next for the current one.") from None
+    except IntegrityError:  # only reachable if two identical requests raced past the rater lock
+        session.rollback()
+        raise HTTPException(409, "That answer is already stored.") from None
+    step = next_step(session, rater, study)
+    session.commit()
+    return AnswerOut(accepted=True, next=step)

@@ -1,0 +1,16 @@
+"""Results (admin): a study's tables (accuracy, confusion, closeness, agreement; see `analysis`)."""
+
+from fastapi import APIRouter
+
+from exprgen_server.analysis import analyse
+from exprgen_server.deps import AdminDep, SessionDep
+from exprgen_server.routes.exports import response_rows
+from exprgen_server.routes.studies import get_study
+
+router = APIRouter(prefix="/studies/{study_id}/results", tags=["results"])
+
+
+@router.get("")
+def study_results(study_id: int, session: SessionDep, _admin: AdminDep) -> dict:
+    get_study(session, study_id)
+    return {"study_id": study_id, **analyse(response_rows(session, study_id))}

@@ -1,0 +1,98 @@
+"""Stimuli: an admin uploads one human image (with its consent record and known label, if any) and the
+characters' renders and rigs made from it, one stimulus per (character, method). Everything is checked
+before anything is stored: a bad field is a 422 naming it, and nothing of that upload is kept."""
+
+import json
+from typing import Annotated
+
+from fastapi import APIRouter, File, Form, HTTPException, UploadFile
+from pydantic import TypeAdapter, ValidationError
+
+from exprgen_server.characters import character_parameters
+from exprgen_server.db import begin_write
+from exprgen_server.deps import AdminDep, SessionDep, SettingsDep
+from exprgen_server.models import EXPRESSIONS, HumanImage, Image, Stimulus
+from exprgen_server.routes.studies import get_study, stimuli_out
+from exprgen_server.schemas import Consent, RenderInfo, UploadOut
+from exprgen_server.uploads import CheckedImage, UploadRejected, check_image
+
+router = APIRouter(prefix="/studies/{study_id}/stimuli", tags=["stimuli"])
+
+MAX_RENDERS = 64
+RENDER_INFOS = TypeAdapter(list[RenderInfo])
+
+
+def invalid(field: str, message: str) -> HTTPException:
+    return HTTPException(422, [{"loc": ["body", field], "msg": message, "type": "value_error"}])
+
+
+def parse_json_field(field: str, text: str, adapter: TypeAdapter):
+    try:
+        return adapter.validate_python(json.loads(text))
+    except json.JSONDecodeError as error:
+        raise invalid(field, f"not JSON ({error.msg} at character {error.pos})") from None
+    except ValidationError as error:
+        raise HTTPException(422, [
+            {"loc": ["body", field, *e["loc"]], "msg": e["msg"], "type": e["type"]} for e in error.errors()
+        ]) from None
+
+
+@router.post("", status_code=201, response_model=UploadOut)
+def upload_stimuli(
+    study_id: int,
+    session: SessionDep,
+    settings: SettingsDep,
+    _admin: AdminDep,
+    human_image: Annotated[UploadFile, File(description="the human face: PNG, JPEG or WebP")],
+    consent: Annotated[str, Form(description="JSON: {subject, given_at, scope, document}", max_length=4000)],
+    source: Annotated[str, Form(min_length=1, max_length=200, description="where the image comes from")],
+    renders: Annotated[list[UploadFile], File(description="one render per entry of render_info, in order")],
+    render_info: Annotated[str, Form(description="JSON: [{character, method, rig}]", max_length=200_000)],
+    known_label: Annotated[str | None, Form(description="the expression, for an image from a labelled set")] = None,
+) -> UploadOut:
+    study = get_study(session, study_id)
+    if known_label is not None and known_label not in EXPRESSIONS:
+        raise invalid("known_label", f"{known_label!r} is not one of {', '.join(EXPRESSIONS)}")
+    consent_record = parse_json_field("consent", consent, TypeAdapter(Consent))
+    infos = parse_json_field("render_info", render_info, RENDER_INFOS)
+    if not 1 <= len(renders) <= MAX_RENDERS:
+        raise invalid("renders", f"give 1 to {MAX_RENDERS} renders, not {len(renders)}")
+    if len(infos) != len(renders):
+        raise invalid("render_info", f"{len(infos)} entries for {len(renders)} renders: give one per render")
+    pairs = [(info.character, info.method) for info in infos]
+    if len(set(pairs)) != len(pairs):
+        raise invalid("render_info", "a (character, method) pair appears twice")
+    parameters = character_parameters(settings.models_dir)
+    for index, info in enumerate(infos):
+        if info.character not in parameters:
+            raise invalid("render_info", f"entry {index}: no character {info.character!r} in the manifest "
+                                         f"(known: {', '.join(sorted(parameters))})")
+        unknown = sorted(set(info.rig) - parameters[info.character])
+        if unknown:
+            raise invalid("render_info", f"entry {index}: {info.character} has no rig parameter "
+                                         f"{', '.join(unknown)}")
+    limits = {"max_bytes": settings.upload_max_bytes, "max_pixels": settings.upload_max_pixels}
+    try:
+        human = check_image(human_image, "human_image", **limits)
+        render_images = [check_image(render, f"renders[{i}]", **limits) for i, render in enumerate(renders)]
+    except UploadRejected as error:
+        field, _, message = str(error).partition(": ")
+        raise invalid(field, message) from None
+
+    begin_write(session)
+
+    def store(image: CheckedImage) -> Image:
+        row = Image(study_id=study.id, media_type=image.media_type, width=image.width, height=image.height,
+                    sha256=image.sha256, data=image.data)
+        session.add(row)
+        return row
+
+    human_row = HumanImage(study_id=study.id, image=store(human), known_label=known_label, source=source,
+                           consent=consent_record.model_dump(mode="json"))
+    session.add(human_row)
+    for info, image in zip(infos, render_images):
+        session.add(Stimulus(study_id=study.id, human_image=human_row, character=info.character,
+                             method=info.method, render_image=store(image), rig=info.rig, assigned_count=0))
+    session.commit()
+    stimuli = [s for s in stimuli_out(session, study.id) if s.human_image_id == human_row.id]
+    return UploadOut(human_image_id=human_row.id, stimuli=stimuli)

@@ -1,0 +1,206 @@
+"""The API's request and reply bodies. Every field is bounded, so bad input is a 422 that names it."""
+
+from datetime import datetime
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+
+from exprgen_server.models import EXPRESSIONS, METHODS
+
+Expression = Literal[EXPRESSIONS]  # type: ignore[valid-type]
+Method = Literal[METHODS]  # type: ignore[valid-type]
+ShortText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)]
+LongText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=20_000)]
+PlatformId = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,100}$")]
+MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"  # Mechanical Turk's assignmentId while a worker previews
+IdempotencyKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class AttentionCheck(Strict):
+    prompt: LongText = Field(description="an instruction with an obvious answer, e.g. 'Select Surprise.'")
+    answer: Expression
+
+
+class StudyCreate(Strict):
+    title: ShortText
+    instructions: LongText
+    consent_text: LongText
+    ratings_per_stimulus: int = Field(ge=1, le=1000, description="raters each stimulus needs")
+    stimuli_per_rater: int = Field(ge=1, le=1000)
+    attention_check_every: int = Field(5, ge=1, le=1000, description="an attention check after every N stimuli")
+    attention_failures_allowed: int = Field(0, ge=0, le=100)
+    attention_checks: list[AttentionCheck] = Field(default_factory=list, max_length=100)
+    completion_code: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9]{4,64}$")]
+
+
+class StudyOut(StudyCreate):
+    id: int
+    created_at: datetime
+
+
+class StudyPublic(BaseModel):
+    """What a rater sees of a study before joining."""
+
+    id: int
+    title: str
+    instructions: str
+    consent_text: str
+    expressions: list[str]
+
+
+class Consent(Strict):
+    """The consent of the person in a human image: who, when, to what, under which document."""
+
+    subject: ShortText = Field(description="a pseudonymous id of the person, not their name")
+    given_at: datetime
+    scope: ShortText = Field(description="what they agreed to, e.g. 'shown to raters in perceptual studies'")
+    document: ShortText = Field(description="the consent form's name and version")
+
+
+class RenderInfo(Strict):
+    character: Annotated[str, StringConstraints(pattern=r"^[a-z0-9_-]{1,64}$")]
+    method: Method
+    rig: dict[Annotated[str, StringConstraints(min_length=1, max_length=64)], Annotated[float, Field(ge=0, le=1)]] = (
+        Field(max_length=512)
+    )
+
+
+class StimulusOut(BaseModel):
+    id: int
+    human_image_id: int
+    character: str
+    method: str
+    known_label: str | None
+    assigned_count: int
+    completed_count: int
+
+
+class UploadOut(BaseModel):
+    human_image_id: int
+    stimuli: list[StimulusOut]
+
+
+class Monitor(BaseModel):
+    study: StudyOut
+    stimuli: list[StimulusOut]
+    raters: dict[str, int] = Field(description="how many raters by status: active, completed, screened_out")
+    responses: int
+    ratings_needed: int
+    ratings_completed: int
+
+
+class SessionStart(Strict):
+    """The query parameters a platform appends to the study link, passed on by the rater page as they came."""
+
+    consent: Literal[True] = Field(description="the rater agreed to the consent text")
+    PROLIFIC_PID: PlatformId | None = None
+    STUDY_ID: PlatformId | None = None
+    SESSION_ID: PlatformId | None = None
+    workerId: PlatformId | None = None
+    assignmentId: PlatformId | None = None
+    hitId: PlatformId | None = None
+    turkSubmitTo: Annotated[str, StringConstraints(pattern=r"^https://(workersandbox\.)?mturk\.com/?$")] | None = (
+        None
+    )
+    participant: PlatformId | None = Field(None, description="a participant id for a study run without a platform")
+
+    @model_validator(mode="after")
+    def _one_platform(self) -> "SessionStart":
+        prolific = [self.PROLIFIC_PID, self.STUDY_ID, self.SESSION_ID]
+        mturk = [self.workerId, self.assignmentId, self.hitId, self.turkSubmitTo]
+        given = [any(v is not None for v in group) for group in (prolific, mturk, [self.participant])]
+        if sum(given) != 1:
+            raise ValueError("give the parameters of exactly one platform: Prolific (PROLIFIC_PID, STUDY_ID, "
+                             "SESSION_ID), Mechanical Turk (workerId, assignmentId, hitId, turkSubmitTo) "
+                             "or participant")
+        if given[0] and not all(v is not None for v in prolific):
+            raise ValueError("Prolific needs all of PROLIFIC_PID, STUDY_ID and SESSION_ID")
+        if given[1] and self.assignmentId != MTURK_PREVIEW and not all(v is not None for v in mturk):
+            raise ValueError("Mechanical Turk needs all of workerId, assignmentId, hitId and turkSubmitTo")
+        return self
+
+    @property
+    def platform(self) -> str:
+        if self.PROLIFIC_PID is not None:
+            return "prolific"
+        return "mturk" if self.assignmentId is not None or self.workerId is not None else "direct"
+
+    @property
+    def preview(self) -> bool:
+        """Mechanical Turk's preview of a HIT not yet accepted: the page may be shown, nothing is stored."""
+        return self.assignmentId == MTURK_PREVIEW
+
+    @property
+    def platform_rater_id(self) -> str:
+        return {"prolific": self.PROLIFIC_PID, "mturk": self.workerId, "direct": self.participant}[self.platform]
+
+    def platform_params(self) -> dict[str, str]:
+        return self.model_dump(exclude={"consent"}, exclude_none=True)
+
+
+
+class SessionOut(BaseModel):
+    preview: bool
+    token: str | None = Field(None, description="send as X-Rater-Token with every later request")
+    study: StudyPublic
+
+
+class Task(BaseModel):
+    """One question. `images` lists only what the question may show (no human face for the character's label)."""
+
+    kind: Literal["character_label", "human_label", "closeness", "attention"]
+    assignment_id: int | None = None
+    check_index: int | None = None
+    prompt: str
+    images: dict[str, str] = Field(description="role (human, character) to URL")
+    options: list[str] | list[int]
+
+
+class Progress(BaseModel):
+    done: int = Field(description="questions answered")
+    total: int = Field(description="questions this rater will be asked, attention checks included")
+
+
+class Finish(BaseModel):
+    status: Literal["completed", "screened_out"]
+    message: str
+    completion_code: str | None
+    redirect: dict | None = Field(None, description="{url, method, fields}: where the page sends the rater")
+
+
+class NextOut(BaseModel):
+    task: Task | None
+    progress: Progress
+    finish: Finish | None
+
+
+class AnswerIn(Strict):
+    idempotency_key: IdempotencyKey = Field(description="one per answer; a retry sends the same key")
+    kind: Literal["character_label", "human_label", "closeness", "attention"]
+    assignment_id: int | None = Field(None, ge=1)
+    check_index: int | None = Field(None, ge=0)
+    label: Expression | None = None
+    closeness: int | None = Field(None, ge=1, le=5)
+
+    @model_validator(mode="after")
+    def _fits_the_kind(self) -> "AnswerIn":
+        if self.kind == "attention":
+            if self.check_index is None or self.assignment_id is not None:
+                raise ValueError("an attention check's answer has check_index and no assignment_id")
+        elif self.assignment_id is None or self.check_index is not None:
+            raise ValueError(f"a {self.kind} answer has assignment_id and no check_index")
+        if self.kind == "closeness":
+            if self.closeness is None or self.label is not None:
+                raise ValueError("a closeness answer has closeness (1-5) and no label")
+        elif self.label is None or self.closeness is not None:
+            raise ValueError(f"a {self.kind} answer has label (one of {', '.join(EXPRESSIONS)}) and no closeness")
+        return self
+
+
+class AnswerOut(BaseModel):
+    accepted: bool = Field(description="true: stored now; false: the same key was stored before (a retry)")
+    next: NextOut

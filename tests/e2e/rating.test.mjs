@@ -1,0 +1,210 @@
+// The rater's page in Chromium against the real server (`exprgen serve` over a fresh SQLite database): a
+// whole Prolific session from consent to the completion code and the redirect, on a phone-sized screen,
+// answered with clicks and with the number keys; then the answers are checked on the server.
+import assert from 'node:assert/strict';
+import { spawn } from 'node:child_process';
+import { existsSync, mkdtempSync, rmSync } from 'node:fs';
+import { createServer } from 'node:net';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { after, before, test } from 'node:test';
+import { fileURLToPath } from 'node:url';
+import { crc32, deflateSync } from 'node:zlib';
+import { chromium } from 'playwright-core';
+
+const ROOT = fileURLToPath(new URL('../../', import.meta.url));
+const EXPRGEN = `${ROOT}.venv/bin/exprgen`;
+const CHROMIUM_ARGS = [
+  '--headless',
+  '--no-sandbox',
+  '--disable-gpu',
+  '--disable-background-networking',
+  '--disable-component-update',
+  '--disable-sync',
+  '--no-first-run',
+];
+const ADMIN_TOKEN = 'e2e-admin-token-0123456789abcdef';
+const ADMIN = { Authorization: `Bearer ${ADMIN_TOKEN}` };
+const CODE = 'E2EC0DE9';
+
+let server;
+let serverLog = '';
+let browser;
+let origin;
+let databaseDir;
+
+function freePort() {
+  return new Promise((resolve, reject) => {
+    const probe = createServer();
+    probe.once('error', reject);
+    probe.listen(0, '127.0.0.1', () => {
+      const { port } = probe.address();
+      probe.close(() => resolve(port));
+    });
+  });
+}
+
+/** A solid-colour RGB PNG of `size` x `size` pixels. */
+function png(size, [r, g, b]) {
+  const chunk = (type, data) => {
+    const length = Buffer.alloc(4);
+    length.writeUInt32BE(data.length);
+    const body = Buffer.concat([Buffer.from(type), data]);
+    const crc = Buffer.alloc(4);
+    crc.writeUInt32BE(crc32(body));
+    return Buffer.concat([length, body, crc]);
+  };
+  const header = Buffer.alloc(13);
+  header.writeUInt32BE(size, 0);
+  header.writeUInt32BE(size, 4);
+  header.set([8, 2, 0, 0, 0], 8);
+  const row = Buffer.concat([Buffer.from([0]), Buffer.from(Array.from({ length: size }, () => [r, g, b]).flat())]);
+  const pixels = deflateSync(Buffer.concat(Array.from({ length: size }, () => row)));
+  return Buffer.concat([Buffer.from([0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a]), chunk('IHDR', header),
+    chunk('IDAT', pixels), chunk('IEND', Buffer.alloc(0))]);
+}
+
+async function api(method, path, body) {
+  const init = { method, headers: { ...ADMIN } };
+  if (body instanceof FormData) init.body = body;
+  else if (body !== undefined) {
+    init.body = JSON.stringify(body);
+    init.headers['Content-Type'] = 'application/json';
+  }
+  const response = await fetch(`${origin}${path}`, init);
+  const reply = await response.json();
+  assert.ok(response.ok, `${method} ${path}: ${response.status} ${JSON.stringify(reply)}`);
+  return reply;
+}
+
+before(async () => {
+  assert.ok(existsSync(`${ROOT}web/dist/rate.html`), 'web/dist/rate.html is missing: run `npm run build` first');
+  assert.ok(existsSync(EXPRGEN), '.venv/bin/exprgen is missing: run `npm test` (it installs the Python environment)');
+  databaseDir = mkdtempSync(join(tmpdir(), 'exprgen-rating-e2e-'));
+  const port = await freePort();
+  origin = `http://127.0.0.1:${port}`;
+  const env = { ...process.env, EXPRGEN_ADMIN_TOKEN: ADMIN_TOKEN, DATABASE_URL: `sqlite:///${databaseDir}/e2e.sqlite3` };
+  server = spawn(EXPRGEN, ['serve', '--host', '127.0.0.1', '--port', String(port)], { cwd: ROOT, env });
+  server.stdout.on('data', (chunk) => (serverLog += chunk));
+  server.stderr.on('data', (chunk) => (serverLog += chunk));
+  for (const deadline = Date.now() + 30_000; ;) {
+    if (server.exitCode !== null) throw new Error(`exprgen serve exited (${server.exitCode}):\n${serverLog}`);
+    try {
+      if ((await fetch(`${origin}/api/health`)).ok) break;
+    } catch {
+      // Not listening yet.
+    }
+    if (Date.now() > deadline) throw new Error(`exprgen serve did not answer in time:\n${serverLog}`);
+    await new Promise((resolve) => setTimeout(resolve, 200));
+  }
+  browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args: CHROMIUM_ARGS });
+});
+
+after(async () => {
+  await browser?.close();
+  server?.kill('SIGTERM');
+  if (databaseDir) rmSync(databaseDir, { recursive: true, force: true });
+});
+
+test('a whole Prolific session on a phone: consent, instructions, every question, code, redirect', async () => {
+  const study = await api('POST', '/api/studies', {
+    title: 'E2E study', instructions: 'Pick what you see.', consent_text: 'I agree to take part in this test.',
+    ratings_per_stimulus: 1, stimuli_per_rater: 2, attention_check_every: 1,
+    attention_checks: [{ prompt: 'Please select surprise.', answer: 'surprise' }], completion_code: CODE,
+  });
+  const form = new FormData();
+  form.append('human_image', new Blob([png(32, [220, 180, 150])], { type: 'image/png' }), 'face.png');
+  form.append('renders', new Blob([png(32, [40, 90, 200])], { type: 'image/png' }), 'exprgen.png');
+  form.append('renders', new Blob([png(32, [40, 200, 90])], { type: 'image/png' }), 'geometric.png');
+  form.append('render_info', JSON.stringify([
+    { character: 'mira', method: 'exprgen', rig: { browDown_L: 0.4 } },
+    { character: 'mira', method: 'geometric', rig: { browDown_L: 0.2 } },
+  ]));
+  form.append('consent', JSON.stringify({ subject: 'p-1', given_at: '2026-12-01T09:00:00Z', scope: 'studies',
+    document: 'consent v1' }));
+  form.append('source', 'e2e');
+  form.append('known_label', 'anger');
+  await api('POST', `/api/studies/${study.id}/stimuli`, form);
+
+  const page = await browser.newPage({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
+  const errors = [];
+  page.on('pageerror', (error) => errors.push(error.message));
+  let redirectedTo = null;
+  await page.route('https://app.prolific.com/**', (route) => {
+    redirectedTo = route.request().url();
+    return route.fulfill({ status: 200, contentType: 'text/html', body: '<p>Prolific</p>' });
+  });
+  await page.goto(`${origin}/rate.html?study=${study.id}&PROLIFIC_PID=e2erater&STUDY_ID=st1&SESSION_ID=se1`);
+
+  await page.getByText('I agree to take part in this test.').waitFor();
+  await page.click('[data-action="agree"]');
+  await page.getByText('Pick what you see.').waitFor();
+  await page.click('[data-action="begin"]');
+
+  const seen = [];
+  for (let index = 0; index < 7; index += 1) {
+    const task = page.locator(`.rating-task[data-kind]`);
+    await page.waitForFunction((done) => document.querySelector('.rating-progress')?.dataset.done === String(done),
+      index);
+    await task.locator('button').first().waitFor();
+    const kind = await task.getAttribute('data-kind');
+    const roles = await task.locator('img').evaluateAll((images) => images.map((image) => image.dataset.role));
+    await page.waitForFunction(() => [...document.querySelectorAll('.rating-task img')].every((i) => i.complete
+      && i.naturalWidth === 32));
+    seen.push([kind, roles.join('+')]);
+    assert.equal(await page.locator('.rating-progress').getAttribute('data-total'), '7');
+    if (kind === 'closeness') {
+      // On a phone the two images stack: the person above the character, both inside the screen's width.
+      const human = await task.locator('img[data-role="human"]').boundingBox();
+      const character = await task.locator('img[data-role="character"]').boundingBox();
+      assert.ok(character.y >= human.y + human.height, 'the images stack on a phone');
+      assert.ok(human.x >= 0 && human.x + human.width <= 390, 'the image fits the phone');
+      await page.keyboard.press('4'); // keyboard shortcut: the fourth option, closeness 4
+    } else if (kind === 'attention') {
+      await task.locator('button[data-value="surprise"]').click();
+    } else {
+      await task.locator(`button[data-value="${kind === 'human_label' ? 'anger' : 'joy'}"]`).tap();
+    }
+  }
+  assert.deepEqual(seen, [
+    ['character_label', 'character'], ['human_label', 'human'], ['closeness', 'human+character'], ['attention', ''],
+    ['character_label', 'character'], ['human_label', 'human'], ['closeness', 'human+character'],
+  ]);
+  await page.locator('.rating-code strong').waitFor();
+  assert.equal(await page.locator('.rating-code strong').textContent(), CODE);
+  assert.equal(await page.locator('.rating-progress').getAttribute('data-done'), '7');
+  await page.waitForURL('https://app.prolific.com/**', { timeout: 15_000 });
+  assert.equal(redirectedTo, `https://app.prolific.com/submissions/complete?cc=${CODE}`);
+  assert.deepEqual(errors, []);
+  await page.close();
+
+  const exported = await api('GET', `/api/studies/${study.id}/responses.json`);
+  const answers = exported.responses.map((r) => [r.question, r.label ?? r.closeness]);
+  assert.deepEqual(answers, [
+    ['character_label', 'joy'], ['human_label', 'anger'], ['closeness', 4],
+    ['character_label', 'joy'], ['human_label', 'anger'], ['closeness', 4],
+  ]);
+  assert.ok(exported.responses.every((r) => r.platform_rater_id === 'e2erater' && !r.excluded));
+  assert.deepEqual(exported.attention_checks.map((c) => c.passed), [true]);
+
+  // The results page draws those answers and downloads the exports.
+  const results = await browser.newPage({ viewport: { width: 1200, height: 900 }, acceptDownloads: true });
+  results.on('pageerror', (error) => errors.push(error.message));
+  await results.goto(`${origin}/results.html?study=${study.id}`);
+  await results.fill('.results-token input', 'wrong-token');
+  await results.click('.results-token button');
+  await results.getByText('Admin token missing or wrong').waitFor();
+  await results.fill('.results-token input', ADMIN_TOKEN);
+  await results.click('.results-token button');
+  await results.locator('.results-alpha').waitFor();
+  assert.match(await results.locator('.results-alpha').textContent(), /1 raters, 6 answers/);
+  const bar = (series) => results.locator(`rect[data-series="${series}"][data-class="anger"]`);
+  assert.equal(await bar('human').getAttribute('height'), '220'); // the person: anger, 2 of 2
+  assert.equal(await bar('exprgen').getAttribute('height'), '0'); // the character: joy, 0 of 1
+  assert.deepEqual(await results.locator('rect.cell[data-count="1"]').count(), 2); // (anger, joy) per method
+  assert.equal(await results.locator('circle[data-class="anger"][data-method]').count(), 2);
+  const [download] = await Promise.all([results.waitForEvent('download'), results.click('a[data-export="csv"]')]);
+  assert.equal(download.suggestedFilename(), `study-${study.id}-responses.csv`);
+  assert.deepEqual(errors, []);
+  await results.close();
+});

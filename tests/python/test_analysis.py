@@ -1,0 +1,135 @@
+"""The analysis (`exprgen_server.analysis`) against a small study whose tables were computed by hand, and the
+results endpoint over a study run through the API, on SQLite and PostgreSQL."""
+
+import pytest
+from sqlalchemy import select
+
+from exprgen_server.analysis import analyse, krippendorff_alpha
+from exprgen_server.models import EXPRESSIONS, Assignment
+
+from study_client import ADMIN, answer_for, app_client, join, make_settings, study_body, upload
+
+# The study: two human images (joy, anger), each with Mira by both methods; two raters answer every stimulus
+# (human label, character label, closeness); a third was screened out and must not count.
+STIMULI = {1: ("joy", "exprgen"), 2: ("joy", "geometric"), 3: ("anger", "exprgen"), 4: ("anger", "geometric")}
+ANSWERS = {
+    "r1": {1: ("joy", "joy", 5), 2: ("joy", "neutral", 2), 3: ("anger", "anger", 4), 4: ("anger", "disgust", 3)},
+    "r2": {1: ("joy", "joy", 4), 2: ("joy", "joy", 3), 3: ("disgust", "anger", 5), 4: ("anger", "anger", 1)},
+    "r3": {1: ("sadness", "sadness", 1), 2: ("sadness", "sadness", 1), 3: ("sadness", "sadness", 1),
+           4: ("sadness", "sadness", 1)},
+}
+SCREENED_OUT = {"r3"}
+
+
+def rows() -> list[dict]:
+    out = []
+    for rater, answers in ANSWERS.items():
+        for stimulus_id, (human, character, closeness) in answers.items():
+            known, method = STIMULI[stimulus_id]
+            base = {"rater_id": rater, "stimulus_id": stimulus_id, "known_label": known, "method": method,
+                    "excluded": rater in SCREENED_OUT}
+            out.append(base | {"question": "human_label", "label": human, "closeness": None})
+            out.append(base | {"question": "character_label", "label": character, "closeness": None})
+            out.append(base | {"question": "closeness", "label": None, "closeness": closeness})
+    return out
+
+
+def cell(correct, total):
+    return {"correct": correct, "total": total, "accuracy": correct / total if total else None}
+
+
+def expected_accuracy(known: dict) -> dict:
+    return {c: cell(*known.get(c, (0, 0))) for c in EXPRESSIONS}
+
+
+T_975_1 = 12.706204736174704  # Student's t, 97.5th percentile, one degree of freedom
+
+
+def check_tables(result: dict) -> None:
+    assert result["raters"] == 2 and result["responses"] == 24
+    # Table 2, by hand: humans 4/4 joy, 3/4 anger (r2 saw disgust on stimulus 3); ExprGen's Mira 2/2 both;
+    # the geometric Mira 1/2 both (neutral for joy, disgust for anger).
+    assert result["accuracy"]["human"] == expected_accuracy({"joy": (4, 4), "anger": (3, 4)})
+    assert result["accuracy"]["character"] == {
+        "exprgen": expected_accuracy({"joy": (2, 2), "anger": (2, 2)}),
+        "geometric": expected_accuracy({"joy": (1, 2), "anger": (1, 2)}),
+    }
+    # Fig. 6: human-perceived (rows) by character-perceived (columns).
+    i = {label: n for n, label in enumerate(EXPRESSIONS)}
+    exprgen = [[0] * 7 for _ in range(7)]
+    exprgen[i["joy"]][i["joy"]] = 2
+    exprgen[i["anger"]][i["anger"]] = 1
+    exprgen[i["disgust"]][i["anger"]] = 1
+    geometric = [[0] * 7 for _ in range(7)]
+    geometric[i["joy"]][i["neutral"]] = 1
+    geometric[i["joy"]][i["joy"]] = 1
+    geometric[i["anger"]][i["disgust"]] = 1
+    geometric[i["anger"]][i["anger"]] = 1
+    assert result["confusion"]["counts"] == {"exprgen": exprgen, "geometric": geometric}
+    # Fig. 8: two scores each; the 95% interval is mean -+ t(0.975, 1) * sd / sqrt(2).
+    closeness = result["closeness"]
+    assert set(closeness["exprgen"]) == set(closeness["geometric"]) == {"joy", "anger"}
+    for method, label, mean, sd in (("exprgen", "joy", 4.5, 2 ** -0.5), ("exprgen", "anger", 4.5, 2 ** -0.5),
+                                    ("geometric", "joy", 2.5, 2 ** -0.5), ("geometric", "anger", 2.0, 2 ** 0.5)):
+        got = closeness[method][label]
+        half = T_975_1 * sd / 2 ** 0.5
+        assert got["n"] == 2 and got["mean"] == pytest.approx(mean) and got["sd"] == pytest.approx(sd)
+        assert (got["ci_low"], got["ci_high"]) == pytest.approx((mean - half, mean + half))
+    # Krippendorff's alpha, by hand from the coincidence matrices (see test_alpha_by_hand for the method):
+    # human labels 12/19, character labels 4/11, closeness (ordinal) 139/216.
+    assert result["alpha"]["human_label"] == pytest.approx(12 / 19)
+    assert result["alpha"]["character_label"] == pytest.approx(4 / 11)
+    assert result["alpha"]["closeness"] == pytest.approx(139 / 216)
+
+
+def test_tables_of_the_known_study():
+    check_tables(analyse(rows()))
+
+
+def test_alpha_by_hand():
+    # Nominal: o_aa = 2, o_ab = o_ba = 1, o_bb = 2; n_a = n_b = 3, n = 6.
+    # D_o = 2/6, D_e = 2*3*3/(6*5) = 0.6, alpha = 1 - (1/3)/0.6 = 4/9.
+    assert krippendorff_alpha([["a", "a"], ["a", "b"], ["b", "b"]], "nominal") == pytest.approx(4 / 9)
+    # Ordinal: n_1 = 3, n_2 = 1, n_3 = 2; delta^2(1,2) = (4 - 2)^2 = 4, (1,3) = (6 - 2.5)^2, (2,3) = (3 - 1.5)^2.
+    # D_o = 2*4/6, D_e = 2*(3*1*4 + 3*2*12.25 + 1*2*2.25)/30 = 6, alpha = 1 - (8/6)/6 = 7/9.
+    assert krippendorff_alpha([[1, 1], [1, 2], [3, 3]], "ordinal") == pytest.approx(7 / 9)
+    # The same data as nominal: 3 kinds of value, o_12 = o_21 = 1: D_o = 2/6, D_e = 2*(3+6+2)/30.
+    assert krippendorff_alpha([[1, 1], [1, 2], [3, 3]], "nominal") == pytest.approx(1 - (2 / 6) / (22 / 30))
+    # Perfect agreement is 1; a unit with one value is not pairable; no variation at all is undefined.
+    assert krippendorff_alpha([["a", "a", "a"], ["b", "b"], ["c"]], "nominal") == 1.0
+    assert krippendorff_alpha([["a", "a"], ["a", "a"]], "nominal") is None
+    assert krippendorff_alpha([], "ordinal") is None
+    with pytest.raises(ValueError, match="nominal or ordinal"):
+        krippendorff_alpha([[1, 2]], "interval")
+
+
+def test_results_endpoint_over_a_study_run_through_the_api(database_url, tmp_path):
+    with app_client(make_settings(database_url, tmp_path)) as client:
+        body = study_body(ratings_per_stimulus=3, stimuli_per_rater=4, attention_check_every=4,
+                          attention_checks=[{"prompt": "Select Fear.", "answer": "fear"}])
+        study_id = client.post("/api/studies", json=body, headers=ADMIN).json()["id"]
+        for label in ("joy", "anger"):
+            assert upload(client, study_id, label=label,
+                          characters=[("mira", "exprgen"), ("mira", "geometric")]).status_code == 201
+        factory = client.app.state.session_factory
+        for name in ("r3", "r1", "r2"):
+            rater = join(client, study_id, pid=name)
+            step = client.post("/api/tasks/next", headers=rater.headers).json()
+            while step["task"] is not None:
+                task = step["task"]
+                if task["kind"] == "attention":
+                    body = answer_for(task, "surprise" if name in SCREENED_OUT else "fear")
+                else:
+                    with factory() as session:
+                        stimulus_id = session.scalar(
+                            select(Assignment.stimulus_id).where(Assignment.id == task["assignment_id"]))
+                    human, character, closeness = ANSWERS[name][stimulus_id]
+                    label = {"human_label": human, "character_label": character}.get(task["kind"])
+                    body = answer_for(task, label, closeness)
+                step = client.post("/api/answers", json=body, headers=rater.headers).json()["next"]
+            assert step["finish"]["status"] == ("screened_out" if name in SCREENED_OUT else "completed")
+        response = client.get(f"/api/studies/{study_id}/results", headers=ADMIN)
+        assert response.status_code == 200
+        check_tables(response.json())
+        assert client.get(f"/api/studies/{study_id}/results").status_code == 401
+        assert client.get("/api/studies/999/results", headers=ADMIN).status_code == 404
