@@ -6,6 +6,7 @@ import sys
 from exprgen.characters.cli import add_characters_command
 from exprgen.errors import UserError
 from exprgen.face.cli import add_face_command
+from exprgen.networks.cli import add_network_commands
 from exprgen.render.cli import add_render_command
 from exprgen_server.cli import add_serve_command
 
@@ -20,6 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_face_command(commands)
     add_render_command(commands)
     add_serve_command(commands)
+    add_network_commands(commands)
     return parser
 
 

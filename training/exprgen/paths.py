@@ -8,3 +8,7 @@ CHARACTERS_DIR = MODELS_DIR / "characters"
 MANIFEST_PATH = MODELS_DIR / "manifest.json"
 WEB_DIST_DIR = REPO_ROOT / "web" / "dist"
 SHARED_DIR = REPO_ROOT.parent / "shared"
+SHARED_DATA_DIR = SHARED_DIR / "data"
+# Decoded copies of the research data sets (never committed: their terms forbid redistribution).
+DATA_CACHE_DIR = REPO_ROOT / "var" / "data"
+REPORTS_DIR = REPO_ROOT / "reports"

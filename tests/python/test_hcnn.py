@@ -1,0 +1,207 @@
+"""The HCNN: data, preprocessing, augmentation, quick training that learns, checkpoints, ONNX export."""
+
+import json
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+import torch
+
+from exprgen.data.expressions import FACE_SETS, expression_classes, load_faces
+from exprgen.errors import UserError
+from exprgen.face.align import equalize_histogram
+from exprgen.networks.augment import AugmentConfig, augment
+from exprgen.networks.export import MirrorAveraged, export_onnx, publish
+from exprgen.networks.hcnn import Hcnn, HcnnConfig
+from exprgen.networks.preprocess import equalize, to_tensor
+from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict
+from exprgen.paths import MANIFEST_PATH, SHARED_DATA_DIR
+
+needs_data = pytest.mark.skipif(
+    not (SHARED_DATA_DIR / FACE_SETS["fer2013-train"].tarball).is_file(),
+    reason=f"the research data sets are not in {SHARED_DATA_DIR}",
+)
+
+
+@pytest.fixture(scope="module")
+def quick_run(tmp_path_factory, exprgen_command):
+    """One `exprgen train hcnn --quick` run, shared by the tests that need a trained model."""
+    out = tmp_path_factory.mktemp("hcnn-quick")
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--out", str(out)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return out / "last.pt"
+
+
+@needs_data
+def test_quick_training_learns_above_chance_on_held_out_faces(quick_run):
+    model, _ = model_from_checkpoint(quick_run)
+    # PrivateTest images: neither trained on nor used for validation by the quick run.
+    held_out = load_faces("fer2013-test-equalized").where_file_contains("PrivateTest_")
+    picked = held_out.subset(np.random.default_rng(1).permutation(len(held_out))[:1500])
+    logits = predict(model, to_tensor(equalize(picked.images)))
+    accuracy = float((logits.argmax(1).numpy() == picked.labels).mean())
+    majority = np.bincount(picked.labels).max() / len(picked)  # always answering "joy" gets this (~25%)
+    assert accuracy > max(2 / 7, majority + 0.05), f"held-out accuracy {accuracy:.3f}, majority {majority:.3f}"
+
+
+@needs_data
+def test_checkpoint_carries_its_configuration(quick_run):
+    checkpoint = load_checkpoint(quick_run)
+    assert HcnnConfig.from_dict(checkpoint["model_config"]) == HcnnConfig()
+    assert TrainConfig.from_dict(checkpoint["train_config"]) == TrainConfig.quick()
+    assert [e["epoch"] for e in checkpoint["history"]] == list(range(1, TrainConfig.quick().epochs + 1))
+    assert checkpoint["command"] == "exprgen train hcnn --quick --threads 1"  # the recipe, without --out
+
+
+@needs_data
+def test_resume_continues_from_the_checkpoint(quick_run, tmp_path, exprgen_command):
+    before = load_checkpoint(quick_run)
+    epochs = len(before["history"]) + 1
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(quick_run), "--epochs", str(epochs),
+                             "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    after = load_checkpoint(tmp_path / "last.pt")
+    assert after["history"][:-1] == before["history"]  # the old epochs are kept, one is added
+    assert after["history"][-1]["epoch"] == epochs
+    assert after["history"][-1]["seconds"] > before["history"][-1]["seconds"]
+    assert after["train_config"] == {**before["train_config"], "epochs": epochs}
+    assert after["optimizer"]["state"], "the optimizer's momentum went through the checkpoint"
+    changed = [k for k, v in after["model"].items() if v.is_floating_point() and not torch.equal(v, before["model"][k])]
+    assert changed, "the resumed epoch trained the weights"
+
+
+@needs_data
+def test_resume_of_a_finished_run_asks_for_more_epochs(quick_run, exprgen_command):
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(quick_run)],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert f"has already trained {TrainConfig.quick().epochs} epochs; pass --epochs" in result.stderr
+
+
+def test_resume_refuses_a_file_that_is_no_checkpoint(tmp_path, exprgen_command):
+    bogus = tmp_path / "last.pt"
+    bogus.write_text("not a checkpoint")
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(bogus), "--epochs", "3"],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2
+    assert "is not a readable checkpoint" in result.stderr
+
+
+@pytest.mark.parametrize("mirror", [False, True])
+def test_onnx_export_agrees_with_torch(tmp_path, mirror):
+    import onnxruntime
+
+    torch.manual_seed(0)
+    model = Hcnn(HcnnConfig())
+    with torch.no_grad():  # a few training batches so batch norm's running statistics are not the identity
+        for _ in range(3):
+            model(torch.rand(50, 1, 48, 48))
+    model.eval()
+    onnx_bytes = export_onnx(model, tmp_path / "hcnn.onnx", mirror=mirror)
+    assert (tmp_path / "hcnn.onnx").read_bytes() == onnx_bytes
+    assert len(onnx_bytes) <= 3_000_000  # the browser's budget
+
+    session = onnxruntime.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
+    images = torch.rand(7, 1, 48, 48, generator=torch.Generator().manual_seed(5))
+    (actual,) = session.run(["logits"], {"input": images.numpy()})
+    reference = MirrorAveraged(model) if mirror else model
+    with torch.no_grad():
+        expected = reference(images).numpy()
+    assert np.abs(actual - expected).max() < 1e-4
+    (of_mirrors,) = session.run(["logits"], {"input": images.flip(-1).numpy()})
+    assert np.allclose(of_mirrors, actual, atol=1e-5) == mirror  # averaging makes a face and its mirror agree
+
+
+@needs_data
+def test_publish_records_the_network_and_keeps_the_rest_of_the_manifest(quick_run, tmp_path):
+    shutil.copy(MANIFEST_PATH, tmp_path / "manifest.json")
+    original = json.loads(MANIFEST_PATH.read_text())
+    model, checkpoint = model_from_checkpoint(quick_run)
+    path, entry = publish(model, checkpoint, tmp_path)
+    manifest = json.loads((tmp_path / "manifest.json").read_text())
+    def besides_networks(values: dict) -> dict:
+        return {key: value for key, value in values.items() if key != "networks"}
+
+    assert besides_networks(manifest) == besides_networks(original)
+    others = [n for n in original.get("networks", []) if n["name"] != "hcnn"]
+    assert [n for n in manifest["networks"] if n["name"] != "hcnn"] == others
+    (recorded,) = [n for n in manifest["networks"] if n["name"] == "hcnn"]
+    assert recorded == entry
+    assert recorded["bytes"] == path.stat().st_size
+    assert recorded["classes"] == list(expression_classes())
+    assert recorded["training"]["epochs"] == TrainConfig.quick().epochs
+    assert recorded["inputs"][0]["shape"] == ["batch", 1, 48, 48]
+
+
+def test_preprocessing_equalizes_each_face_on_its_own_and_scales_to_unit_range():
+    rng = np.random.default_rng(3)
+    dim = (rng.beta(2, 5, size=(48, 48)) * 60).astype(np.uint8)
+    bright = (rng.beta(5, 2, size=(48, 48)) * 60 + 190).astype(np.uint8)
+    equalized = equalize(np.stack([dim, bright]))
+    # The face pipeline's equalization (tested against Pillow in test_face.py), image by image, not batch-wide.
+    assert np.array_equal(equalized, np.stack([equalize_histogram(dim), equalize_histogram(bright)]))
+    assert [int(np.ptp(image)) for image in equalized] == [255, 255]
+    tensor = to_tensor(equalized)
+    assert tensor.shape == (2, 1, 48, 48) and tensor.dtype == torch.float32
+    assert float(tensor.min()) == 0.0 and float(tensor.max()) == 1.0
+    with pytest.raises(ValueError, match="uint8"):
+        equalize(np.zeros((1, 48, 48), dtype=np.float32))
+
+
+def test_augment_without_randomness_is_the_identity_and_flips_mirror():
+    images = torch.rand(3, 1, 48, 48)
+    generator = torch.Generator().manual_seed(0)
+    still = AugmentConfig(flip=False, max_rotation=0.0, max_zoom=1.0, max_shift=0.0)
+    assert torch.allclose(augment(images, still, generator), images, atol=1e-5)
+    flipped = [augment(images, AugmentConfig(max_rotation=0.0, max_zoom=1.0, max_shift=0.0), generator)
+               for _ in range(8)]
+    mirrored = images.flip(-1)
+    assert all(torch.allclose(f[i], images[i], atol=1e-5) or torch.allclose(f[i], mirrored[i], atol=1e-5)
+               for f in flipped for i in range(3))
+    assert any(torch.allclose(f[0], mirrored[0], atol=1e-5) for f in flipped)
+    varied = augment(images, AugmentConfig(), generator)
+    assert varied.shape == images.shape and not torch.allclose(varied, images, atol=1e-2)
+
+
+def test_features_and_head_compose_to_the_forward_pass():
+    model = Hcnn(HcnnConfig()).eval()
+    images = torch.rand(2, 1, 48, 48)
+    features = model.forward_features(images)
+    assert features.shape == (2, model.feature_size)
+    assert torch.allclose(model.forward_head(features), model(images))
+    assert Hcnn(HcnnConfig.paper())(images).shape == (2, 7)
+
+
+def test_bad_configurations_are_refused():
+    with pytest.raises(ValueError, match="one entry per stage"):
+        HcnnConfig(widths=(8, 16), kernels=(3,), depths=(1, 1))
+    with pytest.raises(ValueError, match="downsample_kernel"):
+        HcnnConfig(downsample_kernel=3)
+    with pytest.raises(UserError, match="schedule"):
+        TrainConfig(schedule="exponential")
+
+
+@pytest.mark.parametrize(("arguments", "message"), [
+    (["--quick", "--paper"], "pick one"),
+    (["--resume", "last.pt", "--quick"], "the checkpoint's own recipe"),
+    (["--threads", "0"], "--threads must be at least 1"),
+    (["--epochs", "0"], "--epochs must be at least 1"),
+])
+def test_train_command_refuses_contradictory_options(exprgen_command, arguments, message):
+    result = subprocess.run([*exprgen_command, "train", "hcnn", *arguments], capture_output=True, text=True,
+                            timeout=120)
+    assert result.returncode == 2
+    assert message in result.stderr
+
+
+@needs_data
+def test_data_sets_decode_to_seven_classes_without_contempt():
+    faces = load_faces("ckplus")
+    assert faces.images.shape[1:] == (48, 48) and faces.images.dtype == np.uint8
+    assert len(faces) == 981 - 54  # the README's count less contempt
+    assert not any("contempt" in name for name in faces.files)
+    assert set(np.unique(faces.labels)) <= set(range(len(expression_classes())))
+    with pytest.raises(UserError, match="unknown data set"):
+        load_faces("imagenet")

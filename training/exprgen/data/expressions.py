@@ -1,0 +1,127 @@
+"""Human expression data sets, read from the tarballs in ../shared/data (see its README).
+
+Each tarball holds `<class>/<file>` entries. Images are decoded once to 48x48 gray (BT.601 luma, as FER2013
+and the face pipeline's crops), contempt is left out (ExprGen has seven classes), and the arrays are cached
+as .npz under var/data so later runs start in a second. The images are research-only: the cache is
+gitignored and nothing here writes them anywhere else.
+
+    faces = load_faces("fer2013-train")
+    faces.images  # (N, 48, 48) uint8, as the data set has them (not yet equalized)
+    faces.labels  # (N,) int64, indices into expression_classes()
+"""
+
+import io
+import json
+import tarfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from PIL import Image
+from tqdm import tqdm
+
+from exprgen.errors import UserError
+from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH, SHARED_DATA_DIR
+
+IMAGE_SIZE = 48
+LEFT_OUT_CLASSES = ("contempt",)
+# Bump when decoding changes, so stale caches are rebuilt rather than read.
+CACHE_VERSION = 1
+
+
+@dataclass(frozen=True)
+class FaceSet:
+    """One tarball of the shared data and what it is."""
+
+    name: str
+    tarball: str  # relative to the shared data folder
+    description: str
+
+
+FACE_SETS = {
+    face_set.name: face_set
+    for face_set in (
+        FaceSet("fer2013-train", "fer2013/train.tar.gz", "FER2013 Training split, histogram-equalized by its uploader"),
+        FaceSet("fer2013-test", "fer2013/test.tar.gz", "FER2013 PublicTest + PrivateTest, unmodified"),
+        FaceSet("fer2013-test-equalized", "fer2013/test_equalized.tar.gz",
+                "FER2013 PublicTest + PrivateTest, equalized like the train split by the uploader"),
+        FaceSet("ckplus", "ckplus/ck48.tar.gz", "CK+ last three peak frames of 327 sequences (no neutral)"),
+        FaceSet("effectnet-train", "effectnet/train.tar.gz", "in-the-wild colour faces on black, 112x112"),
+        FaceSet("effectnet-test", "effectnet/test.tar.gz", "in-the-wild colour faces on black, 112x112"),
+    )
+}
+
+
+@dataclass(frozen=True)
+class Faces:
+    """Decoded images of one data set, in the tarball's order."""
+
+    images: np.ndarray  # (N, 48, 48) uint8 gray
+    labels: np.ndarray  # (N,) int64 class indices
+    files: np.ndarray  # (N,) str, the entry names ("anger/PrivateTest_1054527.jpg")
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def subset(self, indices: np.ndarray) -> "Faces":
+        """The faces at `indices`, in that order."""
+        return Faces(self.images[indices], self.labels[indices], self.files[indices])
+
+    def where_file_contains(self, text: str) -> "Faces":
+        """The faces whose entry name contains `text` (FER2013 marks its splits so: "PublicTest_")."""
+        return self.subset(np.flatnonzero(np.char.find(self.files.astype(str), text) >= 0))
+
+
+def expression_classes(manifest_path: Path = MANIFEST_PATH) -> tuple[str, ...]:
+    """The seven classes in the order every network and client uses: models/manifest.json `classes`."""
+    try:
+        return tuple(json.loads(manifest_path.read_text(encoding="utf-8"))["classes"])
+    except (FileNotFoundError, KeyError, json.JSONDecodeError) as error:
+        raise UserError(f"{manifest_path} has no `classes` list ({error}); run `exprgen characters build`") from None
+
+
+def load_faces(name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DATA_CACHE_DIR) -> Faces:
+    """The data set `name` (a key of FACE_SETS), decoded from its tarball or read from the cache."""
+    if name not in FACE_SETS:
+        raise UserError(f"unknown data set {name!r}; known: {', '.join(FACE_SETS)}")
+    tarball = data_dir / FACE_SETS[name].tarball
+    if not tarball.is_file():
+        raise UserError(f"{tarball} is missing; the data sets live in {data_dir} (see its README.md)")
+    classes = expression_classes()
+    stat = tarball.stat()
+    # The cache is valid for this exact tarball and class order only.
+    key = f"v{CACHE_VERSION} {stat.st_size} {stat.st_mtime_ns} {' '.join(classes)}"
+    cache = cache_dir / f"{name}.npz"
+    if cache.is_file():
+        with np.load(cache) as cached:
+            if str(cached["key"]) == key:
+                return Faces(cached["images"], cached["labels"], cached["files"])
+    faces = _decode_tarball(tarball, classes)
+    cache_dir.mkdir(parents=True, exist_ok=True)
+    partial = cache.with_suffix(".partial.npz")
+    np.savez(partial, key=key, images=faces.images, labels=faces.labels, files=faces.files)
+    partial.replace(cache)
+    return faces
+
+
+def _decode_tarball(tarball: Path, classes: tuple[str, ...]) -> Faces:
+    images, labels, files = [], [], []
+    with tarfile.open(tarball, "r:gz") as archive:
+        for member in tqdm(archive, desc=f"decoding {tarball.name}", unit=" files", leave=False):
+            if not member.isfile():
+                continue
+            folder = member.name.split("/")[0]
+            if folder in LEFT_OUT_CLASSES:
+                continue
+            if folder not in classes:
+                raise UserError(f"{tarball}: entry {member.name} is in {folder!r}, not one of {', '.join(classes)}")
+            with Image.open(io.BytesIO(archive.extractfile(member).read())) as image:
+                gray = image.convert("L")
+            if gray.size != (IMAGE_SIZE, IMAGE_SIZE):
+                gray = gray.resize((IMAGE_SIZE, IMAGE_SIZE), Image.Resampling.BILINEAR)
+            images.append(np.asarray(gray))
+            labels.append(classes.index(folder))
+            files.append(member.name)
+    if not images:
+        raise UserError(f"{tarball} has no images of the classes {', '.join(classes)}")
+    return Faces(np.stack(images), np.array(labels, dtype=np.int64), np.array(files))

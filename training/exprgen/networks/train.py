@@ -1,0 +1,261 @@
+"""Training the HCNN: SGD with momentum as in the paper, resumable from checkpoints that carry their config.
+
+    result = train_hcnn(TrainConfig(), HcnnConfig(), out_dir)   # writes out_dir/last.pt after every epoch
+    result = train_hcnn(..., resume=out_dir / "last.pt")        # continues where that run stopped
+
+Runs are repeatable: every epoch reseeds its shuffling, augmentation and dropout from (seed, epoch), so a
+resumed run draws what an uninterrupted one would have.
+"""
+
+import math
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from tqdm import tqdm
+
+from exprgen.data.expressions import Faces, load_faces
+from exprgen.errors import UserError
+from exprgen.networks.augment import AugmentConfig, augment
+from exprgen.networks.hcnn import Hcnn, HcnnConfig
+from exprgen.networks.preprocess import equalize, to_tensor
+
+CHECKPOINT_FORMAT = "exprgen-hcnn-checkpoint/1"
+# Kaggle's protocol for FER2013: PublicTest is the validation split (watched while training), PrivateTest the
+# test split. Evaluation reports both and the union.
+VALIDATION_SET = "fer2013-test-equalized"
+VALIDATION_MARK = "PublicTest_"
+EVAL_BATCH = 500
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """How to train; the default is the CPU recipe (see models/MODEL_CARD.md), TrainConfig.paper() the paper's."""
+
+    epochs: int = 30
+    batch_size: int = 50
+    lr: float = 0.05
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+    schedule: str = "cosine"
+    """"step": lr divided by 10 every `step_epochs` (the paper); "cosine": linear warm-up over
+    `warmup_epochs`, then a cosine decay to 0 at the last step, which gets further in a short budget."""
+    step_epochs: int = 10
+    warmup_epochs: float = 1.0
+    label_smoothing: float = 0.0
+    bf16: bool = True
+    """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32):
+    on CPUs with AMX or AVX512-BF16 it trains about 1.5x faster."""
+    train_sets: tuple[str, ...] = ("fer2013-train",)
+    train_limit: int | None = None
+    """Train on this many images only, drawn at random: the quick mode."""
+    validation_limit: int | None = None
+    seed: int = 0
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def __post_init__(self) -> None:
+        if self.schedule not in ("step", "cosine"):
+            raise UserError(f"schedule must be 'step' or 'cosine', not {self.schedule!r}")
+        if self.epochs < 1 or self.batch_size < 1 or self.lr <= 0:
+            raise UserError(f"epochs, batch size and learning rate must be positive: {self.epochs}, "
+                            f"{self.batch_size}, {self.lr}")
+
+    @classmethod
+    def paper(cls) -> "TrainConfig":
+        """Section 4.1: lr 0.001, divided by 10 every 10 epochs (SGD, momentum 0.9, wd 5e-4, batch 50)."""
+        return cls(lr=0.001, schedule="step", step_epochs=10)
+
+    @classmethod
+    def quick(cls) -> "TrainConfig":
+        """A small subset for the test suite: well above chance (about 38% on FER2013) in 70 to 90 seconds on
+        one core of this machine."""
+        return cls(epochs=6, lr=0.05, train_limit=4000, validation_limit=1000)
+
+    def learning_rate(self, epoch: float) -> float:
+        """The learning rate at a fractional epoch (epoch 2.5 = halfway through the third epoch)."""
+        if self.schedule == "step":
+            return self.lr * 0.1 ** math.floor(epoch / self.step_epochs)
+        if epoch < self.warmup_epochs:
+            return self.lr * epoch / self.warmup_epochs
+        progress = (epoch - self.warmup_epochs) / max(self.epochs - self.warmup_epochs, 1e-9)
+        return self.lr * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "TrainConfig":
+        values = dict(values)
+        values["augment"] = AugmentConfig(**values["augment"])
+        values["train_sets"] = tuple(values["train_sets"])
+        return cls(**values)
+
+
+@dataclass
+class TrainResult:
+    model: Hcnn
+    checkpoint: Path
+    history: list[dict]
+    """One entry per epoch: epoch, loss, train_accuracy, validation_accuracy, seconds (cumulative)."""
+
+
+def train_hcnn(config: TrainConfig, model_config: HcnnConfig, out_dir: Path, command: str = "") -> TrainResult:
+    """Train an HCNN from scratch; out_dir/last.pt is written after every epoch. `command` is recorded in the
+    checkpoint (and from there in the manifest) as the way to make this model again."""
+    torch.manual_seed(config.seed)  # the initial weights
+    model = Hcnn(model_config)
+    optimizer = _optimizer(model, config)
+    return _train(model, optimizer, config, [], out_dir, command)
+
+
+def resume_hcnn(checkpoint_path: Path, out_dir: Path, epochs: int | None = None) -> TrainResult:
+    """Go on with the run that wrote `checkpoint_path`, with its configuration, to its planned epoch count or
+    to `epochs` (more than it planned extends the learning-rate schedule to the new total)."""
+    checkpoint = load_checkpoint(checkpoint_path)
+    config = TrainConfig.from_dict(checkpoint["train_config"])
+    if epochs is not None:
+        config = replace(config, epochs=epochs)
+    history = checkpoint["history"]
+    if len(history) >= config.epochs:
+        raise UserError(f"{checkpoint_path} has already trained {len(history)} epochs; pass --epochs above that "
+                        "to go on")
+    model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
+    model.load_state_dict(checkpoint["model"])
+    optimizer = _optimizer(model, config)
+    optimizer.load_state_dict(checkpoint["optimizer"])
+    return _train(model, optimizer, config, history, out_dir, checkpoint["command"])
+
+
+def _optimizer(model: Hcnn, config: TrainConfig) -> torch.optim.SGD:
+    return torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
+                           weight_decay=config.weight_decay)
+
+
+def _train(model: Hcnn, optimizer: torch.optim.SGD, config: TrainConfig, history: list[dict], out_dir: Path,
+           command: str) -> TrainResult:
+    """The epochs from len(history) to config.epochs."""
+    # channels_last: oneDNN's convolutions run about 1.5x faster on this layout (in place: the optimizer
+    # keeps the same parameter objects).
+    model.to(memory_format=torch.channels_last)
+    start_epoch = len(history)
+    train, validation = training_data(config)
+    images, labels = to_tensor(train.images), torch.from_numpy(train.labels)
+    validation_images, validation_labels = to_tensor(validation.images), torch.from_numpy(validation.labels)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    checkpoint_path = out_dir / "last.pt"
+    steps = len(labels) // config.batch_size  # the last partial batch is dropped: BN wants full batches
+    if steps == 0:
+        raise UserError(f"{len(labels)} training images are fewer than one batch of {config.batch_size}")
+    seconds = history[-1]["seconds"] if history else 0.0
+
+    for epoch in range(start_epoch, config.epochs):
+        began = time.perf_counter()
+        generator = torch.Generator().manual_seed(config.seed * 100_003 + epoch)
+        torch.manual_seed(config.seed * 100_003 + epoch)  # dropout
+        order = torch.randperm(len(labels), generator=generator)
+        model.train()
+        total_loss, correct = 0.0, 0
+        bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{config.epochs}", unit=" batch", leave=False)
+        for step in bar:
+            batch = order[step * config.batch_size:(step + 1) * config.batch_size]
+            x = augment(images[batch], config.augment, generator).contiguous(memory_format=torch.channels_last)
+            y = labels[batch]
+            for group in optimizer.param_groups:
+                group["lr"] = config.learning_rate(epoch + step / steps)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16):
+                logits = model(x)
+            loss = F.cross_entropy(logits.float(), y, label_smoothing=config.label_smoothing)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total_loss += loss.item()
+            correct += int((logits.argmax(1) == y).sum())
+            if step % 20 == 0:
+                bar.set_postfix(loss=f"{total_loss / (step + 1):.3f}", lr=f"{optimizer.param_groups[0]['lr']:.4f}")
+        validation_accuracy = accuracy(predict(model, validation_images), validation_labels)
+        seconds += time.perf_counter() - began
+        history.append({
+            "epoch": epoch + 1,
+            "loss": round(total_loss / steps, 4),
+            "train_accuracy": round(correct / (steps * config.batch_size), 4),
+            "validation_accuracy": round(validation_accuracy, 4),
+            "seconds": round(seconds, 1),
+        })
+        tqdm.write(
+            f"epoch {epoch + 1}/{config.epochs}: loss {history[-1]['loss']:.3f}, train accuracy "
+            f"{history[-1]['train_accuracy']:.3f}, validation accuracy {validation_accuracy:.3f}, {seconds:.0f} s"
+        )
+        save_checkpoint(checkpoint_path, model, optimizer, config, history, command)
+    return TrainResult(model, checkpoint_path, history)
+
+
+def training_data(config: TrainConfig) -> tuple[Faces, Faces]:
+    """The equalized training images and the validation images (FER2013 PublicTest)."""
+    sets = [load_faces(name) for name in config.train_sets]
+    train = Faces(
+        np.concatenate([s.images for s in sets]),
+        np.concatenate([s.labels for s in sets]),
+        np.concatenate([s.files for s in sets]),
+    )
+    validation = load_faces(VALIDATION_SET).where_file_contains(VALIDATION_MARK)
+    rng = np.random.default_rng(config.seed)
+    if config.train_limit is not None:
+        train = train.subset(rng.permutation(len(train))[:config.train_limit])
+    if config.validation_limit is not None:
+        validation = validation.subset(rng.permutation(len(validation))[:config.validation_limit])
+    return (
+        Faces(equalize(train.images), train.labels, train.files),
+        Faces(equalize(validation.images), validation.labels, validation.files),
+    )
+
+
+@torch.no_grad()
+def predict(model: Hcnn, images: torch.Tensor) -> torch.Tensor:
+    """(N, 1, H, W) inputs -> (N, classes) float32 logits, in evaluation mode (the model is left so)."""
+    model.eval()
+    return torch.cat([model(images[i:i + EVAL_BATCH]) for i in range(0, len(images), EVAL_BATCH)])
+
+
+def accuracy(logits: torch.Tensor, labels: torch.Tensor) -> float:
+    return float((logits.argmax(1) == labels).float().mean())
+
+
+def save_checkpoint(
+    path: Path, model: Hcnn, optimizer: torch.optim.Optimizer, config: TrainConfig, history: list[dict], command: str
+) -> None:
+    """Everything a resumed run or an export needs; written atomically (a kill mid-save keeps the old one)."""
+    partial = path.with_suffix(".partial")
+    torch.save({
+        "format": CHECKPOINT_FORMAT,
+        "model_config": model.config.as_dict(),
+        "train_config": config.as_dict(),
+        "model": model.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "history": history,
+        "command": command,
+    }, partial)
+    partial.replace(path)
+
+
+def load_checkpoint(path: Path) -> dict:
+    """A checkpoint written by save_checkpoint; UserError for anything else."""
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise UserError(f"checkpoint {path} does not exist") from None
+    except Exception as error:  # torch raises many types for files that are no checkpoint
+        raise UserError(f"{path} is not a readable checkpoint ({error})") from None
+    if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
+        raise UserError(f"{path} is not an HCNN checkpoint (written by `exprgen train hcnn`)")
+    return checkpoint
+
+
+def model_from_checkpoint(path: Path) -> tuple[Hcnn, dict]:
+    """The trained model (in evaluation mode) and the checkpoint it came from."""
+    checkpoint = load_checkpoint(path)
+    model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
+    model.load_state_dict(checkpoint["model"])
+    return model.eval(), checkpoint
