@@ -21,12 +21,21 @@ function manifestJson() {
         view: { target: [0, 0, 0], distance: 5, fov: 30 },
       },
     ],
+    networks: [
+      {
+        name: 'reader',
+        file: 'reader.onnx',
+        inputs: [{ name: 'input', shape: ['batch', 1, 48, 48] }],
+        outputs: [{ name: 'logits', shape: ['batch', 2] }],
+      },
+      { name: 'calibration', features: ['mouthOpen'] },
+    ],
   };
 }
 
 function broken(change) {
   const json = manifestJson();
-  change(json, json.characters[0]);
+  change(json, json.characters[0], json.networks[0]);
   return () => new Manifest(json, URL_BASE);
 }
 
@@ -37,12 +46,40 @@ describe('Manifest', () => {
     const manifest = new Manifest(committed, URL_BASE);
     expect(manifest.names).toEqual(committed.characters.map((entry) => entry.name));
     expect(manifest.classes).toEqual(['anger', 'disgust', 'fear', 'joy', 'neutral', 'sadness', 'surprise']);
+    expect(manifest.networks.map((entry) => entry.name)).toEqual(committed.networks.map((entry) => entry.name));
   });
 
   it('finds characters and resolves their files against its own URL', () => {
     const manifest = new Manifest(manifestJson(), URL_BASE);
     expect(manifest.character('tiny').title).toBe('Tiny');
     expect(manifest.fileUrl(manifest.character('tiny'))).toBe('http://exprgen.test/models/characters/tiny.glb');
+  });
+
+  it('finds networks and resolves their files against its own URL', () => {
+    const manifest = new Manifest(manifestJson(), URL_BASE);
+    expect(manifest.networks.map((entry) => entry.name)).toEqual(['reader', 'calibration']);
+    expect(manifest.fileUrl(manifest.network('reader'))).toBe('http://exprgen.test/models/reader.onnx');
+    expect(manifest.network('calibration').features).toEqual(['mouthOpen']);
+  });
+
+  it('names the networks it has when asked for another', () => {
+    const manifest = new Manifest(manifestJson(), URL_BASE);
+    expect(() => manifest.network('transfer')).toThrow(
+      'Manifest: no network "transfer" in the manifest; it lists reader, calibration',
+    );
+    const json = manifestJson();
+    delete json.networks;
+    const bare = new Manifest(json, URL_BASE);
+    expect(bare.networks).toEqual([]);
+    expect(() => bare.network('transfer')).toThrow('Manifest: no network "transfer" in the manifest; it lists none');
+  });
+
+  it('cannot resolve files without its own URL', () => {
+    const manifest = new Manifest(manifestJson(), null);
+    expect(manifest.network('reader').file).toBe('reader.onnx');
+    expect(() => manifest.fileUrl(manifest.network('reader'))).toThrow(
+      'Manifest: cannot resolve reader.onnx: the manifest has no URL; give the constructor one or use Manifest.load()',
+    );
   });
 
   it('names the known characters when asked for an unknown one', () => {
@@ -86,6 +123,37 @@ describe('Manifest', () => {
     ['a view without target', broken((_, entry) => (entry.view.target = [0, 0])), 'Manifest: character "tiny".view.target must be three numbers'],
     ['a view at distance 0', broken((_, entry) => (entry.view.distance = 0)), 'Manifest: character "tiny".view.distance must be a positive number'],
     ['a view with fov 180', broken((_, entry) => (entry.view.fov = 180)), 'Manifest: character "tiny".view.fov must be degrees between 0 and 180'],
+    ['networks that are no array', broken((json) => (json.networks = {})), 'Manifest: networks must be an array'],
+    [
+      'a nameless network',
+      broken((_, __, network) => delete network.name),
+      'Manifest: networks[0].name must be a non-empty string',
+    ],
+    [
+      'a network twice',
+      broken((json, _, network) => json.networks.push(network)),
+      'Manifest: network "reader" is listed twice',
+    ],
+    [
+      'an empty file name',
+      broken((_, __, network) => (network.file = '')),
+      'Manifest: network "reader".file must be a non-empty string',
+    ],
+    [
+      'a network file without inputs',
+      broken((_, __, network) => delete network.inputs),
+      'Manifest: network "reader".inputs must be a non-empty array',
+    ],
+    [
+      'a nameless output',
+      broken((_, __, network) => delete network.outputs[0].name),
+      'Manifest: network "reader".outputs[0].name must be a non-empty string',
+    ],
+    [
+      'a dimension of 0',
+      broken((_, __, network) => (network.inputs[0].shape = ['batch', 0, 48, 48])),
+      'Manifest: network "reader".inputs[0].shape must be an array of positive integers and dimension names',
+    ],
   ])('refuses a manifest with %s', (_, make, message) => {
     expect(make).toThrow(message);
   });

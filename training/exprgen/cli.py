@@ -8,6 +8,7 @@ from exprgen.errors import UserError
 from exprgen.face.cli import add_face_command
 from exprgen.networks.cli import add_network_commands
 from exprgen.render.cli import add_render_command
+from exprgen.transfer.cli import add_transfer_commands
 from exprgen_server.cli import add_serve_command
 
 
@@ -22,6 +23,7 @@ def build_parser() -> argparse.ArgumentParser:
     add_render_command(commands)
     add_serve_command(commands)
     add_network_commands(commands)
+    add_transfer_commands(commands)
     return parser
 
 

@@ -1,9 +1,9 @@
 import { RigSchema } from './stage/RigSchema.js';
 
 /**
- * `models/manifest.json`: the one description of the models that clients read (docs/character-format.md).
- * Loading validates it, so a broken manifest fails here with a message naming the bad entry instead of
- * somewhere later with an undefined.
+ * `models/manifest.json`: the one description of the models that clients read (docs/character-format.md):
+ * the characters, and the networks the exports add. Loading validates it, so a broken manifest fails here
+ * with a message naming the bad entry instead of somewhere later with an undefined.
  */
 export class Manifest {
   /**
@@ -42,7 +42,8 @@ export class Manifest {
 
   /**
    * @param {Object} json - The parsed manifest.
-   * @param {string} url - Absolute URL of the manifest; character files resolve against it.
+   * @param {string|null} url - Absolute URL of the manifest; character and network files resolve against it.
+   *   null for a manifest that came without one (its JSON alone): fileUrl() then fails.
    * @throws {Error} `Manifest: ...` naming the first problem.
    */
   constructor(json, url) {
@@ -50,9 +51,9 @@ export class Manifest {
     expectStringList(json.classes, 'classes');
 
     /**
-     * Absolute URL of the manifest.
+     * Absolute URL of the manifest; null when it came without one.
      *
-     * @type {string}
+     * @type {string|null}
      */
     this.url = url;
 
@@ -77,6 +78,22 @@ export class Manifest {
      * @type {Object[]}
      */
     this.characters = json.characters;
+
+    // A manifest that only `exprgen characters build` wrote has no networks yet.
+    const networks = json.networks ?? [];
+    if (!Array.isArray(networks)) throw new Error('Manifest: networks must be an array');
+    networks.forEach((entry, index) => validateNetwork(entry, `networks[${index}]`));
+    const networkNames = networks.map((entry) => entry.name);
+    const repeatedNetwork = networkNames.find((name, index) => networkNames.indexOf(name) !== index);
+    if (repeatedNetwork !== undefined) throw new Error(`Manifest: network "${repeatedNetwork}" is listed twice`);
+
+    /**
+     * The networks, in manifest order: each with a `name`; an ONNX network also with its `file`, `inputs`
+     * and `outputs` (`{name, shape}` each); and whatever its export adds.
+     *
+     * @type {Object[]}
+     */
+    this.networks = networks;
   }
 
   /**
@@ -104,12 +121,35 @@ export class Manifest {
   }
 
   /**
-   * The absolute URL of a character's glTF file.
+   * The entry of one network.
    *
-   * @param {Object} entry - A character entry of this manifest.
+   * @param {string} name - The network's name, e.g. "transfer".
+   * @returns {Object}
+   * @throws {Error} `Manifest: no network ...` listing the networks it has.
+   */
+  network(name) {
+    const entry = this.networks.find((candidate) => candidate.name === name);
+    if (!entry) {
+      const listed = this.networks.map((candidate) => candidate.name).join(', ') || 'none';
+      throw new Error(`Manifest: no network "${name}" in the manifest; it lists ${listed}`);
+    }
+    return entry;
+  }
+
+  /**
+   * The absolute URL of a character's glTF file or a network's ONNX file.
+   *
+   * @param {Object} entry - A character or network entry of this manifest.
    * @returns {string}
+   * @throws {Error} `Manifest: ...` when the manifest has no URL.
    */
   fileUrl(entry) {
+    if (this.url === null) {
+      throw new Error(
+        `Manifest: cannot resolve ${entry.file}: the manifest has no URL; give the constructor one or use `
+        + 'Manifest.load()',
+      );
+    }
     return new URL(entry.file, this.url).href;
   }
 }
@@ -153,6 +193,33 @@ function validateCharacter(entry, where, classes) {
   if (!(Number.isFinite(fov) && fov > 0 && fov < 180)) {
     throw new Error(`Manifest: ${where}.view.fov must be degrees between 0 and 180`);
   }
+}
+
+function validateNetwork(entry, where) {
+  expectObject(entry, where);
+  expectString(entry.name, `${where}.name`);
+  where = `network "${entry.name}"`;
+  // An entry without a file is calibration data that a method reads (the geometric baseline's).
+  if (entry.file === undefined) return;
+  expectString(entry.file, `${where}.file`);
+  for (const key of ['inputs', 'outputs']) {
+    if (!Array.isArray(entry[key]) || entry[key].length === 0) {
+      throw new Error(`Manifest: ${where}.${key} must be a non-empty array`);
+    }
+    entry[key].forEach((tensor, index) => {
+      const at = `${where}.${key}[${index}]`;
+      expectObject(tensor, at);
+      expectString(tensor.name, `${at}.name`);
+      if (!Array.isArray(tensor.shape) || !tensor.shape.every(isDimension)) {
+        throw new Error(`Manifest: ${at}.shape must be an array of positive integers and dimension names`);
+      }
+    });
+  }
+}
+
+/** A tensor dimension: a size, or the name of a free one ("batch"). */
+function isDimension(size) {
+  return (Number.isInteger(size) && size > 0) || (typeof size === 'string' && size !== '');
 }
 
 function expectObject(value, where) {

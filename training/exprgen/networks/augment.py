@@ -27,6 +27,14 @@ class AugmentConfig:
 
 def augment(images: torch.Tensor, config: AugmentConfig, generator: torch.Generator) -> torch.Tensor:
     """(N, C, H, W) images -> the same shape, each image flipped, rotated, cropped and scaled at random."""
+    return augment_with_flips(images, config, generator)[0]
+
+
+def augment_with_flips(
+    images: torch.Tensor, config: AugmentConfig, generator: torch.Generator
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Like `augment`, and which images were mirrored ((N,) bool): a target with a left and a right side
+    (a rig's _L and _R controls) has to be mirrored with its image."""
     n = images.shape[0]
 
     def uniform(low: float, high: float) -> torch.Tensor:
@@ -45,4 +53,5 @@ def augment(images: torch.Tensor, config: AugmentConfig, generator: torch.Genera
         torch.stack([sin * mirror, cos, shift[:, 1]], dim=1),
     ], dim=1)  # (N, 2, 3)
     grid = F.affine_grid(theta, list(images.shape), align_corners=False)  # (N, H, W, 2)
-    return F.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
+    warped = F.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
+    return warped, mirror < 0

@@ -1,8 +1,10 @@
-"""`exprgen train`, `exprgen export` and `exprgen evaluate`: one stage per network (the HCNN for now).
+"""`exprgen train`, `exprgen export` and `exprgen evaluate`: the HCNN on its own, and every stage at once.
 
     exprgen train hcnn                # the CPU recipe: var/runs/hcnn/last.pt
     exprgen export hcnn               # models/hcnn.onnx and its models/manifest.json entry
     exprgen evaluate hcnn             # reports/hcnn/: accuracy per class and confusion matrices
+    exprgen train all                 # every stage, exported to models/ (exprgen.transfer.cli)
+    exprgen evaluate transfer         # reports/transfer/
 """
 
 import argparse
@@ -12,6 +14,7 @@ from pathlib import Path
 
 from exprgen.errors import UserError
 from exprgen.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
+from exprgen.transfer.cli import add_evaluate_transfer, add_train_all
 
 RUNS_DIR = REPO_ROOT / "var" / "runs"
 DEFAULT_CHECKPOINT = RUNS_DIR / "hcnn" / "last.pt"
@@ -34,6 +37,7 @@ def add_network_commands(commands: argparse._SubParsersAction) -> None:
                       help="CPU threads for torch (default 1: with other work on a 2-core machine a second thread "
                       "mostly waits; --quick took 4.3 minutes on two against 70 to 90 seconds on one)")
     hcnn.set_defaults(run=_train_hcnn)
+    add_train_all(train)
 
     export = _group(commands, "export", "export a trained network to ONNX in models/ and the manifest")
     export_hcnn = export.add_parser("hcnn", help="models/hcnn.onnx from a checkpoint, checked against torch")
@@ -46,6 +50,7 @@ def add_network_commands(commands: argparse._SubParsersAction) -> None:
     evaluate_hcnn.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
     evaluate_hcnn.add_argument("--out", type=Path, default=REPORTS_DIR / "hcnn", help="default: %(default)s")
     evaluate_hcnn.set_defaults(run=_evaluate_hcnn)
+    add_evaluate_transfer(evaluate)
 
 
 def _group(commands: argparse._SubParsersAction, name: str, help_text: str) -> argparse._SubParsersAction:

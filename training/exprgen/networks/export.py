@@ -27,62 +27,75 @@ class ExportError(RuntimeError):
 
 
 class MirrorAveraged(nn.Module):
-    """The HCNN's logits averaged over each face and its mirror image.
+    """A network's outputs averaged over each face and its mirror image.
 
     Flips are training augmentation, so both views are faces the network knows; averaging them gained 0.6
     points on FER2013 test (63.0% to 63.6%, the CPU recipe's model) for twice a sub-millisecond network. It
-    lives inside the exported graph, so every client gets it without code of its own.
+    lives inside the exported graph, so every client gets it without code of its own. `permutation` reorders
+    the mirror's outputs first where they have a left and a right (a rig's _L and _R controls).
     """
 
-    def __init__(self, model: Hcnn) -> None:
+    def __init__(self, model: nn.Module, permutation: list[int] | None = None) -> None:
         super().__init__()
         self.model = model
+        self.permutation = permutation
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         n = images.shape[0]
-        logits = self.model(torch.cat([images, images.flip(-1)]))  # (2N, classes): faces, then mirrors
-        return (logits[:n] + logits[n:]) / 2  # (N, classes)
+        outputs = self.model(torch.cat([images, images.flip(-1)]))  # (2N, outputs): faces, then mirrors
+        mirrored = outputs[n:] if self.permutation is None else outputs[n:, self.permutation]
+        return (outputs[:n] + mirrored) / 2  # (N, outputs)
 
 
 def export_onnx(model: Hcnn, path: Path, mirror: bool = True, tolerance: float = TOLERANCE,
                 check_batches: int = 4) -> bytes:
-    """Write `model` to `path` as ONNX (batch dimension dynamic) and return the file's bytes; with `mirror`,
-    the graph averages each face's logits with its mirror image's (MirrorAveraged).
+    """Write the HCNN `model` to `path` as ONNX (see export_checked) and return the file's bytes; with
+    `mirror`, the graph averages each face's logits with its mirror image's (MirrorAveraged)."""
+    c = model.config
+    return export_checked(MirrorAveraged(model) if mirror else model, path, (c.in_channels, c.image_size, c.image_size),
+                          [OUTPUT_NAME], tolerance, check_batches)
+
+
+def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, int], output_names: list[str],
+                   tolerance: float = TOLERANCE, check_batches: int = 4) -> bytes:
+    """Write `model` (images (N, *image_shape) in, a tensor or a tuple of them out) to `path` as ONNX, batch
+    dimension dynamic, input named INPUT_NAME, and return the file's bytes.
 
     Before anything is written, onnxruntime runs the graph on `check_batches` random batches (sizes 1 to 50,
-    pixels uniform in [0, 1], a fixed seed) and its logits must match torch's within `tolerance` (absolute),
-    else ExportError. The model is exported in evaluation mode (dropout off, batch norm on its running
-    statistics) and in float32, whatever precision it was trained in.
+    pixels uniform in [0, 1], a fixed seed) and every output must match torch's within `tolerance`
+    (absolute), else ExportError. The model is exported in evaluation mode (dropout off, batch norm on its
+    running statistics) and in float32, whatever precision it was trained in.
 
-    The TorchScript-based exporter is used (`dynamo=False`): this plain convolution stack needs nothing the
+    The TorchScript-based exporter is used (`dynamo=False`): these plain convolution stacks need nothing the
     torch.export-based one adds, and that one needs the extra `onnxscript` package.
     """
     import onnxruntime
 
-    c = model.config
-    model = (MirrorAveraged(model) if mirror else model).eval().float()
-    example = torch.rand(1, c.in_channels, c.image_size, c.image_size)
+    model = model.eval().float()
+    example = torch.rand(1, *image_shape)
     buffer = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # the notice that dynamo=True is the new default
         torch.onnx.export(
             model, (example,), buffer, dynamo=False, opset_version=OPSET,
-            input_names=[INPUT_NAME], output_names=[OUTPUT_NAME],
-            dynamic_axes={INPUT_NAME: {0: "batch"}, OUTPUT_NAME: {0: "batch"}},
+            input_names=[INPUT_NAME], output_names=output_names,
+            dynamic_axes={name: {0: "batch"} for name in [INPUT_NAME, *output_names]},
         )
     onnx_bytes = buffer.getvalue()
 
     session = onnxruntime.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     generator = torch.Generator().manual_seed(0)
     for size in np.linspace(1, 50, check_batches).astype(int):
-        images = torch.rand(int(size), c.in_channels, c.image_size, c.image_size, generator=generator)
+        images = torch.rand(int(size), *image_shape, generator=generator)
         with torch.no_grad():
-            expected = model(images).numpy()
-        (actual,) = session.run([OUTPUT_NAME], {INPUT_NAME: images.numpy()})
-        error = float(np.abs(actual - expected).max())
-        if error > tolerance:
-            raise ExportError(f"export_onnx: onnxruntime and torch differ by {error:.2e} (> {tolerance:g}) "
-                              f"on a batch of {size}")
+            expected = model(images)
+        expected = [expected] if isinstance(expected, torch.Tensor) else list(expected)
+        actual = session.run(output_names, {INPUT_NAME: images.numpy()})
+        for name, want, got in zip(output_names, expected, actual):
+            error = float(np.abs(got - want.numpy()).max())
+            if error > tolerance:
+                raise ExportError(f"export_checked: onnxruntime and torch differ by {error:.2e} (> {tolerance:g}) "
+                                  f"in {name!r} on a batch of {size}")
     path.parent.mkdir(parents=True, exist_ok=True)
     partial = path.with_suffix(".partial")
     partial.write_bytes(onnx_bytes)

@@ -80,16 +80,24 @@ def _font(size: int) -> ImageFont.FreeTypeFont:
 
 
 def draw_confusion(evaluation: Evaluation, classes: tuple[str, ...], cell: int = 64) -> Image.Image:
-    """The row-normalised confusion matrix as a heat map, each cell labelled with its share and count."""
+    """The HCNN's row-normalised confusion matrix of one test set."""
+    return draw_matrix(evaluation.confusion, classes,
+                       f"{evaluation.set.key}: accuracy {100 * evaluation.accuracy:.1f}% of {evaluation.images}",
+                       "predicted", "rows: true class", cell)
+
+
+def draw_matrix(confusion, classes: tuple[str, ...], title: str, columns: str, rows: str,
+                cell: int = 64) -> Image.Image:
+    """A row-normalised (classes x classes) count matrix as a heat map, each cell labelled with its share and
+    count; `columns` and `rows` say what the axes are."""
     n = len(classes)
     left, top = 110, 70
-    image = Image.new("RGB", (left + n * cell + 20, top + n * cell + 60), "white")
+    image = Image.new("RGB", (max(left + n * cell + 20, 12 + 8 * len(title)), top + n * cell + 60), "white")
     draw = ImageDraw.Draw(image)
-    title, small, label = _font(16), _font(12), _font(13)
-    draw.text((10, 10), f"{evaluation.set.key}: accuracy {100 * evaluation.accuracy:.1f}% of {evaluation.images}",
-              fill=INK, font=title)
-    draw.text((left, 40), "predicted", fill=INK, font=label)
-    totals = evaluation.confusion.sum(axis=1)
+    heading, small, label = _font(16), _font(12), _font(13)
+    draw.text((10, 10), title, fill=INK, font=heading)
+    draw.text((left, 40), columns, fill=INK, font=label)
+    totals = confusion.sum(axis=1)
     for i in range(n):
         y = top + i * cell
         draw.text((10, y + cell // 2 - 8), classes[i], fill=INK, font=label)
@@ -97,7 +105,7 @@ def draw_confusion(evaluation: Evaluation, classes: tuple[str, ...], cell: int =
                   font=label)
         for j in range(n):
             x = left + j * cell
-            count = int(evaluation.confusion[i, j])
+            count = int(confusion[i, j])
             share = count / totals[i] if totals[i] else 0.0
             fill = tuple(round(255 + (h - 255) * share) for h in HIGH)
             draw.rectangle([x, y, x + cell - 1, y + cell - 1], fill=fill, outline=GRID)
@@ -105,37 +113,44 @@ def draw_confusion(evaluation: Evaluation, classes: tuple[str, ...], cell: int =
             if totals[i]:
                 draw.text((x + 6, y + 14), f"{100 * share:.0f}%", fill=text, font=label)
                 draw.text((x + 6, y + 34), str(count), fill=text, font=small)
-    draw.text((10, top + n * cell + 30), "rows: true class", fill=INK, font=small)
+    draw.text((10, top + n * cell + 30), rows, fill=INK, font=small)
     return image
 
 
 def draw_per_class(evaluations: list[Evaluation], classes: tuple[str, ...]) -> Image.Image:
-    """Grouped bars: per-class accuracy, one bar per test set, with a legend."""
-    n, sets = len(classes), len(evaluations)
+    """Grouped bars: the HCNN's per-class accuracy, one bar per test set."""
+    series = [(f"{e.set.key} ({100 * e.accuracy:.1f}%)", e.per_class) for e in evaluations]
+    return draw_bars(series, classes, "HCNN accuracy per class (%)")
+
+
+def draw_bars(series: list[tuple[str, list[float | None]]], classes: tuple[str, ...], title: str) -> Image.Image:
+    """Grouped bars of shares in [0, 1] per class, one bar per (legend label, values) series; None leaves a
+    gap."""
+    n, sets = len(classes), len(series)
     bar, gap, height = 12, 18, 260
     left, top = 50, 40
     group = sets * bar + gap
     legend_top = top + height + 40
-    image = Image.new("RGB", (left + n * group + 20, legend_top + 20 * sets + 10), "white")
+    image = Image.new("RGB", (max(left + n * group + 20, 420), legend_top + 20 * sets + 10), "white")
     draw = ImageDraw.Draw(image)
     font, small = _font(13), _font(11)
-    draw.text((10, 10), "HCNN accuracy per class (%)", fill=INK, font=_font(16))
+    draw.text((10, 10), title, fill=INK, font=_font(16))
     for percent in range(0, 101, 20):
         y = top + height - height * percent / 100
         draw.line([left, y, left + n * group, y], fill=GRID)
         draw.text((10, y - 7), f"{percent}", fill=INK, font=small)
     for c, name in enumerate(classes):
         x0 = left + c * group + gap // 2
-        for s, evaluation in enumerate(evaluations):
-            value = evaluation.per_class[c]
+        for s, (_, values) in enumerate(series):
+            value = values[c]
             if value is None:
                 continue
             x = x0 + s * bar
             draw.rectangle([x, top + height - height * value, x + bar - 2, top + height],
                            fill=SET_COLOURS[s % len(SET_COLOURS)])
         draw.text((x0, top + height + 8), SHORT_NAMES.get(name, name), fill=INK, font=font)
-    for s, evaluation in enumerate(evaluations):
+    for s, (label, _) in enumerate(series):
         y = legend_top + 20 * s
         draw.rectangle([left, y + 2, left + 12, y + 14], fill=SET_COLOURS[s % len(SET_COLOURS)])
-        draw.text((left + 20, y), f"{evaluation.set.key} ({100 * evaluation.accuracy:.1f}%)", fill=INK, font=font)
+        draw.text((left + 20, y), label, fill=INK, font=font)
     return image

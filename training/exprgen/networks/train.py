@@ -3,23 +3,22 @@
     result = train_hcnn(TrainConfig(), HcnnConfig(), out_dir)   # writes out_dir/last.pt after every epoch
     result = train_hcnn(..., resume=out_dir / "last.pt")        # continues where that run stopped
 
-Runs are repeatable: every epoch reseeds its shuffling, augmentation and dropout from (seed, epoch), so a
-resumed run draws what an uninterrupted one would have.
+Runs are repeatable (exprgen.networks.fit): every epoch reseeds its shuffling, augmentation and dropout from
+(seed, epoch), so a resumed run draws what an uninterrupted one would have.
 """
 
 import math
-import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 import torch
 import torch.nn.functional as F
-from tqdm import tqdm
 
 from exprgen.data.expressions import Faces, load_faces
 from exprgen.errors import UserError
-from exprgen.networks.augment import AugmentConfig, augment
+from exprgen.networks.augment import AugmentConfig
+from exprgen.networks.fit import EpochPlan, cosine_rate, fit_epochs
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
 
@@ -78,10 +77,7 @@ class TrainConfig:
         """The learning rate at a fractional epoch (epoch 2.5 = halfway through the third epoch)."""
         if self.schedule == "step":
             return self.lr * 0.1 ** math.floor(epoch / self.step_epochs)
-        if epoch < self.warmup_epochs:
-            return self.lr * epoch / self.warmup_epochs
-        progress = (epoch - self.warmup_epochs) / max(self.epochs - self.warmup_epochs, 1e-9)
-        return self.lr * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
+        return cosine_rate(self.lr, epoch, self.epochs, self.warmup_epochs)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -137,58 +133,26 @@ def _optimizer(model: Hcnn, config: TrainConfig) -> torch.optim.SGD:
 def _train(model: Hcnn, optimizer: torch.optim.SGD, config: TrainConfig, history: list[dict], out_dir: Path,
            command: str) -> TrainResult:
     """The epochs from len(history) to config.epochs."""
-    # channels_last: oneDNN's convolutions run about 1.5x faster on this layout (in place: the optimizer
-    # keeps the same parameter objects).
-    model.to(memory_format=torch.channels_last)
-    start_epoch = len(history)
     train, validation = training_data(config)
     images, labels = to_tensor(train.images), torch.from_numpy(train.labels)
     validation_images, validation_labels = to_tensor(validation.images), torch.from_numpy(validation.labels)
     out_dir.mkdir(parents=True, exist_ok=True)
     checkpoint_path = out_dir / "last.pt"
-    steps = len(labels) // config.batch_size  # the last partial batch is dropped: BN wants full batches
-    if steps == 0:
-        raise UserError(f"{len(labels)} training images are fewer than one batch of {config.batch_size}")
-    seconds = history[-1]["seconds"] if history else 0.0
+    plan = EpochPlan(config.epochs, config.batch_size, config.seed, config.bf16, config.augment,
+                     config.learning_rate)
 
-    for epoch in range(start_epoch, config.epochs):
-        began = time.perf_counter()
-        generator = torch.Generator().manual_seed(config.seed * 100_003 + epoch)
-        torch.manual_seed(config.seed * 100_003 + epoch)  # dropout
-        order = torch.randperm(len(labels), generator=generator)
-        model.train()
-        total_loss, correct = 0.0, 0
-        bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{config.epochs}", unit=" batch", leave=False)
-        for step in bar:
-            batch = order[step * config.batch_size:(step + 1) * config.batch_size]
-            x = augment(images[batch], config.augment, generator).contiguous(memory_format=torch.channels_last)
-            y = labels[batch]
-            for group in optimizer.param_groups:
-                group["lr"] = config.learning_rate(epoch + step / steps)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=config.bf16):
-                logits = model(x)
-            loss = F.cross_entropy(logits.float(), y, label_smoothing=config.label_smoothing)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            total_loss += loss.item()
-            correct += int((logits.argmax(1) == y).sum())
-            if step % 20 == 0:
-                bar.set_postfix(loss=f"{total_loss / (step + 1):.3f}", lr=f"{optimizer.param_groups[0]['lr']:.4f}")
-        validation_accuracy = accuracy(predict(model, validation_images), validation_labels)
-        seconds += time.perf_counter() - began
-        history.append({
-            "epoch": epoch + 1,
-            "loss": round(total_loss / steps, 4),
-            "train_accuracy": round(correct / (steps * config.batch_size), 4),
-            "validation_accuracy": round(validation_accuracy, 4),
-            "seconds": round(seconds, 1),
-        })
-        tqdm.write(
-            f"epoch {epoch + 1}/{config.epochs}: loss {history[-1]['loss']:.3f}, train accuracy "
-            f"{history[-1]['train_accuracy']:.3f}, validation accuracy {validation_accuracy:.3f}, {seconds:.0f} s"
-        )
+    def loss(logits: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, float]:
+        value = F.cross_entropy(logits, y, label_smoothing=config.label_smoothing)
+        return value, float((logits.argmax(1) == y).sum())
+
+    def validate() -> dict:
+        return {"validation_accuracy": accuracy(predict(model, validation_images), validation_labels)}
+
+    def save(history: list[dict]) -> None:
         save_checkpoint(checkpoint_path, model, optimizer, config, history, command)
+
+    history = fit_epochs(model, optimizer, plan, images, labels, loss, validate, history, save,
+                         score_name="train_accuracy")
     return TrainResult(model, checkpoint_path, history)
 
 

@@ -1,0 +1,75 @@
+"""Python's transfer results for tests/web/transfer.test.js, which runs this and compares the browser code.
+
+    .venv/bin/python tests/python/transfer_reference.py OUT_DIR MODELS_DIR
+
+Takes a few 48x48 gray crops (FER2013 test images as they are, and the face pipeline's aligned crop of a
+photo), runs TransferNetworks.transfer and perceive on them with MODELS_DIR's networks, and writes
+OUT_DIR/cases.json and, per case, OUT_DIR/NAME.gray: the crop's bytes, which the JS test feeds to
+ExpressionTransfer. Exits 3 with the reason on stderr when ../shared/data is missing, 2 when MODELS_DIR
+has no transfer networks.
+"""
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from face_photos import MissingDataError, data_images, faces, photo  # noqa: E402
+
+from exprgen.errors import UserError  # noqa: E402
+from exprgen.face.pipeline import FacePipeline, FacePipelineOptions  # noqa: E402
+from exprgen.transfer.runtime import TransferNetworks  # noqa: E402
+
+
+def crops() -> list[tuple[str, np.ndarray]]:
+    """(name, (48, 48) uint8 crop, not equalized) pairs."""
+    # Every 1700th by sorted name: spread over the class folders.
+    fer = [np.asarray(image.convert("L")) for image in data_images("fer2013/test.tar.gz", 4, every=1700)]
+    with FacePipeline(FacePipelineOptions()) as pipeline:
+        face = pipeline.detect(np.asarray(photo([(faces(1)[0], 200, 90, 260, 8.0)])))
+    if face is None:
+        raise RuntimeError("transfer_reference.py: the face pipeline found no face in the test photo")
+    return [*((f"fer2013-{index}", crop) for index, crop in enumerate(fer)), ("photo-crop", face.crop)]
+
+
+def main(out_dir: Path, models_dir: Path) -> None:
+    torch.set_num_threads(1)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cases = crops()
+    networks = TransferNetworks.load(models_dir)
+    batch = np.stack([crop for _, crop in cases])  # (N, 48, 48)
+    transfer = networks.transfer(batch)
+    perceived = networks.perceive(batch)
+    written = []
+    for index, (name, crop) in enumerate(cases):
+        (out_dir / f"{name}.gray").write_bytes(crop.tobytes())
+        written.append({
+            "name": name,
+            "crop": f"{name}.gray",
+            "width": crop.shape[1],
+            "height": crop.shape[0],
+            "transfer": {
+                "expression": dict(zip(networks.classes, transfer.expression[index].tolist())),
+                "rigs": {character: dict(zip(networks.parameters[character], rig[index].tolist()))
+                         for character, rig in transfer.rigs.items()},
+            },
+            "perceive": {"expression": dict(zip(networks.classes, perceived[index].tolist()))},
+        })
+    (out_dir / "cases.json").write_text(json.dumps(written))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 3:
+        sys.exit("usage: transfer_reference.py OUT_DIR MODELS_DIR")
+    try:
+        main(Path(sys.argv[1]), Path(sys.argv[2]))
+    except MissingDataError as error:
+        print(f"transfer_reference.py: {error}", file=sys.stderr)
+        sys.exit(3)
+    except UserError as error:
+        print(f"transfer_reference.py: {error}", file=sys.stderr)
+        sys.exit(2)

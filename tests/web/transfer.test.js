@@ -1,0 +1,188 @@
+// The browser's expression transfer (web/src/transfer/) against Python's (training/exprgen/transfer/runtime.py)
+// on the same crops: tests/python/transfer_reference.py picks the crops and writes their bytes and its
+// results; this runs ExpressionTransfer on the very same bytes under Node (onnxruntime-web, WASM backend).
+import { spawnSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+
+import * as ort from 'onnxruntime-web';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+
+import { Manifest } from '../../web/src/Manifest.js';
+import { ExpressionTransfer } from '../../web/src/transfer/ExpressionTransfer.js';
+
+const ROOT = fileURLToPath(new URL('../..', import.meta.url));
+// The models both languages run: the committed ones (`exprgen train all` exports them).
+const MODELS = join(ROOT, 'models');
+// Probabilities and rig values are in [0, 1]; the two runtimes may differ in float32 rounding only.
+const TOLERANCE = 1e-4;
+
+ort.env.wasm.numThreads = 1;
+
+let scratch;
+let cases;
+let manifestJson;
+let transfer;
+
+function models() {
+  return { transferModel: join(MODELS, 'transfer.onnx'), scnnModel: join(MODELS, 'scnn.onnx') };
+}
+
+beforeAll(async () => {
+  scratch = mkdtempSync(join(tmpdir(), 'exprgen-transfer-'));
+  const python = join(ROOT, '.venv', 'bin', 'python');
+  const script = join(ROOT, 'tests', 'python', 'transfer_reference.py');
+  const result = spawnSync(python, [script, scratch, MODELS], { cwd: ROOT, encoding: 'utf8', timeout: 120_000 });
+  if (result.error || result.status !== 0) {
+    throw new Error(
+      `transfer_reference.py failed (${result.error?.message ?? `exit ${result.status}`}): ${result.stderr}`,
+    );
+  }
+  cases = JSON.parse(readFileSync(join(scratch, 'cases.json'), 'utf8'));
+  manifestJson = JSON.parse(readFileSync(join(MODELS, 'manifest.json'), 'utf8'));
+  transfer = await ExpressionTransfer.create({ manifest: manifestJson, ...models() });
+}, 120_000);
+
+afterAll(async () => {
+  await transfer?.close();
+  if (scratch) rmSync(scratch, { recursive: true, force: true });
+});
+
+function cropOf(testCase) {
+  const data = new Uint8Array(readFileSync(join(scratch, testCase.crop)));
+  return { data, width: testCase.width, height: testCase.height, channels: 1 };
+}
+
+/** The largest difference between two objects of numbers with the same keys in the same order. */
+function maxDifference(actual, expected) {
+  expect(Object.keys(actual)).toEqual(Object.keys(expected));
+  return Object.keys(expected).reduce((worst, key) => Math.max(worst, Math.abs(actual[key] - expected[key])), 0);
+}
+
+describe('ExpressionTransfer (JS) against Python', () => {
+  it('reads crops from the data sets and the face pipeline', () => {
+    expect(cases.map((testCase) => testCase.name)).toContain('photo-crop');
+    expect(cases.length).toBeGreaterThanOrEqual(3);
+  });
+
+  it("gives Python's expression probabilities and every rig value", async () => {
+    for (const testCase of cases) {
+      const { expression, rigs } = await transfer.transfer(cropOf(testCase));
+      expect(maxDifference(expression, testCase.transfer.expression), testCase.name).toBeLessThan(TOLERANCE);
+      expect(Object.keys(rigs)).toEqual(Object.keys(testCase.transfer.rigs));
+      for (const [character, rig] of Object.entries(testCase.transfer.rigs)) {
+        expect(maxDifference(rigs[character], rig), `${testCase.name} ${character}`).toBeLessThan(TOLERANCE);
+      }
+    }
+  }, 60_000);
+
+  it("gives Python's SCNN probabilities", async () => {
+    for (const testCase of cases) {
+      const { expression } = await transfer.perceive(cropOf(testCase));
+      expect(maxDifference(expression, testCase.perceive.expression), testCase.name).toBeLessThan(TOLERANCE);
+      const total = Object.values(expression).reduce((sum, p) => sum + p, 0);
+      expect(Math.abs(total - 1)).toBeLessThan(1e-9);
+    }
+  }, 60_000);
+
+  it('keys every rig by its character\'s parameters, in the manifest\'s order', async () => {
+    const manifest = new Manifest(manifestJson, null);
+    const { rigs } = await transfer.transfer(cropOf(cases[0]));
+    expect(Object.keys(rigs)).toEqual(transfer.characters);
+    for (const character of transfer.characters) {
+      const names = manifest.character(character).parameters.map((parameter) => parameter.name);
+      expect(Object.keys(rigs[character])).toEqual(names);
+    }
+  });
+});
+
+describe('ExpressionTransfer refuses', () => {
+  function withTransferEntry(change) {
+    const json = structuredClone(manifestJson);
+    change(json.networks.find((entry) => entry.name === 'transfer'), json);
+    return json;
+  }
+
+  it('a manifest without the transfer network, naming the command that exports it', async () => {
+    const json = structuredClone(manifestJson);
+    json.networks = json.networks.filter((entry) => entry.name !== 'transfer');
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'ExpressionTransfer: the manifest lists no transfer network; run `exprgen train all`',
+    );
+  });
+
+  it('a rig output whose parameters are not its character\'s', async () => {
+    let rig;
+    const json = withTransferEntry((entry) => {
+      rig = entry.outputs.find((output) => 'character' in output);
+      rig.parameters = [...rig.parameters].reverse();
+    });
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      `ExpressionTransfer: the transfer network's output "${rig.name}" does not list ${rig.character}'s `
+      + "parameters in the manifest's order (the character changed after training); run `exprgen train all`",
+    );
+  });
+
+  it('a rig output for a character the manifest does not list', async () => {
+    const json = withTransferEntry((entry) => {
+      entry.outputs.find((output) => 'character' in output).character = 'nobody';
+    });
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'ExpressionTransfer: the transfer network drives character "nobody", which the manifest does not list',
+    );
+  });
+
+  it('an expression output that does not have one value per class', async () => {
+    const json = withTransferEntry((entry) => {
+      entry.outputs.find((output) => output.name === 'expression').shape = ['batch', 5];
+    });
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'ExpressionTransfer: the transfer network must have an output "expression" of (batch, 7), one per class',
+    );
+  });
+
+  it('a transfer entry without its file', async () => {
+    const json = withTransferEntry((entry) => delete entry.file);
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      "ExpressionTransfer: the manifest's transfer entry names no ONNX file; run `exprgen train all`",
+    );
+  });
+
+  it('an ill-formed network entry, through the Manifest', async () => {
+    const json = withTransferEntry((entry) => (entry.outputs[0].shape = 'batch, 7'));
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'Manifest: network "transfer".outputs[0].shape must be an array of positive integers and dimension names',
+    );
+  });
+
+  it('a JSON manifest without the models (it has no URL to find them from)', async () => {
+    await expect(ExpressionTransfer.create({ manifest: manifestJson })).rejects.toThrow(
+      'ExpressionTransfer: transferModel is needed with a manifest given as JSON',
+    );
+  });
+
+  it('an unknown option', async () => {
+    await expect(ExpressionTransfer.create({ manifest: manifestJson, model: 'x.onnx' })).rejects.toThrow(
+      'ExpressionTransfer: unknown option model',
+    );
+  });
+
+  it('a crop of another size or colour', async () => {
+    const rgb = { data: new Uint8Array(48 * 48 * 3), width: 48, height: 48, channels: 3 };
+    await expect(transfer.transfer(rgb)).rejects.toThrow(
+      'ExpressionTransfer: transfer() needs a 48x48 gray crop, as FacePipeline makes with its default cropSize '
+      + 'and grayscale; got 48x48 with 3 channels',
+    );
+    const large = { data: new Uint8Array(64 * 64), width: 64, height: 64, channels: 1 };
+    await expect(transfer.perceive(large)).rejects.toThrow('ExpressionTransfer: perceive() needs a 48x48 gray crop');
+  });
+
+  it('to run after close()', async () => {
+    const closing = await ExpressionTransfer.create({ manifest: manifestJson, ...models() });
+    await closing.close();
+    await expect(closing.transfer(cropOf(cases[0]))).rejects.toThrow('ExpressionTransfer: transfer() after close()');
+    await expect(closing.perceive(cropOf(cases[0]))).rejects.toThrow('ExpressionTransfer: perceive() after close()');
+  });
+});

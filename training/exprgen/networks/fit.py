@@ -1,0 +1,114 @@
+"""The SGD loop every image network trains with (HCNN, SCNN, 3D-CNN): repeatable epochs, a learning rate
+set per step, bfloat16 autocast, progress bars, a checkpoint after every epoch.
+
+    history = fit_epochs(model, optimizer, plan, images, targets, loss, validate, history, save)
+
+Every epoch reseeds its shuffling, augmentation and dropout from (seed, epoch), so a resumed run draws what
+an uninterrupted one would have.
+"""
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from tqdm import tqdm
+
+from exprgen.errors import UserError
+from exprgen.networks.augment import AugmentConfig, augment_with_flips
+
+
+def cosine_rate(lr: float, epoch: float, epochs: int, warmup_epochs: float) -> float:
+    """A linear warm-up over `warmup_epochs`, then a cosine decay to 0 at `epochs` (epoch may be fractional)."""
+    if epoch < warmup_epochs:
+        return lr * epoch / warmup_epochs
+    progress = (epoch - warmup_epochs) / max(epochs - warmup_epochs, 1e-9)
+    return lr * 0.5 * (1 + math.cos(math.pi * min(progress, 1.0)))
+
+
+@dataclass(frozen=True)
+class EpochPlan:
+    """What fit_epochs needs of a training configuration."""
+
+    epochs: int
+    batch_size: int
+    seed: int
+    bf16: bool
+    augment: AugmentConfig
+    learning_rate: Callable[[float], float]
+    """Learning rate at a fractional epoch."""
+
+
+Loss = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, float]]
+"""(outputs, targets) -> (the loss to minimise, a score summed over the batch: correct answers, say)."""
+
+
+def fit_epochs(
+    model: torch.nn.Module,
+    optimizer: torch.optim.Optimizer,
+    plan: EpochPlan,
+    images: torch.Tensor,
+    targets: torch.Tensor,
+    loss: Loss,
+    validate: Callable[[], dict],
+    history: list[dict],
+    save: Callable[[list[dict]], None],
+    mirror_targets: Callable[[torch.Tensor], torch.Tensor] | None = None,
+    score_name: str = "train_score",
+) -> list[dict]:
+    """Train from epoch len(history) to plan.epochs on (N, C, H, W) `images` and their (N, ...) `targets`.
+
+    `mirror_targets` maps the targets of mirrored images (a rig's left and right swapped); without it
+    targets are taken to be the same for a face and its mirror (an expression class). After each epoch
+    `validate()` gives the metrics recorded beside loss, train score and time, and `save(history)` writes
+    the checkpoint. The loss's score, averaged over the epoch's images, is recorded as `score_name`. Returns
+    the history, one entry per epoch.
+    """
+    # channels_last: oneDNN's convolutions run about 1.5x faster on this layout (in place: the optimizer
+    # keeps the same parameter objects).
+    model.to(memory_format=torch.channels_last)
+    steps = len(images) // plan.batch_size  # the last partial batch is dropped: BN wants full batches
+    if steps == 0:
+        raise UserError(f"{len(images)} training images are fewer than one batch of {plan.batch_size}")
+    seconds = history[-1]["seconds"] if history else 0.0
+    for epoch in range(len(history), plan.epochs):
+        began = time.perf_counter()
+        generator = torch.Generator().manual_seed(plan.seed * 100_003 + epoch)
+        torch.manual_seed(plan.seed * 100_003 + epoch)  # dropout
+        order = torch.randperm(len(images), generator=generator)
+        model.train()
+        total_loss, total_score = 0.0, 0.0
+        bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{plan.epochs}", unit=" batch", leave=False)
+        for step in bar:
+            batch = order[step * plan.batch_size:(step + 1) * plan.batch_size]
+            x, mirrored = augment_with_flips(images[batch], plan.augment, generator)
+            y = targets[batch]
+            if mirror_targets is not None:
+                y = torch.where(mirrored.view(-1, *[1] * (y.ndim - 1)), mirror_targets(y), y)
+            for group in optimizer.param_groups:
+                group["lr"] = plan.learning_rate(epoch + step / steps)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=plan.bf16):
+                outputs = model(x.contiguous(memory_format=torch.channels_last))
+            value, score = loss(outputs.float(), y)
+            optimizer.zero_grad(set_to_none=True)
+            value.backward()
+            optimizer.step()
+            total_loss += value.item()
+            total_score += score
+            if step % 20 == 0:
+                bar.set_postfix(loss=f"{total_loss / (step + 1):.3f}", lr=f"{optimizer.param_groups[0]['lr']:.4f}")
+        metrics = validate()
+        seconds += time.perf_counter() - began
+        history.append({
+            "epoch": epoch + 1,
+            "loss": round(total_loss / steps, 4),
+            score_name: round(total_score / (steps * plan.batch_size), 4),
+            **{key: round(value, 4) for key, value in metrics.items()},
+            "seconds": round(seconds, 1),
+        })
+        shown = ", ".join(f"{key.replace('_', ' ')} {value:.3f}" for key, value in history[-1].items()
+                          if key not in ("epoch", "seconds"))
+        tqdm.write(f"epoch {epoch + 1}/{plan.epochs}: {shown}, {seconds:.0f} s")
+        save(history)
+    return history

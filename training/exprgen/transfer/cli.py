@@ -1,0 +1,207 @@
+"""`exprgen transfer`, `exprgen perceive`, and the `all` stage of `exprgen train` and `exprgen evaluate`.
+
+    exprgen train all                       # every stage, data to models/ (resumable)
+    exprgen transfer photo.jpg --json       # expression and every character's rig
+    exprgen transfer face.png --face-crop   # an aligned face crop as research sets ship them
+    exprgen transfer photo.jpg --method geometric
+    exprgen perceive render.png --json      # the SCNN's reading of a character render
+    exprgen evaluate transfer               # reports/transfer/
+"""
+
+import argparse
+import json
+import shlex
+from pathlib import Path
+
+import numpy as np
+
+from exprgen.errors import UserError
+from exprgen.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
+
+RUNS_DIR = REPO_ROOT / "var" / "runs"
+METHODS = ("exprgen", "geometric")
+
+
+def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
+    """Register `exprgen transfer` and `exprgen perceive`."""
+    transfer = commands.add_parser("transfer", help="a human face's expression and every character's rig",
+                                   description="For each photo: the largest face, its expression and the rig of "
+                                   "every character that shows it.")
+    transfer.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="JPEG, PNG, WebP, GIF or BMP files")
+    transfer.add_argument("--json", action="store_true",
+                          help='one JSON object a line: {"file", "face", "expression", "rigs"} or {"file", "error"}')
+    transfer.add_argument("--face-crop", action="store_true",
+                          help="the images are already aligned face crops (as FER2013's 48x48): skip detection")
+    transfer.add_argument("--method", choices=METHODS, default="exprgen",
+                          help="exprgen: the networks (default); geometric: the least-squares baseline that only "
+                          "matches the face's shape")
+    transfer.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
+    transfer.set_defaults(run=_transfer)
+
+    perceive = commands.add_parser("perceive", help="which expression a character render reads as (the SCNN)",
+                                   description="The SCNN's reading of character images as `exprgen render` "
+                                   "draws them (square, the character's own view).")
+    perceive.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="square renders of one character")
+    perceive.add_argument("--character", default=None,
+                          help="whose renders they are, for the face crop (default: the primary character)")
+    perceive.add_argument("--reader", choices=("scnn", "judge"), default="scnn",
+                          help="scnn (default), or the evaluation's independent judge")
+    perceive.add_argument("--json", action="store_true", help='one JSON object a line: {"file", "expression"}')
+    perceive.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
+    perceive.set_defaults(run=_perceive)
+
+
+def add_train_all(train: argparse._SubParsersAction) -> None:
+    parser = train.add_parser("all", help="every stage in order, from ../shared/data to models/ (resumable)",
+                              description="HCNN, character database, SCNN and judge, f-CNN, 3D-CNN, C-MLPs, then "
+                              "the export to models/. Stages whose inputs have not changed are loaded, not "
+                              "trained again.")
+    parser.add_argument("--quick", action="store_true", help="a few minutes on small subsets (the tests' mode)")
+    parser.add_argument("--runs", type=Path, help=f"checkpoint folder (default {RUNS_DIR}, or {RUNS_DIR}/quick)")
+    parser.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="where to export (default: %(default)s)")
+    parser.add_argument("--threads", type=int, default=1, help="CPU threads for torch (default: %(default)s)")
+    parser.set_defaults(run=_train_all)
+
+
+def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
+    parser = evaluate.add_parser("transfer", help="perceptual agreement, consistency and geometric correlation "
+                                 "of ExprGen and the geometric baseline on held-out human images")
+    parser.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
+    parser.add_argument("--out", type=Path, default=REPORTS_DIR / "transfer", help="default: %(default)s")
+    parser.add_argument("--per-set", type=int, default=600,
+                        help="human test images per data set, drawn at random (default: %(default)s)")
+    parser.set_defaults(run=_evaluate_transfer)
+
+
+def _train_all(args: argparse.Namespace) -> int:
+    import torch
+
+    from exprgen.transfer.export import publish
+    from exprgen.transfer.pipeline import PipelineConfig, train_all
+
+    if args.threads < 1:
+        raise UserError(f"--threads must be at least 1, not {args.threads}")
+    torch.set_num_threads(args.threads)
+    runs = args.runs or (RUNS_DIR / "quick" if args.quick else RUNS_DIR)
+    config = PipelineConfig.quick() if args.quick else PipelineConfig()
+    command = shlex.join(["exprgen", "train", "all", *(["--quick"] if args.quick else []),
+                          "--threads", str(args.threads)])
+    trained = train_all(config, runs, runs / ("hcnn-quick" if args.quick else "hcnn"), command)
+    for entry in publish(trained, args.models_dir, command):
+        if "file" in entry:
+            print(f"wrote {args.models_dir / entry['file']} ({entry['bytes']} bytes, onnxruntime agrees with torch)")
+    for stage, history in trained.history.items():
+        last = {key: value for key, value in history[-1].items() if key != "epoch"}
+        print(f"{stage}: {json.dumps(last)}")
+    return 0
+
+
+def _crop_from_image(pixels: np.ndarray) -> np.ndarray:
+    """An aligned face crop as users hand it over (--face-crop): gray, resized to the networks' 48x48."""
+    from PIL import Image
+
+    from exprgen.data.expressions import IMAGE_SIZE
+
+    gray = Image.fromarray(pixels[..., :3]).convert("L")
+    if gray.size != (IMAGE_SIZE, IMAGE_SIZE):
+        gray = gray.resize((IMAGE_SIZE, IMAGE_SIZE), Image.Resampling.BILINEAR)
+    return np.asarray(gray)
+
+
+def _transfer(args: argparse.Namespace) -> int:
+    from exprgen.face.images import ImageError, load_image
+    from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
+    from exprgen.geometry.features import geometric_features, human_points
+    from exprgen.geometry.human import CropLandmarker
+    from exprgen.transfer.baseline import geometric_baseline
+    from exprgen.transfer.runtime import TransferNetworks
+
+    geometric = args.method == "geometric"
+    networks = TransferNetworks.load(args.models_dir)
+    retargeters = geometric_baseline(networks.manifest, args.models_dir) if geometric else None
+    detector = None if args.face_crop else FacePipeline(FacePipelineOptions(landmarks=geometric,
+                                                                            models_dir=args.models_dir))
+    landmarker = CropLandmarker(models_dir=args.models_dir) if geometric and args.face_crop else None
+    failed = 0
+    for path in args.images:
+        try:
+            pixels = load_image(path)
+        except ImageError as error:
+            failed += 1
+            print(json.dumps({"file": str(path), "error": str(error)}) if args.json else f"{path}: {error}")
+            continue
+        if args.face_crop:
+            if pixels.shape[0] != pixels.shape[1]:
+                failed += 1
+                error = (f"a face crop must be square, not {pixels.shape[1]}x{pixels.shape[0]}; leave out "
+                         "--face-crop to find the face in a photo")
+                print(json.dumps({"file": str(path), "error": error}) if args.json else f"{path}: {error}")
+                continue
+            crop = _crop_from_image(pixels)
+            summary = {"box": [0, 0, pixels.shape[1], pixels.shape[0]], "score": None, "count": 1}
+            landmarks = landmarker.landmarks(pixels[..., :3]) if landmarker else None
+        else:
+            face = detector.detect(pixels)
+            if face is None:
+                print(json.dumps({"file": str(path), "face": None, "expression": None, "rigs": {}})
+                      if args.json else f"{path}: no face found")
+                continue
+            crop, summary, landmarks = face.crop, face.summary(), face.landmarks
+        result = networks.transfer(crop[None])
+        expression = {name: round(float(p), 4) for name, p in zip(networks.classes, result.expression[0])}
+        if geometric:
+            features = geometric_features(human_points(landmarks))[None]
+            rigs = {name: networks.rig_dict(name, fit.fit(features)[0]) for name, fit in retargeters.items()}
+        else:
+            rigs = {name: networks.rig_dict(name, rig[0]) for name, rig in result.rigs.items()}
+        if args.json:
+            print(json.dumps({"file": str(path), "face": summary, "expression": expression, "rigs": rigs,
+                              "method": args.method}))
+        else:
+            best = max(expression, key=expression.get)
+            others = f", the largest of {summary['count']} faces" if summary["count"] > 1 else ""
+            print(f"{path}: {best} ({expression[best]:.2f}){others}; rigs for {', '.join(rigs)} "
+                  "(--json prints them)")
+    return 1 if failed else 0
+
+
+def _perceive(args: argparse.Namespace) -> int:
+    from exprgen.data.characters import character_crop, crop_renders
+    from exprgen.face.images import ImageError, load_image
+    from exprgen.render.rigs import character_entry
+    from exprgen.transfer.runtime import TransferNetworks
+
+    networks = TransferNetworks.load(args.models_dir)
+    entry = character_entry(networks.manifest, args.character or networks.primary)
+    failed = 0
+    for path in args.images:
+        try:
+            pixels = load_image(path)
+            if pixels.shape[0] != pixels.shape[1]:
+                raise ImageError(f"{path} is {pixels.shape[1]}x{pixels.shape[0]}; character images are square "
+                                 "renders in the character's own view (`exprgen render`)")
+        except ImageError as error:
+            failed += 1
+            print(json.dumps({"file": str(path), "error": str(error)}) if args.json else f"{path}: {error}")
+            continue
+        crop = crop_renders(pixels[None, ..., :3], character_crop(entry, pixels.shape[0]))
+        probabilities = networks.perceive(crop, args.reader)[0]
+        expression = {name: round(float(p), 4) for name, p in zip(networks.classes, probabilities)}
+        if args.json:
+            print(json.dumps({"file": str(path), "expression": expression}))
+        else:
+            ranked = sorted(expression, key=expression.get, reverse=True)
+            print(f"{path}: " + ", ".join(f"{name} {expression[name]:.2f}" for name in ranked[:3]))
+    return 1 if failed else 0
+
+
+def _evaluate_transfer(args: argparse.Namespace) -> int:
+    from exprgen.transfer.evaluate import evaluate_transfer
+    from exprgen.transfer.report import write_report
+
+    if args.per_set < 1:
+        raise UserError(f"--per-set must be at least 1, not {args.per_set}")
+    evaluation = evaluate_transfer(args.models_dir, args.per_set)
+    for path in write_report(evaluation, args.out):
+        print(f"wrote {path}")
+    return 0

@@ -1,0 +1,87 @@
+"""Training a C-MLP for each secondary character (paper section 4.2.2) on (primary rig, secondary rig)
+pairs drawn from the character expression database.
+
+Each primary image is paired with one image of the secondary:
+- a character the SCNN was trained on: an image with the same perceived class (the SCNN's reading) and
+  the nearest geometry;
+- the character the SCNN has not seen, whose readings are less sure: among images whose perceived class is
+  one of the primary image's two most likely classes, the one with the least mean of perceptual distance
+  (over those two classes' probabilities) and geometric distance, each divided by its median so neither
+  dominates.
+"""
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from exprgen.networks.cmlp import Cmlp, CmlpConfig
+from exprgen.transfer.checkpoints import save_stage
+from exprgen.transfer.data import split
+
+STAGE = "cmlp"
+
+
+@dataclass(frozen=True)
+class CmlpTrainConfig:
+    epochs: int = 600
+    """Full-batch Adam steps: the pairs are a few thousand short vectors."""
+    lr: float = 0.01
+    weight_decay: float = 1e-5
+    validation_fraction: float = 0.1
+    seed: int = 0
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Readings:
+    """One character's database images as the pairing sees them."""
+
+    rigs: np.ndarray  # (N, parameters)
+    probabilities: np.ndarray  # (N, classes) the SCNN's
+    geometry: np.ndarray  # (N, F) standardized deviations (exprgen.geometry.space)
+
+
+def pair_images(primary: Readings, secondary: Readings, seen: bool) -> np.ndarray:
+    """(N_primary,) index of the secondary image paired with each primary image."""
+    distance = np.linalg.norm(primary.geometry[:, None, :] - secondary.geometry[None, :, :], axis=-1)  # (Np, Ns)
+    perceived = secondary.probabilities.argmax(1)
+    if seen:
+        same = primary.probabilities.argmax(1)[:, None] == perceived[None, :]
+        return np.where(same, distance, np.inf).argmin(1)
+    top2 = np.argsort(-primary.probabilities, axis=1)[:, :2]  # (Np, 2)
+    allowed = (perceived[None, :] == top2[:, :1]) | (perceived[None, :] == top2[:, 1:])
+    picked_primary = np.take_along_axis(primary.probabilities, top2, 1)  # (Np, 2)
+    picked_secondary = secondary.probabilities[:, top2].transpose(1, 0, 2)  # (Ns, Np, 2) -> (Np, Ns, 2)
+    perceptual = np.abs(picked_primary[:, None, :] - picked_secondary).sum(-1)  # (Np, Ns)
+    score = perceptual / np.median(perceptual) + distance / np.median(distance)
+    return np.where(allowed, score, np.inf).argmin(1)
+
+
+def train_cmlp(config: CmlpTrainConfig, model_config: CmlpConfig, inputs: np.ndarray, targets: np.ndarray,
+               out_path: Path, command: str) -> tuple[Cmlp, dict]:
+    """Fit (N, M) primary rigs to (N, N_secondary) secondary rigs; validation error is the mean absolute error
+    on held-out pairs, beside that of always answering the mean secondary rig."""
+    torch.manual_seed(config.seed)
+    model = Cmlp(model_config)
+    train, validation = split(len(inputs), config.validation_fraction, config.seed)
+    x, y = torch.from_numpy(inputs.astype(np.float32)), torch.from_numpy(targets.astype(np.float32))
+    optimizer = torch.optim.Adam(model.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    for _ in range(config.epochs):
+        loss = F.mse_loss(model(x[train]), y[train])
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+    model.eval()
+    with torch.no_grad():
+        error = float((model(x[validation]) - y[validation]).abs().mean())
+    history = [{"epoch": config.epochs, "loss": round(loss.item(), 5), "validation_mae": round(error, 4),
+                "mean_rig_mae": round(float((y[validation] - y[train].mean(0)).abs().mean()), 4)}]
+    checkpoint = {"model_config": model_config.as_dict(), "train_config": config.as_dict(),
+                  "model": model.state_dict(), "history": history, "command": command}
+    save_stage(out_path, f"{STAGE}-{model_config.secondary}", checkpoint)
+    return model, checkpoint

@@ -1,0 +1,160 @@
+"""`exprgen evaluate transfer`: ExprGen against the geometric baseline on human images no stage trained on.
+
+For every test image, both methods give every character a rig; each rig is rendered by the viewer's own
+stage and read back by the SCNN (the paper's protocol, with the HCNN standing in for the raters who
+perceived the human). The same renders are also read by the judge, an SCNN trained from random weights
+(exprgen.transfer.scnn_stage): agreement measured by both cannot owe itself to the SCNN sharing the HCNN's
+starting weights.
+"""
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from exprgen.data.characters import character_crop, crop_renders
+from exprgen.data.expressions import load_faces
+from exprgen.geometry.character import CharacterGeometry
+from exprgen.geometry.features import FEATURES, geometric_features
+from exprgen.geometry.human import crop_points
+from exprgen.transfer.baseline import geometric_baseline
+from exprgen.transfer.runtime import TransferNetworks
+
+RENDER_SIZE = 128
+READERS = ("scnn", "judge")
+METHODS = ("exprgen", "geometric")
+
+
+@dataclass(frozen=True)
+class TestSet:
+    key: str
+    source: str
+    file_mark: str | None
+    description: str
+
+
+TEST_SETS = (
+    TestSet("fer2013-private", "fer2013-test-equalized", "PrivateTest_",
+            "FER2013 PrivateTest (no stage trained or validated on it)"),
+    TestSet("effectnet-test", "effectnet-test", None, "the in-the-wild colour test split (gray 48x48)"),
+    TestSet("ckplus", "ckplus", None, "CK+, every subject (no stage trained on CK+)"),
+)
+
+
+@dataclass
+class MethodResult:
+    """One method's rigs for one character on one test set, and how they read."""
+
+    rigs: np.ndarray  # (N, parameters)
+    readings: dict[str, np.ndarray]  # reader -> (N, classes) probabilities of the rendered rigs
+    features: np.ndarray  # (N, F) the character's geometric features under the rigs
+
+
+@dataclass
+class SetResult:
+    test_set: TestSet
+    labels: np.ndarray  # (N,) true classes
+    human: np.ndarray  # (N, classes) the HCNN's probabilities
+    human_features: np.ndarray  # (N, F)
+    methods: dict[str, dict[str, MethodResult]] = field(default_factory=dict)  # method -> character -> result
+
+
+@dataclass
+class TransferEvaluation:
+    classes: tuple[str, ...]
+    primary: str
+    held_out: str | None
+    characters: list[str]
+    sets: list[SetResult]
+    manifest: dict
+
+
+def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> TransferEvaluation:
+    """Transfer, render and read `per_set` random images of every TEST_SETS entry."""
+    from exprgen.render.renderer import CharacterRenderer
+
+    networks = TransferNetworks.load(models_dir)
+    entries = {entry["name"]: entry for entry in networks.manifest["characters"]}
+    characters = list(networks.rig_outputs)
+    baseline = geometric_baseline(networks.manifest, models_dir)
+    geometries = {name: CharacterGeometry.load(entries[name], models_dir) for name in characters}
+    crops = {name: character_crop(entries[name], RENDER_SIZE) for name in characters}
+    results = []
+    with CharacterRenderer(models_dir=models_dir) as renderer:
+        for test_set in TEST_SETS:
+            faces = load_faces(test_set.source)
+            index = np.arange(len(faces))
+            if test_set.file_mark is not None:
+                index = np.flatnonzero(np.char.find(faces.files.astype(str), test_set.file_mark) >= 0)
+            index = np.sort(np.random.default_rng(seed).permutation(index)[:per_set])
+            images = faces.images[index]
+            human_features = geometric_features(crop_points(images, models_dir))
+            transferred = networks.transfer(images)
+            result = SetResult(test_set, faces.labels[index], transferred.expression, human_features)
+            rigs_by_method = {
+                "exprgen": transferred.rigs,
+                "geometric": {name: baseline[name].fit(human_features) for name in characters},
+            }
+            for method, rigs in rigs_by_method.items():
+                result.methods[method] = {}
+                for name in tqdm(characters, desc=f"{test_set.key}, {method}", leave=False):
+                    parameters = networks.parameters[name]
+                    frames = renderer.render_frames(name, [dict(zip(parameters, map(float, rig)))
+                                                           for rig in rigs[name]], RENDER_SIZE)
+                    character_crops = crop_renders(frames, crops[name])
+                    result.methods[method][name] = MethodResult(
+                        rigs[name],
+                        {reader: networks.perceive(character_crops, reader) for reader in READERS},
+                        geometries[name].features(rigs[name]),
+                    )
+            results.append(result)
+    trained_on = next(e["trainedOn"] for e in networks.manifest["networks"] if e["name"] == "scnn")
+    unseen = [name for name in characters if name not in trained_on]
+    return TransferEvaluation(networks.classes, networks.primary, unseen[0] if unseen else None, characters,
+                              results, networks.manifest)
+
+
+def agreement(reference: np.ndarray, readings: np.ndarray, classes: int) -> tuple[float, list[float | None],
+                                                                                   np.ndarray]:
+    """Agreement of the character's read class with `reference` classes: overall, per reference class (the
+    mean over classes is the paper's figure) and the (classes x classes) confusion, rows the reference."""
+    read = readings.argmax(1)
+    confusion = np.zeros((classes, classes), dtype=np.int64)
+    np.add.at(confusion, (reference, read), 1)
+    per_class = [float(confusion[c, c] / confusion[c].sum()) if confusion[c].sum() else None for c in range(classes)]
+    return float((read == reference).mean()), per_class, confusion
+
+
+def class_mean(per_class: list[float | None]) -> float:
+    values = [v for v in per_class if v is not None]
+    return float(np.mean(values)) if values else float("nan")
+
+
+def geometric_correlation(human: np.ndarray, character: np.ndarray) -> dict[str, float | None]:
+    """Per feature, the Pearson correlation over images of the human's and the character's values (None for a
+    feature that does not vary on one side)."""
+    out = {}
+    for k, name in enumerate(FEATURES):
+        h, c = human[:, k], character[:, k]
+        out[name] = None if h.std() < 1e-9 or c.std() < 1e-9 else float(np.corrcoef(h, c)[0, 1])
+    return out
+
+
+def consistency(rigs: np.ndarray, classes_of: np.ndarray, classes: int) -> dict:
+    """Fig. 7's question, how alike the rigs of different people with one expression are: per class, the mean
+    distance between two rigs of that class, beside the mean distance between rigs of different classes."""
+    rng = np.random.default_rng(0)
+    within = []
+    for c in range(classes):
+        members = rigs[classes_of == c]
+        if len(members) < 2:
+            within.append(None)
+            continue
+        a, b = rng.integers(0, len(members), (2, 2000))
+        keep = a != b
+        within.append(float(np.linalg.norm(members[a[keep]] - members[b[keep]], axis=1).mean()))
+    a, b = rng.integers(0, len(rigs), (2, 4000))
+    different = classes_of[a] != classes_of[b]
+    between = float(np.linalg.norm(rigs[a[different]] - rigs[b[different]], axis=1).mean())
+    return {"within": within, "between": between}

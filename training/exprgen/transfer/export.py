@@ -1,0 +1,124 @@
+"""ONNX for the browser and the command line: the transfer graph and the SCNN, with their manifest entries.
+
+transfer.onnx takes an aligned face crop and gives everything at once, in one onnxruntime call:
+
+    input       (N, 1, 48, 48)  the HCNN's preprocessing
+    expression  (N, 7)          probabilities in `classes` order (the HCNN, mirror-averaged)
+    rig_<name>  (N, P)          each character's rig in its parameter order: the primary's from the 3D-CNN
+                                (mirror-averaged, left and right swapped for the mirror), each secondary's
+                                from its C-MLP on the primary's
+
+scnn.onnx takes an aligned 48x48 crop of a character render and gives expression logits (mirror-averaged);
+judge.onnx is the evaluation's independent reader of the same crops (exprgen.transfer.scnn_stage).
+"""
+
+import hashlib
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import nn
+
+from exprgen.data.expressions import expression_classes
+from exprgen.geometry.features import FEATURES
+from exprgen.manifest import update_manifest
+from exprgen.networks.cmlp import Cmlp
+from exprgen.networks.export import INPUT_NAME, OUTPUT_NAME, MirrorAveraged, export_checked
+from exprgen.networks.hcnn import Hcnn
+from exprgen.networks.preprocess import PREPROCESSING
+from exprgen.networks.rigcnn import RigCnn, mirror_permutation
+from exprgen.transfer.pipeline import TrainedPipeline
+
+TRANSFER_FILE = "transfer.onnx"
+SCNN_FILE = "scnn.onnx"
+JUDGE_FILE = "judge.onnx"
+EXPRESSION_OUTPUT = "expression"
+
+
+def rig_output(character: str) -> str:
+    return f"rig_{character}"
+
+
+class TransferGraph(nn.Module):
+    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, cmlps: dict[str, Cmlp]) -> None:
+        super().__init__()
+        self.hcnn = MirrorAveraged(hcnn)
+        self.rigcnn = MirrorAveraged(rigcnn, mirror_permutation(rigcnn.config.parameters))
+        self.secondaries = list(cmlps)
+        self.cmlps = nn.ModuleList(cmlps.values())
+
+    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        expression = torch.softmax(self.hcnn(images), dim=1)  # (N, classes)
+        primary = self.rigcnn(images)  # (N, primary parameters)
+        return (expression, primary, *(cmlp(primary) for cmlp in self.cmlps))
+
+
+def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[dict]:
+    """Write transfer.onnx, scnn.onnx and judge.onnx (each checked against torch) and their manifest entries;
+    also the geometric baseline's calibration. Returns the entries."""
+    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.cmlps)
+    primary = trained.rigcnn.config.character
+    characters = [primary, *graph.secondaries]
+    outputs = [EXPRESSION_OUTPUT, *(rig_output(name) for name in characters)]
+    c = trained.hcnn.config
+    shape = (c.in_channels, c.image_size, c.image_size)
+    transfer_bytes = export_checked(graph, models_dir / TRANSFER_FILE, shape, outputs)
+    scnn_bytes = export_checked(MirrorAveraged(trained.scnn), models_dir / SCNN_FILE, shape, [OUTPUT_NAME])
+    judge_bytes = export_checked(MirrorAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
+    classes = list(expression_classes())
+    parameters = {primary: list(trained.rigcnn.config.parameters),
+                  **{name: list(cmlp.config.outputs) for name, cmlp in trained.cmlps.items()}}
+    image_input = [{"name": INPUT_NAME, "shape": ["batch", *shape], "dtype": "float32"}]
+    transfer = {
+        "name": "transfer",
+        "file": TRANSFER_FILE,
+        **_digest(transfer_bytes),
+        "inputs": image_input,
+        "outputs": [{"name": EXPRESSION_OUTPUT, "shape": ["batch", len(classes)], "dtype": "float32",
+                     "meaning": "expression probabilities in `classes` order"}]
+        + [{"name": rig_output(name), "shape": ["batch", len(parameters[name])], "dtype": "float32",
+            "character": name, "parameters": parameters[name]} for name in characters],
+        "preprocessing": {**PREPROCESSING, "output": "expression: probabilities (softmax inside the graph); "
+                          "rig_<character>: values in [0, 1] in that character's parameter order"},
+        "classes": classes,
+        "primary": primary,
+        "training": {"command": command, "stages": {name: _summary(h) for name, h in trained.history.items()}},
+    }
+    def reader(name: str, file: str, data: bytes, trained_on: list[str], note: str) -> dict:
+        return {
+            "name": name,
+            "file": file,
+            **_digest(data),
+            "inputs": image_input,
+            "outputs": [{"name": OUTPUT_NAME, "shape": ["batch", len(classes)], "dtype": "float32"}],
+            "preprocessing": {**PREPROCESSING, "crop": "the character render's fixed aligned crop "
+                              "(exprgen.data.characters.character_crop: its rest-pose eyes and mouth, seen "
+                              "through its view, to FER2013's positions)"},
+            "classes": classes,
+            "trainedOn": trained_on,
+            "note": note,
+        }
+
+    scnn = reader("scnn", SCNN_FILE, scnn_bytes, trained.scnn_characters,
+                  f"the SCNN, from the HCNN's weights; {trained.held_out} held out of its training")
+    judge = reader("judge", JUDGE_FILE, judge_bytes, list(trained.cmlps) + [primary],
+                   "the evaluation's independent reader: random initial weights, every character")
+    geometric = {
+        "name": "geometric-baseline",
+        "features": list(FEATURES),
+        "humanNeutral": np.round(trained.human_space.neutral, 6).tolist(),
+        "humanScale": np.round(trained.human_space.scale, 6).tolist(),
+        "note": "calibration of `exprgen transfer --method geometric`: the mean features of fer2013-train's "
+                "neutral faces and every face's spread (exprgen.geometry.space)",
+    }
+    update_manifest(models_dir / "manifest.json", networks=[transfer, scnn, judge, geometric])
+    return [transfer, scnn, judge, geometric]
+
+
+def _digest(data: bytes) -> dict:
+    return {"sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+
+
+def _summary(history: list[dict]) -> dict:
+    """The last epoch's figures."""
+    return history[-1] if history else {}

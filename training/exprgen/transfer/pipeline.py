@@ -1,0 +1,279 @@
+"""`exprgen train all`: every stage from the data in ../shared to the networks in models/, in order.
+
+    hcnn -> character database -> human geometry -> scnn, judge -> fcnn -> rigcnn -> cmlp (each secondary)
+    -> export
+
+Each stage's checkpoint records a key of its configuration and of everything upstream; a rerun loads the
+stages whose key still matches and trains from the first that changed or never finished, so an interrupted
+`exprgen train all` goes on where it stopped. The HCNN stage is `exprgen train hcnn`'s, resumed
+epoch by epoch.
+"""
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from exprgen.data.characters import CharacterDatabaseConfig, CharacterImages, build_character_database
+from exprgen.data.expressions import Faces, expression_classes, load_faces
+from exprgen.errors import UserError
+from exprgen.geometry.features import geometric_features
+from exprgen.geometry.human import crop_points
+from exprgen.geometry.space import GeometrySpace
+from exprgen.manifest import read_manifest
+from exprgen.networks.cmlp import Cmlp, CmlpConfig
+from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
+from exprgen.networks.hcnn import Hcnn, HcnnConfig
+from exprgen.networks.rigcnn import RigCnn, RigCnnConfig
+from exprgen.networks.train import TrainConfig, load_checkpoint, resume_hcnn, train_hcnn
+from exprgen.paths import MANIFEST_PATH
+from exprgen.transfer.checkpoints import load_stage, save_stage
+from exprgen.transfer.cmlp_stage import CmlpTrainConfig, Readings, pair_images, train_cmlp
+from exprgen.transfer.data import batched, network_input
+from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, best_matches, train_fcnn
+from exprgen.transfer.rig_stage import RigTrainConfig, rig_targets, train_rigcnn
+from exprgen.transfer.scnn_stage import ScnnTrainConfig, train_scnn
+
+HUMAN_VALIDATION_SET = "fer2013-test-equalized"
+HUMAN_VALIDATION_MARK = "PublicTest_"  # the HCNN's validation split; PrivateTest stays for the evaluation
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Every stage's configuration; the default is the CPU recipe behind the committed models."""
+
+    hcnn: TrainConfig = field(default_factory=TrainConfig)
+    database: CharacterDatabaseConfig = field(default_factory=CharacterDatabaseConfig)
+    human_set: str = "fer2013-train"
+    human_limit: int | None = None
+    """Train the 3D-CNN on this many human images only (drawn at random): the quick mode."""
+    geometry_humans: int = 10_000
+    """Human images whose geometry is measured (the face mesh, about 10 ms each) for the f-CNN's triplets."""
+    validation_limit: int | None = 1000
+    """FER2013 PublicTest images that score the f-CNN and 3D-CNN after every epoch."""
+    scnn: ScnnTrainConfig = field(default_factory=ScnnTrainConfig)
+    judge: ScnnTrainConfig = field(default_factory=ScnnTrainConfig.judge)
+    fcnn: FcnnTrainConfig = field(default_factory=FcnnTrainConfig)
+    rigcnn: RigTrainConfig = field(default_factory=RigTrainConfig)
+    cmlp: CmlpTrainConfig = field(default_factory=CmlpTrainConfig)
+    seed: int = 0
+
+    @classmethod
+    def quick(cls) -> "PipelineConfig":
+        """Minutes, for the test suite: the HCNN's quick mode, a small database, a few thousand humans."""
+        return cls(
+            hcnn=TrainConfig.quick(),
+            database=replace(CharacterDatabaseConfig(), images_per_character=560),
+            human_limit=4000,
+            geometry_humans=1500,
+            validation_limit=300,
+            scnn=replace(ScnnTrainConfig(), epochs=8, lr=0.03),
+            judge=replace(ScnnTrainConfig.judge(), epochs=8),
+            fcnn=replace(FcnnTrainConfig(), epochs=6, pool=128),
+            rigcnn=replace(RigTrainConfig(), epochs=3),
+            cmlp=replace(CmlpTrainConfig(), epochs=400),
+        )
+
+
+@dataclass
+class TrainedPipeline:
+    """The trained networks, and the calibration the geometric baseline and the evaluation reuse."""
+
+    hcnn: Hcnn
+    scnn: Hcnn
+    judge: Hcnn
+    fcnn: FusedSimilarity
+    rigcnn: RigCnn
+    cmlps: dict[str, Cmlp]
+    scnn_characters: list[str]
+    held_out: str | None
+    human_space: GeometrySpace
+    history: dict[str, list[dict]]
+    """Each stage's training history."""
+
+
+def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: str,
+              manifest_path: Path = MANIFEST_PATH) -> TrainedPipeline:
+    """Run (or load) every stage; checkpoints go to runs_dir/<stage>/last.pt, the HCNN's to hcnn_run/last.pt."""
+    manifest = read_manifest(manifest_path)
+    classes = expression_classes(manifest_path)
+    entries = {entry["name"]: entry for entry in manifest["characters"]}
+    primary = next(name for name, entry in entries.items() if entry["role"] == "primary")
+    history: dict[str, list[dict]] = {}
+
+    hcnn, hcnn_key = _hcnn_stage(config.hcnn, hcnn_run, command)
+    history["hcnn"] = load_checkpoint(hcnn_run / "last.pt")["history"]
+    database = build_character_database(config.database, manifest_path=manifest_path)
+    database_key = _key(asdict(config.database), {name: entries[name]["sha256"] for name in database})
+
+    # The 3D-CNN learns from every training human; the f-CNN from a draw of them whose geometry is measured.
+    humans = _human_images(config.human_set, None, config.human_limit, config.seed)
+    geometry_humans = _with_geometry(
+        _human_images(config.human_set, None, config.geometry_humans, config.seed + 1),
+        runs_dir / "humans" / f"{config.human_set}-{config.geometry_humans}.npz")
+    human_space = GeometrySpace.human(geometry_humans.features, geometry_humans.labels, classes.index("neutral"))
+    validation = _with_geometry(
+        _human_images(HUMAN_VALIDATION_SET, HUMAN_VALIDATION_MARK, config.validation_limit, config.seed),
+        runs_dir / "humans" / f"validation-{config.validation_limit}.npz")
+    human_inputs, validation_inputs = network_input(humans.images), network_input(validation.images)
+    geometry_inputs = network_input(geometry_humans.images)
+
+    def stage(name: str, stage_config, upstream: list[str], train):
+        """Load `name`'s checkpoint when its key matches, else train it (train(key) -> checkpoint)."""
+        key = _key(asdict(stage_config) if stage_config is not None else None, upstream)
+        path = runs_dir / name / "last.pt"
+        if path.is_file():
+            try:
+                checkpoint = load_stage(path, name)
+                if checkpoint.get("key") == key:
+                    tqdm.write(f"{name}: up to date ({path})")
+                    history[name] = checkpoint["history"]
+                    return checkpoint, key
+            except UserError:
+                pass  # unreadable or another stage's: train it again
+        checkpoint = train(path, key)
+        history[name] = checkpoint["history"]
+        return checkpoint, key
+
+    def keyed(trainer):
+        """Train, then store the key in the checkpoint (so only a finished stage counts as up to date)."""
+        def run(path: Path, key: str) -> dict:
+            checkpoint = trainer(path)
+            checkpoint["key"] = key
+            save_stage(path, path.parent.name, checkpoint)
+            return checkpoint
+        return run
+
+    scnn_checkpoint, scnn_key = stage("scnn", config.scnn, [hcnn_key, database_key], keyed(
+        lambda path: train_scnn(config.scnn, hcnn, database, path, command)[1]))
+    scnn = _load_hcnn_like(scnn_checkpoint)
+    judge_checkpoint, _ = stage("judge", config.judge, [hcnn_key, database_key], keyed(
+        lambda path: train_scnn(config.judge, hcnn, database, path, command, stage="judge")[1]))
+    judge = _load_hcnn_like(judge_checkpoint)
+
+    primary_images = database[primary]
+    models_dir = manifest_path.parent
+    primary_space = GeometrySpace.for_character(entries[primary], models_dir)
+    human_features = batched(hcnn, human_inputs, "forward_features")
+    geometry_side = Side(batched(hcnn, geometry_inputs, "forward_features"), batched(hcnn, geometry_inputs).argmax(1),
+                         torch.from_numpy(human_space(geometry_humans.features)).float())
+    validation_side = Side(batched(hcnn, validation_inputs, "forward_features"),
+                           batched(hcnn, validation_inputs).argmax(1),
+                           torch.from_numpy(human_space(validation.features)).float())
+    character_inputs = network_input(primary_images.images)
+    character_side = Side(batched(scnn, character_inputs, "forward_features"), torch.from_numpy(primary_images.labels),
+                          torch.from_numpy(primary_space(primary_images.features)).float())
+    human_key = _key({"set": config.human_set, "limit": config.human_limit, "geometry": config.geometry_humans,
+                      "validation": config.validation_limit, "seed": config.seed}, [])
+    fcnn_checkpoint, fcnn_key = stage("fcnn", config.fcnn, [scnn_key, human_key], keyed(
+        lambda path: train_fcnn(config.fcnn, geometry_side, validation_side, character_side, path, command)[1]))
+    fcnn = FusedSimilarity(FcnnConfig(**fcnn_checkpoint["model_config"]))
+    fcnn.load_state_dict(fcnn_checkpoint["model"])
+    fcnn.eval()
+
+    def train_rig(path: Path) -> dict:
+        targets = rig_targets(primary_images.rigs, best_matches(fcnn, human_features, character_side.features))
+        validation_targets = rig_targets(primary_images.rigs,
+                                         best_matches(fcnn, validation_side.features, character_side.features))
+        return train_rigcnn(config.rigcnn, hcnn, primary, primary_images.parameters, human_inputs, targets,
+                            validation_inputs, validation_targets, path, command)[1]
+
+    rig_checkpoint, _ = stage("rigcnn", config.rigcnn, [fcnn_key], keyed(train_rig))
+    rigcnn = RigCnn(RigCnnConfig.from_dict(rig_checkpoint["model_config"]))
+    rigcnn.load_state_dict(rig_checkpoint["model"])
+    rigcnn.eval()
+
+    held_out = config.scnn.held_out
+    primary_readings = _readings(scnn, primary_images, primary_space)
+    cmlps = {}
+    for name in database:
+        if name == primary:
+            continue
+        secondary_space = GeometrySpace.for_character(entries[name], models_dir)
+
+        def train_pair(path: Path, name=name, secondary_space=secondary_space) -> dict:
+            readings = _readings(scnn, database[name], secondary_space)
+            paired = pair_images(primary_readings, readings, seen=name != held_out)
+            model_config = CmlpConfig(primary, name, primary_images.parameters, database[name].parameters)
+            return train_cmlp(config.cmlp, model_config, primary_images.rigs, database[name].rigs[paired], path,
+                              command)[1]
+
+        checkpoint, _ = stage(f"cmlp-{name}", config.cmlp, [scnn_key, database_key], keyed(train_pair))
+        cmlps[name] = Cmlp(CmlpConfig.from_dict(checkpoint["model_config"]))
+        cmlps[name].load_state_dict(checkpoint["model"])
+        cmlps[name].eval()
+    return TrainedPipeline(hcnn.eval(), scnn, judge, fcnn, rigcnn, cmlps, scnn_checkpoint["characters"], held_out,
+                           human_space, history)
+
+
+def _hcnn_stage(config: TrainConfig, run: Path, command: str) -> tuple[Hcnn, str]:
+    """The HCNN of `run`, trained or resumed to config.epochs first if it is not there yet."""
+    checkpoint_path = run / "last.pt"
+    if checkpoint_path.is_file():
+        checkpoint = load_checkpoint(checkpoint_path)
+        if TrainConfig.from_dict(checkpoint["train_config"]) != config:
+            raise UserError(f"{checkpoint_path} was trained with another recipe than this pipeline's; move it away "
+                            "or pass another --hcnn-run")
+        if len(checkpoint["history"]) < config.epochs:
+            resume_hcnn(checkpoint_path, run)
+    else:
+        train_hcnn(config, HcnnConfig(), run, command)
+    checkpoint = load_checkpoint(checkpoint_path)
+    model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
+    model.load_state_dict(checkpoint["model"])
+    digest = hashlib.sha256(checkpoint_path.read_bytes()).hexdigest()
+    return model.eval(), digest
+
+
+@dataclass(frozen=True)
+class HumanImages:
+    images: np.ndarray  # (N, 48, 48) uint8
+    labels: np.ndarray  # (N,) true classes
+    features: np.ndarray | None  # (N, F) geometric features, where measured
+
+
+def _human_images(name: str, mark: str | None, limit: int | None, seed: int) -> HumanImages:
+    """A data set's images (those whose file name has `mark`; `limit` of them at random), without geometry."""
+    faces: Faces = load_faces(name)
+    index = np.arange(len(faces))
+    if mark is not None:
+        index = np.flatnonzero(np.char.find(faces.files.astype(str), mark) >= 0)
+    if limit is not None:
+        index = np.sort(np.random.default_rng(seed).permutation(index)[:limit])
+    return HumanImages(faces.images[index], faces.labels[index], None)
+
+
+def _with_geometry(humans: HumanImages, cache: Path) -> HumanImages:
+    """`humans` with their geometric features, from the face mesh (cached at `cache` for these images: the
+    mesh is the slowest part of the human data, about 10 ms a face)."""
+    key = hashlib.sha256(humans.images.tobytes()).hexdigest()
+    if cache.is_file():
+        with np.load(cache) as cached:
+            if str(cached["key"]) == key:
+                return replace(humans, features=cached["features"])
+    features = geometric_features(crop_points(humans.images))
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    partial = cache.with_suffix(".partial.npz")
+    np.savez(partial, key=key, features=features)
+    partial.replace(cache)
+    return replace(humans, features=features)
+
+
+def _readings(scnn: Hcnn, images: CharacterImages, space: GeometrySpace) -> Readings:
+    probabilities = torch.softmax(batched(scnn, network_input(images.images)), 1).numpy()
+    return Readings(images.rigs, probabilities, space(images.features))
+
+
+def _load_hcnn_like(checkpoint: dict) -> Hcnn:
+    model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
+    model.load_state_dict(checkpoint["model"])
+    return model.eval()
+
+
+def _key(config: dict | None, upstream: list | dict) -> str:
+    text = json.dumps({"config": config, "upstream": upstream}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()

@@ -1,0 +1,302 @@
+import * as ort from 'onnxruntime-web';
+
+import { equalizeHistogram } from '../face/align.js';
+import { Manifest } from '../Manifest.js';
+
+/**
+ * @typedef {Object} ExpressionTransferOptions
+ * @property {Manifest|Object|null} [manifest=null] - The manifest, or its parsed JSON; null: fetched from
+ *   Manifest.DEFAULT_URL.
+ * @property {string|Uint8Array|ArrayBuffer|null} [transferModel=null] - The transfer ONNX file: URL, file path
+ *   under Node, or bytes; null: the manifest's `transfer` file, resolved against the manifest's URL (a
+ *   manifest given as JSON has none, so give the model with it).
+ * @property {string|Uint8Array|ArrayBuffer|null} [scnnModel=null] - The SCNN ONNX file, likewise.
+ */
+
+/**
+ * @typedef {Object} Transfer
+ * @property {Object<string, number>} expression - Class to probability, in the manifest's class order.
+ * @property {Object<string, Object<string, number>>} rigs - Character to rig (parameter to value in [0, 1],
+ *   in the character's parameter order), for every character the transfer network drives.
+ */
+
+/**
+ * @typedef {Object} Perception
+ * @property {Object<string, number>} expression - Class to probability, in the manifest's class order.
+ */
+
+const DEFAULTS = {
+  manifest: null,
+  transferModel: null,
+  scnnModel: null,
+};
+
+/**
+ * @typedef {Object} RigOutput
+ * @property {string} character
+ * @property {string} output - The transfer network's output name ("rig_mira").
+ * @property {string[]} parameters - The character's parameters, in the output's order.
+ */
+
+const RETRAIN = 'run `exprgen train all` to export the networks again';
+
+/**
+ * The expression transfer in the browser: an aligned face crop to expression probabilities and a rig for
+ * each character, and the SCNN's reading of a crop, with the numbers of Python's TransferNetworks
+ * (training/exprgen/transfer/runtime.py). Both networks read what the manifest describes: the 48x48 gray
+ * crop, histogram-equalized here as Pillow's ImageOps.equalize does, scaled to [0, 1], NCHW.
+ *
+ * ```js
+ * const transfer = await ExpressionTransfer.create({ manifest });
+ * const face = await pipeline.detect(file); // FacePipeline with its default crop
+ * const { expression, rigs } = await transfer.transfer(face.crop);
+ * animator.animateTo(rigs.mira);
+ * await transfer.close();
+ * ```
+ *
+ * onnxruntime-web is configured through `ort.env` by the page (threads, WASM paths).
+ */
+export class ExpressionTransfer {
+  /**
+   * @param {ExpressionTransferOptions} [options]
+   * @returns {Promise<ExpressionTransfer>}
+   * @throws {Error} `ExpressionTransfer: ...` for a bad option, a manifest without well-formed transfer and
+   *   scnn networks, or a model that cannot be loaded; `Manifest: ...` when the manifest is invalid.
+   */
+  static async create(options = {}) {
+    const unknown = Object.keys(options).filter((key) => !(key in DEFAULTS));
+    if (unknown.length > 0) throw new Error(`ExpressionTransfer: unknown option ${unknown.join(', ')}`);
+    const settings = { ...DEFAULTS, ...options };
+    const given = settings.manifest;
+    let manifest;
+    if (given === null) manifest = await Manifest.load();
+    else if (given instanceof Manifest) manifest = given;
+    else manifest = new Manifest(given, null);
+
+    const transfer = describeTransfer(manifest);
+    const scnn = describeScnn(manifest, transfer.size);
+    const transferSession = await loadSession(manifest, transfer.entry, settings.transferModel, 'transferModel');
+    let scnnSession;
+    try {
+      scnnSession = await loadSession(manifest, scnn.entry, settings.scnnModel, 'scnnModel');
+    } catch (error) {
+      await transferSession.release();
+      throw error;
+    }
+    transfer.session = transferSession;
+    scnn.session = scnnSession;
+    return new ExpressionTransfer(manifest, transfer, scnn);
+  }
+
+  /**
+   * Use ExpressionTransfer.create().
+   *
+   * @param {Manifest} manifest
+   * @param {Object} transfer - The transfer network: its manifest entry, session, input name, crop size and
+   *   rig outputs.
+   * @param {Object} scnn - The SCNN: its manifest entry, session and input name.
+   */
+  constructor(manifest, transfer, scnn) {
+    /** The manifest the networks are described by. @type {Manifest} */
+    this.manifest = manifest;
+    /** Side of the crop both networks read, from the manifest (48). @type {number} */
+    this.cropSize = transfer.size;
+    /** The characters the transfer network drives, in its output order. @type {string[]} */
+    this.characters = transfer.rigs.map((rig) => rig.character);
+    this.#transfer = transfer;
+    this.#scnn = scnn;
+  }
+
+  #transfer;
+  #scnn;
+
+  /**
+   * The expression of a face and every character's rig for it.
+   *
+   * @param {import('../face/align.js').Crop} crop - The face pipeline's aligned crop: 48x48 gray, not
+   *   equalized (FacePipeline's defaults).
+   * @returns {Promise<Transfer>}
+   * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, or after close().
+   */
+  async transfer(crop) {
+    const { session, input, rigs } = this.#open(this.#transfer, 'transfer');
+    const outputs = await session.run({ [input]: this.#tensor(crop, 'transfer') });
+    return {
+      expression: this.#probabilities(outputs.expression.data),
+      rigs: Object.fromEntries(rigs.map(({ character, output, parameters }) => {
+        const values = outputs[output].data;
+        return [character, Object.fromEntries(parameters.map((name, index) => [name, values[index]]))];
+      })),
+    };
+  }
+
+  /**
+   * How the SCNN reads a crop: the expression a character's render shows (the crop as the manifest's scnn
+   * entry describes it).
+   *
+   * @param {import('../face/align.js').Crop} crop - 48x48 gray, not equalized.
+   * @returns {Promise<Perception>}
+   * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, or after close().
+   */
+  async perceive(crop) {
+    const { session, input } = this.#open(this.#scnn, 'perceive');
+    const { logits } = await session.run({ [input]: this.#tensor(crop, 'perceive') });
+    const largest = Math.max(...logits.data);
+    const exponentials = Array.from(logits.data, (logit) => Math.exp(logit - largest));
+    const total = exponentials.reduce((sum, value) => sum + value, 0);
+    return { expression: this.#probabilities(exponentials.map((value) => value / total)) };
+  }
+
+  /**
+   * Releases the networks; transfer() and perceive() fail after this.
+   *
+   * @returns {Promise<void>}
+   */
+  async close() {
+    const sessions = [this.#transfer.session, this.#scnn.session];
+    this.#transfer.session = null;
+    this.#scnn.session = null;
+    await Promise.all(sessions.map((session) => session?.release()));
+  }
+
+  #open(network, method) {
+    if (!network.session) throw new Error(`ExpressionTransfer: ${method}() after close()`);
+    return network;
+  }
+
+  /** The network input of one crop: equalized, pixel / 255, (1, 1, size, size). */
+  #tensor(crop, method) {
+    const size = this.cropSize;
+    const { data, width, height, channels } = crop ?? {};
+    const fits = data instanceof Uint8Array && data.length === size * size;
+    if (!fits || width !== size || height !== size || channels !== 1) {
+      const got = data instanceof Uint8Array ? `${width}x${height} with ${channels} channels` : 'no Uint8Array data';
+      throw new Error(
+        `ExpressionTransfer: ${method}() needs a ${size}x${size} gray crop, as FacePipeline makes with its default `
+        + `cropSize and grayscale; got ${got}`,
+      );
+    }
+    const equalized = equalizeHistogram(crop).data;
+    return new ort.Tensor('float32', Float32Array.from(equalized, (level) => level / 255), [1, 1, size, size]);
+  }
+
+  #probabilities(values) {
+    return Object.fromEntries(this.manifest.classes.map((name, index) => [name, values[index]]));
+  }
+}
+
+/**
+ * The manifest's transfer network, checked against the characters and classes it serves.
+ *
+ * @returns {{entry: Object, input: string, size: number, rigs: RigOutput[]}}
+ */
+function describeTransfer(manifest) {
+  const entry = findNetwork(manifest, 'transfer');
+  const { input, size } = describeInput(entry);
+  expectClassOutput(manifest, entry, 'expression');
+  const rigs = entry.outputs.filter((output) => 'character' in output).map((output) => {
+    const { name, character, parameters, shape } = output;
+    const known = manifest.characters.find((candidate) => candidate.name === character);
+    if (!known) {
+      throw new Error(
+        `ExpressionTransfer: the transfer network drives character ${JSON.stringify(character)}, which the `
+        + `manifest does not list; ${RETRAIN}`,
+      );
+    }
+    const expected = known.parameters.map((parameter) => parameter.name);
+    const sameOrder = Array.isArray(parameters) && parameters.join('\n') === expected.join('\n');
+    if (!sameOrder || shape.at(-1) !== expected.length) {
+      throw new Error(
+        `ExpressionTransfer: the transfer network's output "${name}" does not list ${character}'s parameters in `
+        + `the manifest's order (the character changed after training); ${RETRAIN}`,
+      );
+    }
+    return { character, output: name, parameters: expected };
+  });
+  if (rigs.length === 0) {
+    throw new Error(`ExpressionTransfer: the transfer network has no rig outputs (with a character); ${RETRAIN}`);
+  }
+  return { entry, input, size, rigs };
+}
+
+/**
+ * The manifest's SCNN, checked to read the transfer network's crops.
+ *
+ * @returns {{entry: Object, input: string}}
+ */
+function describeScnn(manifest, size) {
+  const entry = findNetwork(manifest, 'scnn');
+  const input = describeInput(entry);
+  if (input.size !== size) {
+    throw new Error(
+      `ExpressionTransfer: the scnn network reads ${input.size}x${input.size} crops, the transfer network `
+      + `${size}x${size}; ${RETRAIN}`,
+    );
+  }
+  expectClassOutput(manifest, entry, 'logits');
+  return { entry, input: input.input };
+}
+
+function findNetwork(manifest, name) {
+  let entry;
+  try {
+    entry = manifest.network(name);
+  } catch (error) {
+    throw new Error(
+      `ExpressionTransfer: the manifest lists no ${name} network; run \`exprgen train all\` (it exports the `
+      + 'transfer and scnn networks into models/)',
+      { cause: error },
+    );
+  }
+  if (entry.file === undefined) {
+    throw new Error(`ExpressionTransfer: the manifest's ${name} entry names no ONNX file; ${RETRAIN}`);
+  }
+  return entry;
+}
+
+/** The one input: gray square crops, (batch, 1, size, size). */
+function describeInput(entry) {
+  const shape = entry.inputs[0].shape;
+  const square = entry.inputs.length === 1 && shape.length === 4 && shape[1] === 1 && Number.isInteger(shape[2])
+    && shape[2] === shape[3];
+  if (!square) {
+    throw new Error(
+      `ExpressionTransfer: the ${entry.name} network must have one input of (batch, 1, size, size) gray crops, `
+      + `not ${JSON.stringify(entry.inputs.map((input) => input.shape))}; ${RETRAIN}`,
+    );
+  }
+  return { input: entry.inputs[0].name, size: shape[2] };
+}
+
+/** An output of (batch, classes) in the manifest's class order. */
+function expectClassOutput(manifest, entry, name) {
+  const output = entry.outputs.find((candidate) => candidate.name === name);
+  if (!output || output.shape.length !== 2 || output.shape[1] !== manifest.classes.length) {
+    throw new Error(
+      `ExpressionTransfer: the ${entry.name} network must have an output "${name}" of (batch, `
+      + `${manifest.classes.length}), one per class; ${RETRAIN}`,
+    );
+  }
+  if (!Array.isArray(entry.classes) || entry.classes.join('\n') !== manifest.classes.join('\n')) {
+    throw new Error(
+      `ExpressionTransfer: the ${entry.name} network's classes ${JSON.stringify(entry.classes)} are not the `
+      + `manifest's (${manifest.classes.join(', ')}); ${RETRAIN}`,
+    );
+  }
+}
+
+async function loadSession(manifest, entry, model, option) {
+  if (model === null && manifest.url === null) {
+    throw new Error(
+      `ExpressionTransfer: ${option} is needed with a manifest given as JSON (it has no URL to find `
+      + `${entry.file} from); pass the model or a Manifest`,
+    );
+  }
+  try {
+    return await ort.InferenceSession.create(model ?? manifest.fileUrl(entry));
+  } catch (error) {
+    throw new Error(`ExpressionTransfer: could not load the ${entry.name} network: ${error.message}`, {
+      cause: error,
+    });
+  }
+}
