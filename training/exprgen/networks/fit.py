@@ -10,7 +10,7 @@ an uninterrupted one would have.
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, field
 
 import torch
 from tqdm import tqdm
@@ -38,6 +38,34 @@ class EpochPlan:
     augment: AugmentConfig
     learning_rate: Callable[[float], float]
     """Learning rate at a fractional epoch."""
+
+
+@dataclass(frozen=True)
+class SgdRecipe:
+    """SGD with momentum and weight decay on a warm-up-then-cosine schedule: how the networks that start from
+    the HCNN's weights train (the SCNN, the 3D-CNN)."""
+
+    epochs: int = 8
+    batch_size: int = 50
+    lr: float = 0.01
+    """A fifth of the HCNN's: the convolutions start trained (the paper lowers the rate for every later
+    network)."""
+    warmup_epochs: float = 0.5
+    momentum: float = 0.9
+    weight_decay: float = 5e-4
+    bf16: bool = True
+    seed: int = 0
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+    def plan(self) -> EpochPlan:
+        return EpochPlan(self.epochs, self.batch_size, self.seed, self.bf16, self.augment,
+                         lambda epoch: cosine_rate(self.lr, epoch, self.epochs, self.warmup_epochs))
+
+    def optimizer(self, model: torch.nn.Module) -> torch.optim.SGD:
+        return torch.optim.SGD(model.parameters(), lr=self.lr, momentum=self.momentum, weight_decay=self.weight_decay)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
 
 
 Loss = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, float]]

@@ -1,14 +1,13 @@
 """Training the 3D-CNN (paper section 4.2.1): human images in, the rig of the primary character image the
 f-CNN matches best out (targets made by exprgen.transfer.fcnn_stage.best_matches)."""
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from exprgen.networks.augment import AugmentConfig
-from exprgen.networks.fit import EpochPlan, cosine_rate, fit_epochs
+from exprgen.networks.fit import SgdRecipe, fit_epochs
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.rigcnn import RigCnn, mirror_permutation
 from exprgen.transfer.checkpoints import save_stage
@@ -18,25 +17,11 @@ STAGE = "rigcnn"
 
 
 @dataclass(frozen=True)
-class RigTrainConfig:
+class RigTrainConfig(SgdRecipe):
+    """SgdRecipe with the HCNN's augmentation; a mirrored face gets its rig mirrored (left and right controls
+    swapped)."""
+
     epochs: int = 6
-    batch_size: int = 50
-    lr: float = 0.01
-    """A fifth of the HCNN's, as for the SCNN: the convolutions start trained."""
-    warmup_epochs: float = 0.5
-    momentum: float = 0.9
-    weight_decay: float = 5e-4
-    bf16: bool = True
-    seed: int = 0
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
-    """The HCNN's augmentation; a mirrored face gets its rig mirrored (left and right controls swapped)."""
-
-    def plan(self) -> EpochPlan:
-        return EpochPlan(self.epochs, self.batch_size, self.seed, self.bf16, self.augment,
-                         lambda epoch: cosine_rate(self.lr, epoch, self.epochs, self.warmup_epochs))
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def train_rigcnn(config: RigTrainConfig, hcnn: Hcnn, character: str, parameters: tuple[str, ...],
@@ -47,8 +32,7 @@ def train_rigcnn(config: RigTrainConfig, hcnn: Hcnn, character: str, parameters:
     model = RigCnn.from_hcnn(hcnn, character, parameters, config.seed)
     with torch.no_grad():  # start at the mean target rig rather than 0.5 everywhere (most controls rest near 0)
         model.head[-1].bias.copy_(torch.logit(targets.mean(0).clamp(0.01, 0.99)))
-    optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
-                                weight_decay=config.weight_decay)
+    optimizer = config.optimizer(model)
     permutation = torch.tensor(mirror_permutation(parameters))
     mean_rig_error = float((validation_targets - targets.mean(0)).abs().mean())
 

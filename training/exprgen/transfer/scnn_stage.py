@@ -8,7 +8,7 @@ random weights on every character (`ScnnTrainConfig.judge()`), so that an agreem
 nothing to the HCNN's weights.
 """
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +17,7 @@ import torch.nn.functional as F
 
 from exprgen.data.characters import CharacterImages
 from exprgen.networks.augment import AugmentConfig
-from exprgen.networks.fit import EpochPlan, cosine_rate, fit_epochs
+from exprgen.networks.fit import SgdRecipe, fit_epochs
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.scnn import scnn_from_hcnn
 from exprgen.transfer.checkpoints import save_stage
@@ -27,36 +27,20 @@ STAGE = "scnn"
 
 
 @dataclass(frozen=True)
-class ScnnTrainConfig:
-    epochs: int = 8
-    batch_size: int = 50
-    lr: float = 0.01
-    """A fifth of the HCNN's: the convolutions start trained (the paper lowers the rate for every later
-    network)."""
-    warmup_epochs: float = 0.5
-    momentum: float = 0.9
-    weight_decay: float = 5e-4
-    bf16: bool = True
-    seed: int = 0
+class ScnnTrainConfig(SgdRecipe):
     held_out: str | None = "bolt"
     validation_fraction: float = 0.1
     from_scratch: bool = False
     """Random initial weights instead of the HCNN's (the judge)."""
     augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(max_rotation=10.0, max_zoom=1.15,
                                                                          max_shift=0.05))
+    """Milder than the HCNN's: the renders are framed alike, so less is needed to look like one another."""
 
     @classmethod
     def judge(cls) -> "ScnnTrainConfig":
         """The evaluation's independent reader: every character, random weights, another seed; from scratch it
         needs the HCNN's learning rate and more epochs."""
         return cls(epochs=14, lr=0.05, warmup_epochs=1.0, seed=1, held_out=None, from_scratch=True)
-
-    def plan(self) -> EpochPlan:
-        return EpochPlan(self.epochs, self.batch_size, self.seed, self.bf16, self.augment,
-                         lambda epoch: cosine_rate(self.lr, epoch, self.epochs, self.warmup_epochs))
-
-    def as_dict(self) -> dict:
-        return asdict(self)
 
 
 def train_scnn(config: ScnnTrainConfig, hcnn: Hcnn, database: dict[str, CharacterImages], out_path: Path,
@@ -73,8 +57,7 @@ def train_scnn(config: ScnnTrainConfig, hcnn: Hcnn, database: dict[str, Characte
     if config.held_out is not None and config.held_out in database:
         validation[config.held_out] = database[config.held_out]
     validation_inputs = {name: (network_input(v.images), torch.from_numpy(v.labels)) for name, v in validation.items()}
-    optimizer = torch.optim.SGD(model.parameters(), lr=config.lr, momentum=config.momentum,
-                                weight_decay=config.weight_decay)
+    optimizer = config.optimizer(model)
 
     def loss(logits: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, float]:
         return F.cross_entropy(logits, y), float((logits.argmax(1) == y).sum())
