@@ -8,8 +8,9 @@ from exprgen.errors import UserError
 from exprgen.face.cli import add_face_command
 from exprgen.networks.cli import add_network_commands
 from exprgen.render.cli import add_render_command
+from exprgen.study.cli import add_study_command
 from exprgen.transfer.cli import add_transfer_commands
-from exprgen_server.cli import add_serve_command
+from exprgen_server.cli import add_db_command, add_serve_command
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -22,6 +23,8 @@ def build_parser() -> argparse.ArgumentParser:
     add_face_command(commands)
     add_render_command(commands)
     add_serve_command(commands)
+    add_db_command(commands)
+    add_study_command(commands)
     add_network_commands(commands)
     add_transfer_commands(commands)
     return parser

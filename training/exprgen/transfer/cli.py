@@ -111,9 +111,9 @@ def _crop_from_image(pixels: np.ndarray) -> np.ndarray:
 def _transfer(args: argparse.Namespace) -> int:
     from exprgen.face.images import ImageError, load_image
     from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
-    from exprgen.geometry.features import geometric_features, human_points
     from exprgen.geometry.human import CropLandmarker
     from exprgen.transfer.baseline import geometric_baseline
+    from exprgen.transfer.rigs import geometric_rigs, network_rigs
     from exprgen.transfer.runtime import TransferNetworks
 
     geometric = args.method == "geometric"
@@ -149,11 +149,7 @@ def _transfer(args: argparse.Namespace) -> int:
             crop, summary, landmarks = face.crop, face.summary(), face.landmarks
         result = networks.transfer(crop[None])
         expression = {name: round(float(p), 4) for name, p in zip(networks.classes, result.expression[0])}
-        if geometric:
-            features = geometric_features(human_points(landmarks))[None]
-            rigs = {name: networks.rig_dict(name, fit.fit(features)[0]) for name, fit in retargeters.items()}
-        else:
-            rigs = {name: networks.rig_dict(name, rig[0]) for name, rig in result.rigs.items()}
+        rigs = geometric_rigs(networks, retargeters, landmarks) if geometric else network_rigs(networks, result)
         if args.json:
             print(json.dumps({"file": str(path), "face": summary, "expression": expression, "rigs": rigs,
                               "method": args.method}))
