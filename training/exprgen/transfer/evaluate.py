@@ -67,7 +67,6 @@ class TransferEvaluation:
     held_out: str | None
     characters: list[str]
     sets: list[SetResult]
-    manifest: dict
 
 
 def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> TransferEvaluation:
@@ -112,7 +111,7 @@ def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> Transfer
     trained_on = next(e["trainedOn"] for e in networks.manifest["networks"] if e["name"] == "scnn")
     unseen = [name for name in characters if name not in trained_on]
     return TransferEvaluation(networks.classes, networks.primary, unseen[0] if unseen else None, characters,
-                              results, networks.manifest)
+                              results)
 
 
 def agreement(reference: np.ndarray, readings: np.ndarray, classes: int) -> tuple[float, list[float | None],

@@ -110,8 +110,8 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     database = build_character_database(config.database, manifest_path=manifest_path)
     database_key = _key(asdict(config.database), {name: entries[name]["sha256"] for name in database})
 
-    # The 3D-CNN learns from every training human; the f-CNN from a draw of them whose geometry is measured.
-    humans = _human_images(config.human_set, None, config.human_limit, config.seed)
+    # The f-CNN learns from a draw of the training humans whose geometry is measured; the 3D-CNN from every
+    # one of them (loaded in its stage, only when it trains).
     geometry_humans = _with_geometry(
         _human_images(config.human_set, None, config.geometry_humans, config.seed + 1),
         runs_dir / "humans" / f"{config.human_set}-{config.geometry_humans}.npz")
@@ -119,7 +119,7 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     validation = _with_geometry(
         _human_images(HUMAN_VALIDATION_SET, HUMAN_VALIDATION_MARK, config.validation_limit, config.seed),
         runs_dir / "humans" / f"validation-{config.validation_limit}.npz")
-    human_inputs, validation_inputs = network_input(humans.images), network_input(validation.images)
+    validation_inputs = network_input(validation.images)
     geometry_inputs = network_input(geometry_humans.images)
 
     def stage(name: str, stage_config, upstream: list[str], train):
@@ -158,7 +158,6 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     primary_images = database[primary]
     models_dir = manifest_path.parent
     primary_space = GeometrySpace.for_character(entries[primary], models_dir)
-    human_features = batched(hcnn, human_inputs, "forward_features")
     geometry_side = Side(batched(hcnn, geometry_inputs, "forward_features"), batched(hcnn, geometry_inputs).argmax(1),
                          torch.from_numpy(human_space(geometry_humans.features)).float())
     validation_side = Side(batched(hcnn, validation_inputs, "forward_features"),
@@ -176,6 +175,9 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     fcnn.eval()
 
     def train_rig(path: Path) -> dict:
+        humans = _human_images(config.human_set, None, config.human_limit, config.seed)
+        human_inputs = network_input(humans.images)
+        human_features = batched(hcnn, human_inputs, "forward_features")
         targets = rig_targets(primary_images.rigs, best_matches(fcnn, human_features, character_side.features))
         validation_targets = rig_targets(primary_images.rigs,
                                          best_matches(fcnn, validation_side.features, character_side.features))
