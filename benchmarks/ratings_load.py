@@ -2,16 +2,19 @@
 
 For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/postgres_cluster.py):
 1. Load: RATERS raters at once (arriving over the first RAMP seconds), each starting a Prolific session and
-   answering every question until the completion code, pausing THINK seconds (uniform 0.5x-1.5x) before
-   each answer as a person would.
+   answering every question until the completion code: loading each assignment's two images once, as the
+   rater page does, then pausing THINK seconds (uniform 0.5x-1.5x) before each answer as a person would.
+   THINK is 4 s by default: looking at a face or a character and picking one of seven expressions, or a
+   closeness from 1 to 5; `--think 2` is the stress case of raters clicking through twice as fast.
    Prints p50/p99 latency of the requests, requests per second, and errors (any reply but 200/201).
 2. Crash: the same load; after KILL_AFTER seconds the server gets SIGKILL and is started again on the same
    port and database. Raters retry requests that got no reply, with the same idempotency key. Then every
    answer that got a success reply must be stored exactly once.
 Bounded: at most --raters raters (default 500) and --time-limit seconds per run (default 300).
 
-    .venv/bin/python benchmarks/ratings_load.py [--raters 500] [--think 2] [--backends sqlite,postgresql]
-        [--servers 2]  (several server processes over one database; the crash kills one of them)
+    .venv/bin/python benchmarks/ratings_load.py [--raters 500] [--think 4] [--backends sqlite,postgresql]
+        [--servers 2]  (server processes over one database, as `exprgen serve --workers 2` runs them, requests
+                        spread over them in turn; the crash kills one of them)
 """
 
 import argparse
@@ -21,6 +24,7 @@ import itertools
 import json
 import os
 import random
+import secrets
 import signal
 import socket
 import statistics
@@ -29,9 +33,12 @@ import sys
 import tempfile
 import time
 import uuid
+from dataclasses import dataclass
 from pathlib import Path
 
+import aiohttp
 import httpx
+import uvloop
 from PIL import Image
 from sqlalchemy import create_engine, text
 
@@ -41,7 +48,8 @@ from postgres_cluster import TemporaryPostgres  # noqa: E402
 
 ADMIN_TOKEN = "load-test-admin-token-0123456789"
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
-CONNECTION_ERRORS = (httpx.TransportError,)
+# No reply, or one cut off (the server was killed while sending it): the request is sent again.
+CONNECTION_ERRORS = (aiohttp.ClientConnectionError, aiohttp.ClientPayloadError, asyncio.TimeoutError)
 
 
 def png(color: tuple[int, int, int]) -> bytes:
@@ -63,7 +71,8 @@ class Server:
         self.port = port
         self.log = log
         self.env = {**os.environ, "DATABASE_URL": database_url, "EXPRGEN_ADMIN_TOKEN": ADMIN_TOKEN,
-                    "EXPRGEN_RATER_REQUESTS_PER_MINUTE": "600"}
+                    "EXPRGEN_RATER_REQUESTS_PER_MINUTE": "600",
+                    "EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE": "100000"}  # every rater comes from 127.0.0.1
         self.process = None
 
     def start(self) -> None:
@@ -112,10 +121,24 @@ def make_study(base: str, stimuli: int) -> int:
     return study["id"]
 
 
+@dataclass
+class Reply:
+    status_code: int
+    body: bytes
+
+    @property
+    def text(self) -> str:
+        return self.body.decode(errors="replace")
+
+    def json(self):
+        return json.loads(self.body)
+
+
 class Load:
     def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float) -> None:
         self.bases, self.study_id, self.think, self.ramp, self.deadline = bases, study_id, think, ramp, deadline
         self.latencies: list[float] = []
+        self.timeline: list[tuple[float, float]] = []
         self.errors: list[str] = []
         self.acknowledged: list[str] = []  # idempotency keys of answers that got a success reply
         self.finished = 0
@@ -123,19 +146,21 @@ class Load:
         self.record_latency = True
         self._turn = itertools.count()
 
-    async def call(self, client: httpx.AsyncClient, method: str, path: str, **kwargs) -> httpx.Response | None:
+    async def call(self, client: aiohttp.ClientSession, method: str, path: str, **kwargs) -> Reply | None:
         """The reply; a request that got none is sent again (same body, so the same key) until the deadline.
         Each try goes to the next server in turn, as a load balancer would spread them."""
         while time.monotonic() < self.deadline:
             base = self.bases[next(self._turn) % len(self.bases)]
             started = time.perf_counter()
             try:
-                response = await client.request(method, f"{base}{path}", **kwargs)
+                async with client.request(method, f"{base}{path}", **kwargs) as reply:
+                    response = Reply(reply.status, await reply.read())
             except CONNECTION_ERRORS:
                 await asyncio.sleep(0.2)
                 continue
             if self.record_latency:
                 self.latencies.append(time.perf_counter() - started)
+                self.timeline.append((started, time.perf_counter() - started))
             if response.status_code >= 500:
                 self.errors.append(f"{method} {path}: {response.status_code}")
                 await asyncio.sleep(0.2)
@@ -144,24 +169,35 @@ class Load:
         self.errors.append(f"{method} {path}: no reply before the time limit")
         return None
 
-    async def rater(self, client: httpx.AsyncClient, index: int, delay: float) -> None:
+    async def rater(self, client: aiohttp.ClientSession, index: int, delay: float) -> None:
         await asyncio.sleep(delay)
         pid = f"load{index}x{uuid.uuid4().hex[:8]}"
+        # As the rater page does: a session key of its own, so a start whose reply was lost resumes when sent
+        # again.
         start = await self.call(client, "POST", f"/api/studies/{self.study_id}/sessions", json={
-            "consent": True, "PROLIFIC_PID": pid, "STUDY_ID": "load", "SESSION_ID": pid})
+            "consent": True, "PROLIFIC_PID": pid, "STUDY_ID": "load", "SESSION_ID": pid,
+            "session_key": secrets.token_urlsafe(32)})
         if start is None:
             return
-        if start.status_code == 409:  # started before a crash, reply lost: that session cannot be resumed
+        if start.status_code == 409:  # started before a crash and cannot be resumed: must not happen
             self.lost_starts += 1
             return
-        if start.status_code != 201:
+        if start.status_code not in (200, 201):
             self.errors.append(f"start: {start.status_code} {start.text}")
             return
         headers = {"X-Rater-Token": start.json()["token"]}
         step = await self.call(client, "POST", "/api/tasks/next", headers=headers)
         step = step.json() if step is not None else None
+        loaded = set()
         while step is not None and step["task"] is not None:
             task = step["task"]
+            # As the rater page does: each image of an assignment loaded once, by the first question showing it.
+            for url in set(task["images"].values()) - loaded:
+                loaded.add(url)
+                image = await self.call(client, "GET", url, headers=headers)
+                if image is None or image.status_code != 200:
+                    self.errors.append(f"image: {image.status_code if image else 'no reply'}")
+                    return
             await asyncio.sleep(self.think * random.uniform(0.5, 1.5))
             body = {"idempotency_key": uuid.uuid4().hex, "kind": task["kind"]}
             if task["kind"] == "attention":
@@ -182,8 +218,10 @@ class Load:
             self.finished += 1
 
     async def run(self, raters: int) -> None:
-        limits = httpx.Limits(max_connections=raters, max_keepalive_connections=raters)
-        async with httpx.AsyncClient(limits=limits, timeout=30) as client:
+        # aiohttp: httpx's pool costs the client so much CPU per request at 500 connections that the client,
+        # not the server, set the latency measured.
+        connector = aiohttp.TCPConnector(limit=raters)
+        async with aiohttp.ClientSession(connector=connector, timeout=aiohttp.ClientTimeout(total=30)) as client:
             await asyncio.gather(*(self.rater(client, index, self.ramp * index / raters) for index in range(raters)))
 
 
@@ -225,10 +263,10 @@ def run_backend(name: str, database_url: str, args) -> None:
                     await asyncio.gather(load.run(args.raters), crash_midway())
 
                 started = time.perf_counter()
-                asyncio.run(both())
+                uvloop.run(both())
             else:
                 started = time.perf_counter()
-                asyncio.run(load.run(args.raters))
+                uvloop.run(load.run(args.raters))
             wall = time.perf_counter() - started
         finally:
             for server in servers:
@@ -268,7 +306,7 @@ def main() -> None:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit("ratings_load.py: terminated"))
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--raters", type=int, default=500, help="simulated raters at once (at most 500)")
-    parser.add_argument("--think", type=float, default=2.0, help="mean seconds a rater takes per answer")
+    parser.add_argument("--think", type=float, default=4.0, help="mean seconds a rater takes per answer")
     parser.add_argument("--ramp", type=float, default=5.0, help="seconds over which the raters arrive")
     parser.add_argument("--stimuli", type=int, default=20)
     parser.add_argument("--kill-after", type=float, default=8.0, help="seconds into the crash run to SIGKILL")

@@ -14,15 +14,17 @@ class BodyLimit:
         self.app = app
         self.max_bytes = max_bytes
 
+    def too_large(self) -> JSONResponse:
+        return JSONResponse({"detail": f"The request body is larger than the limit of {self.max_bytes} bytes."},
+                            status_code=413)
+
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        too_large = JSONResponse({"detail": f"The request body is larger than the limit of {self.max_bytes} bytes."},
-                                 status_code=413)
         declared = dict(scope["headers"]).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
-            await too_large(scope, receive, send)
+            await self.too_large()(scope, receive, send)
             return
         received = 0
         exceeded = answered = False
@@ -41,7 +43,7 @@ class BodyLimit:
             nonlocal answered
             if not answered:
                 answered = True
-                await too_large(scope, receive, send)
+                await self.too_large()(scope, receive, send)
 
         async def replacing_send(message: Message) -> None:
             # The app may turn the interrupted read into an answer of its own (FastAPI: 400); 413 it is.

@@ -27,6 +27,12 @@ def add_serve_command(subparsers) -> None:
     )
     parser.add_argument("--host", default=None, help="address to listen on (default: $HOST or 127.0.0.1)")
     parser.add_argument("--port", type=int, default=None, help="port to listen on (default: $PORT or 8000)")
+    parser.add_argument("--workers", type=int, default=1,
+                        help="server processes sharing the port and the database, SQLite or PostgreSQL (default 1; "
+                        "one per core serves the most raters)")
+    parser.add_argument("--access-log", action="store_true",
+                        help="log every request (off by default: it costs CPU on every answer and records raters' "
+                        "addresses; a reverse proxy in front usually keeps its own)")
     parser.set_defaults(run=run_serve)
 
 
@@ -66,11 +72,16 @@ def run_serve(args: argparse.Namespace) -> int:
     overrides = {key: value for key, value in (("host", args.host), ("port", args.port)) if value is not None}
     if "port" in overrides and not 0 <= overrides["port"] <= 65535:
         raise UserError(f"--port {args.port} is not a port number (0-65535)")
+    if args.workers < 1:
+        raise UserError(f"--workers {args.workers}: give 1 or more server processes")
     settings = settings.model_copy(update=overrides)
     if not settings.web_dist_dir.is_dir():
         print(f"exprgen serve: {settings.web_dist_dir} is missing, so / answers 503; `npm start` builds it.")
-    app = create_app(settings)
-    uvicorn.run(app, host=settings.host, port=settings.port, log_level="info")
+    options = {"host": settings.host, "port": settings.port, "log_level": "info", "access_log": args.access_log}
+    if args.workers == 1:
+        uvicorn.run(create_app(settings), **options)
+    else:  # each worker process builds the app from the same environment (exprgen_server.main:app)
+        uvicorn.run("exprgen_server.main:app", workers=args.workers, **options)
     return 0
 
 
@@ -83,7 +94,7 @@ def run_db_upgrade(_args: argparse.Namespace) -> int:
     settings = load_settings()
     try:
         shown = make_url(settings.database_url).render_as_string(hide_password=True)
-        engine = create_db_engine(settings.database_url)
+        engine = create_db_engine(settings.database_url, settings.sqlite_synchronous)
     except (ArgumentError, ImportError) as error:
         raise UserError(f"DATABASE_URL is not a database URL this server can use ({error})") from None
     try:

@@ -26,6 +26,8 @@ class Settings(BaseSettings):
     models_dir: Path = Field(MODELS_DIR, validation_alias="EXPRGEN_MODELS_DIR")
     web_dist_dir: Path = Field(WEB_DIST_DIR, validation_alias="EXPRGEN_WEB_DIST_DIR")
     database_url: str = Field(f"sqlite:///{DEFAULT_DATABASE_PATH}", validation_alias="DATABASE_URL")
+    # SQLite only: "normal" or "full"; what each keeps after a power cut is in db.create_db_engine.
+    sqlite_synchronous: Literal["normal", "full"] = Field("normal", validation_alias="EXPRGEN_SQLITE_SYNCHRONOUS")
     environment: Literal["development", "production"] = Field("development", validation_alias="EXPRGEN_ENV")
     # The admin API's bearer token. Empty (the default) disables the admin API; production refuses to start
     # without one of at least MIN_ADMIN_TOKEN_LENGTH characters.
@@ -33,6 +35,10 @@ class Settings(BaseSettings):
     upload_max_bytes: int = Field(8 * 1024 * 1024, gt=0, validation_alias="EXPRGEN_UPLOAD_MAX_BYTES")
     upload_max_pixels: int = Field(4096 * 4096, gt=0, validation_alias="EXPRGEN_UPLOAD_MAX_PIXELS")
     rater_requests_per_minute: int = Field(240, gt=0, validation_alias="EXPRGEN_RATER_REQUESTS_PER_MINUTE")
+    # New rater sessions one address may start (a burst of this many, then this many a minute): a shared lab
+    # or campus address stays well under it, a script creating sessions does not.
+    session_starts_per_ip_per_minute: int = Field(
+        20, gt=0, validation_alias="EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE")
 
     @model_validator(mode="after")
     def _production_needs_an_admin_token(self) -> "Settings":

@@ -4,14 +4,20 @@ SQLite (the default) gets WAL journaling and enforced foreign keys. Reads run in
 transactions, which never wait in WAL mode. Code that writes calls `begin_write(session)` first: on SQLite
 that starts a `BEGIN IMMEDIATE` transaction, which holds the write lock from its start, so a transaction that
 reads and then writes (as assigning a task does) waits for the others instead of failing on a stale read
-snapshot. Within one process the writers queue on a Python lock from BEGIN to COMMIT/ROLLBACK: SQLite's own
-busy handler waits by sleeping and polling, which under many concurrent writers leaves the database idle
-most of the time. (Other processes on the same file still meet busy_timeout.)
+snapshot. The writers queue from BEGIN to COMMIT/ROLLBACK on a Python lock (the threads of one process) and
+then on an flock of `<database>-writer.lock` (the server processes on one file): SQLite's own busy handler
+waits by sleeping and polling, which under many concurrent writers leaves the database idle most of the
+time, while a queued lock wakes the next writer the moment the last one ends. The kernel drops a killed
+process's flock, so a crash never leaves the database locked.
 PostgreSQL runs its default READ COMMITTED; the code that must not race locks rows (`FOR UPDATE`).
 """
 
+import fcntl
+import os
 import threading
+from functools import partial
 from pathlib import Path
+from typing import Literal
 
 from alembic import command
 from alembic.config import Config
@@ -24,18 +30,30 @@ SQLITE_BUSY_TIMEOUT_MS = 5000
 WRITE = "exprgen_write"  # the execution option that makes a SQLite transaction BEGIN IMMEDIATE
 
 
-def create_db_engine(database_url: str) -> Engine:
-    """An engine for `database_url`; for a SQLite file, its folder is created first."""
+def create_db_engine(database_url: str, sqlite_synchronous: Literal["normal", "full"] = "normal") -> Engine:
+    """An engine for `database_url`; for a SQLite file, its folder is created first.
+
+    `sqlite_synchronous` (SQLite only): "normal" syncs the WAL to disk at checkpoints, not at every commit. A
+    committed answer survives the server being killed (it is in the WAL file); after a power cut or an OS crash
+    the last commits before it may be missing, the database stays consistent. "full" syncs every commit, so
+    even those survive, and costs about a millisecond per commit inside the write lock, which every answer
+    queues for (benchmarks/ratings_load.py). PostgreSQL always syncs commits (its own settings decide).
+    """
+    if sqlite_synchronous not in ("normal", "full"):
+        raise ValueError(f"sqlite_synchronous is 'normal' or 'full', not {sqlite_synchronous!r}")
     url = make_url(database_url)
     is_sqlite = url.get_backend_name() == "sqlite"
+    sqlite_file = None
     if is_sqlite and url.database and url.database != ":memory:" and not url.database.startswith("file:"):
-        Path(url.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
+        sqlite_file = Path(url.database).expanduser()
+        sqlite_file.parent.mkdir(parents=True, exist_ok=True)
     if url.get_backend_name() == "postgresql" and url.get_driver_name() in ("psycopg2", "postgresql"):
         url = url.set(drivername="postgresql+psycopg")  # the driver this project installs
     engine = create_engine(url, pool_pre_ping=not is_sqlite)
     if is_sqlite:
-        writers = _SqliteWriters(timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000)
-        event.listen(engine, "connect", _configure_sqlite)
+        lock_file = sqlite_file.with_name(sqlite_file.name + "-writer.lock") if sqlite_file else None
+        writers = _SqliteWriters(timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000, lock_file=lock_file)
+        event.listen(engine, "connect", partial(_configure_sqlite, synchronous=sqlite_synchronous.upper()))
         event.listen(engine, "begin", writers.begin)
         event.listen(engine, "commit", writers.end)
         event.listen(engine, "rollback", writers.end)
@@ -43,12 +61,13 @@ def create_db_engine(database_url: str) -> Engine:
     return engine
 
 
-def _configure_sqlite(dbapi_connection, _connection_record) -> None:
+def _configure_sqlite(dbapi_connection, _connection_record, synchronous: str) -> None:
     # The driver's own transaction handling off: SQLAlchemy's "begin" event issues BEGIN (IMMEDIATE) instead.
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     try:
         cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
     finally:
@@ -56,13 +75,26 @@ def _configure_sqlite(dbapi_connection, _connection_record) -> None:
 
 
 class _SqliteWriters:
-    """Queues one process's writing transactions on a lock, taken at BEGIN IMMEDIATE, given back at the end."""
+    """Queues writing transactions, taken at BEGIN IMMEDIATE, given back at the end: a thread lock for this
+    process's threads, then an flock on `lock_file` (if any) for the other processes on the same database."""
 
     HELD = "exprgen_holds_write_lock"
 
-    def __init__(self, timeout_s: float) -> None:
+    def __init__(self, timeout_s: float, lock_file: Path | None) -> None:
         self._lock = threading.Lock()
         self.timeout_s = timeout_s
+        self._lock_file = lock_file
+        self._fd: int | None = None
+        self._pid: int | None = None
+
+    def _file_lock(self) -> int | None:
+        """This process's descriptor of the lock file (a forked child opens its own: flocks follow the open)."""
+        if self._lock_file is None:
+            return None
+        if self._pid != os.getpid():
+            self._fd = os.open(self._lock_file, os.O_RDWR | os.O_CREAT, 0o600)
+            self._pid = os.getpid()
+        return self._fd
 
     def begin(self, connection) -> None:
         if not connection.get_execution_options().get(WRITE):
@@ -72,6 +104,9 @@ class _SqliteWriters:
             raise OperationalError("BEGIN IMMEDIATE", None, TimeoutError("database is busy: no write slot in time"))
         connection.info[self.HELD] = True
         try:
+            if (fd := self._file_lock()) is not None:
+                # Blocking: every holder is a short transaction of this server, and a dead one's lock is freed.
+                fcntl.flock(fd, fcntl.LOCK_EX)
             connection.exec_driver_sql("BEGIN IMMEDIATE")
         except BaseException:
             self.end(connection)
@@ -79,12 +114,17 @@ class _SqliteWriters:
 
     def end(self, connection, *_args) -> None:
         if connection.info.pop(self.HELD, False):
-            self._lock.release()
+            self._release()
 
     def checkin(self, _dbapi_connection, connection_record) -> None:
         """A connection back in the pool holds nothing (if its transaction was never ended, say)."""
         if connection_record.info.pop(self.HELD, False):
-            self._lock.release()
+            self._release()
+
+    def _release(self) -> None:
+        if self._fd is not None and self._pid == os.getpid():
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+        self._lock.release()
 
 
 def begin_write(session: Session) -> None:
@@ -102,9 +142,23 @@ def migrate(engine: Engine) -> None:
     config = Config()
     config.set_main_option("script_location", str(MIGRATIONS_DIR))
     # A writing transaction from the start: on SQLite, processes starting at once queue on BEGIN IMMEDIATE.
-    with engine.connect().execution_options(**{WRITE: True}) as connection, connection.begin():
-        config.attributes["connection"] = connection
-        command.upgrade(config, "head")
+    with engine.connect().execution_options(**{WRITE: True}) as connection:
+        sqlite = connection.dialect.name == "sqlite"
+        if sqlite:
+            # Alembic's batch mode rebuilds a SQLite table by copy, drop and rename; with foreign keys on, the
+            # drop would cascade and delete every row that refers to it. The pragma only acts outside a
+            # transaction, so it goes to the driver's connection before BEGIN; the keys are checked before
+            # COMMIT instead.
+            connection.connection.driver_connection.execute("PRAGMA foreign_keys=OFF")
+        try:
+            with connection.begin():
+                config.attributes["connection"] = connection
+                command.upgrade(config, "head")
+                if sqlite and (broken := connection.exec_driver_sql("PRAGMA foreign_key_check").all()):
+                    raise RuntimeError(f"migration left rows whose foreign keys point nowhere: {broken[:5]}")
+        finally:
+            if sqlite:
+                connection.connection.driver_connection.execute("PRAGMA foreign_keys=ON")
 
 
 class Schema:

@@ -1,5 +1,5 @@
 """The routers' dependencies, as `Annotated` aliases: the database session, the settings, the admin check,
-the current rater (with their rate limit)."""
+the current rater's token (with their rate limit)."""
 
 import hashlib
 import hmac
@@ -7,12 +7,13 @@ from collections.abc import AsyncIterator
 from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from exprgen_server.config import Settings
 from exprgen_server.models import Rater
+from exprgen_server.ratings import RaterState, StudyPlan, UnknownRater, begin_rater_request
 
 
 def get_settings_of_app(request: Request) -> Settings:
@@ -54,23 +55,38 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
 
 
-def current_rater(
+async def rater_token_hash(
     request: Request,
-    session: SessionDep,
     x_rater_token: Annotated[str | None, Header(description="the token that starting a session returned")] = None,
-) -> Rater:
+) -> str:
+    """The hash of the rater token the request came with, within that token's rate limit. The endpoint finds the
+    rater in the transaction that locks their row (`rater_request`): one database round, no read before it."""
     if not x_rater_token:
         raise HTTPException(401, "No rater token: send the X-Rater-Token header that starting a session returned.")
-    rater = session.scalars(select(Rater).where(Rater.token_hash == hash_token(x_rater_token))).one_or_none()
-    if rater is None:
-        raise HTTPException(401, "Unknown rater token (the session was deleted, or it never existed).")
-    # End the read so no connection stays checked out while the endpoint waits for a worker thread.
-    session.commit()
-    retry_after = request.app.state.rater_limiter.retry_after(rater.id)
+    token_hash = hash_token(x_rater_token)
+    retry_after = request.app.state.rater_limiter.retry_after(token_hash)
     if retry_after is not None:
         raise HTTPException(429, "Too many requests from this rater; slow down.",
                             headers={"Retry-After": str(retry_after)})
-    return rater
+    return token_hash
 
 
-RaterDep = Annotated[Rater, Depends(current_rater)]
+RaterTokenDep = Annotated[str, Depends(rater_token_hash)]
+RATER_ID = select(Rater.id).where(Rater.token_hash == bindparam("token_hash"))
+UNKNOWN_RATER = "Unknown rater token (the session was deleted, or it never existed)."
+
+
+def rater_request(session: Session, token_hash: str) -> tuple[RaterState, StudyPlan]:
+    """`ratings.begin_rater_request`, with an unknown token as the 401 it is."""
+    try:
+        return begin_rater_request(session, token_hash)
+    except UnknownRater:
+        raise HTTPException(401, UNKNOWN_RATER) from None
+
+
+def rater_id_of(session: Session, token_hash: str) -> int:
+    """The id of the token's rater, for a request that only reads."""
+    rater_id = session.execute(RATER_ID, {"token_hash": token_hash}).scalar_one_or_none()
+    if rater_id is None:
+        raise HTTPException(401, UNKNOWN_RATER)
+    return rater_id

@@ -18,7 +18,7 @@ NOT_BUILT = "The web app is not built (no {dist}). Run `npm start`, which builds
 
 
 def create_app(settings: Settings) -> FastAPI:
-    engine = create_db_engine(settings.database_url)
+    engine = create_db_engine(settings.database_url, settings.sqlite_synchronous)
     schema = Schema(engine)
 
     @asynccontextmanager
@@ -43,6 +43,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.schema = schema
     app.state.session_factory = create_session_factory(engine)
     app.state.rater_limiter = RateLimiter(settings.rater_requests_per_minute)
+    app.state.session_start_limiter = RateLimiter(settings.session_starts_per_ip_per_minute)
 
     for router in (health, studies, stimuli, sessions, tasks, answers, exports, results, raters):
         app.include_router(router.router, prefix="/api")

@@ -11,9 +11,11 @@ from datetime import datetime, timezone
 
 from sqlalchemy import (
     JSON,
+    BigInteger,
     CheckConstraint,
     DateTime,
     ForeignKey,
+    Index,
     Integer,
     LargeBinary,
     String,
@@ -24,6 +26,7 @@ from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 EXPRESSIONS = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
 METHODS = ("exprgen", "geometric")
+RATER_STATUSES = ("active", "completed", "screened_out", "expired")
 QUESTIONS = ("character_label", "human_label", "closeness")
 """Asked in this order per assignment: the character's expression first, while the human face is not in view
 (so the answer is not primed), then the human's, then closeness with both shown."""
@@ -50,6 +53,8 @@ class Study(Base):
     attention_failures_allowed: Mapped[int] = mapped_column(Integer)
     attention_checks: Mapped[list] = mapped_column(JSON)  # [{"prompt": str, "answer": expression}]
     completion_code: Mapped[str] = mapped_column(String(64))
+    # A session with no request for this long expires: its open stimulus goes back to the pool.
+    session_timeout_minutes: Mapped[int] = mapped_column(Integer, default=60)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
 
     stimuli: Mapped[list["Stimulus"]] = relationship(back_populates="study", cascade="all, delete-orphan")
@@ -71,10 +76,14 @@ class Image(Base):
 
 class HumanImage(Base):
     __tablename__ = "human_images"
+    __table_args__ = (UniqueConstraint("study_id", "pixel_sha256", name="uq_human_images_study_id_pixel_sha256"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
     image_id: Mapped[int] = mapped_column(ForeignKey("images.id", ondelete="CASCADE"))
+    # uploads.pixel_digest: the same picture uploaded twice to a study, even saved again with other metadata, is
+    # refused. NULL only for copies a study held before migration 0002 added the check.
+    pixel_sha256: Mapped[str | None] = mapped_column(String(64))
     known_label: Mapped[str | None] = mapped_column(String(20))
     source: Mapped[str] = mapped_column(String(200))
     consent: Mapped[dict] = mapped_column(JSON)  # {"subject", "given_at", "scope", "document"}
@@ -107,8 +116,15 @@ class Stimulus(Base):
 
 
 class Rater(Base):
+    """A rater's session. Where they stand (the open assignment, how many of its questions are answered, the
+    stimuli and attention checks done) is kept on this row, updated in the transaction that changes it, so the
+    next question is found from the one row the request locks anyway."""
+
     __tablename__ = "raters"
-    __table_args__ = (UniqueConstraint("study_id", "platform", "platform_rater_id"),)
+    __table_args__ = (
+        UniqueConstraint("study_id", "platform", "platform_rater_id"),
+        Index("ix_raters_study_status_seen", "study_id", "status", "last_seen_at"),
+    )
 
     id: Mapped[int] = mapped_column(primary_key=True)
     study_id: Mapped[int] = mapped_column(ForeignKey("studies.id", ondelete="CASCADE"), index=True)
@@ -116,10 +132,18 @@ class Rater(Base):
     platform: Mapped[str] = mapped_column(String(20))  # prolific, mturk, direct
     platform_rater_id: Mapped[str] = mapped_column(String(100))
     platform_params: Mapped[dict] = mapped_column(JSON)
-    stimulus_order: Mapped[list] = mapped_column(JSON)  # this rater's random order of the study's stimuli
-    status: Mapped[str] = mapped_column(String(20), default="active")  # active, completed, screened_out
+    # Ties in assignment go in this rater's own random order of the stimuli, a permutation drawn from the
+    # seed (ratings.order_key); stimuli added after the rater started take random places in it too.
+    order_seed: Mapped[int] = mapped_column(BigInteger)
+    status: Mapped[str] = mapped_column(String(20), default="active")  # one of RATER_STATUSES
+    open_assignment_id: Mapped[int | None] = mapped_column(Integer)  # the stimulus being rated now
+    open_answered: Mapped[int] = mapped_column(Integer, default=0)  # its QUESTIONS answered, in order
+    stimuli_done: Mapped[int] = mapped_column(Integer, default=0)
+    checks_done: Mapped[int] = mapped_column(Integer, default=0)
+    checks_failed: Mapped[int] = mapped_column(Integer, default=0)
     consented_at: Mapped[datetime] = mapped_column(DateTime(timezone=True))
     started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
+    last_seen_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
 
 

@@ -1,7 +1,8 @@
 """A per-key rate limit: a token bucket per key, in this process's memory.
 
-Each server worker keeps its own buckets, so with N workers a rater may reach N times the limit at most; the
-limit is there to stop a runaway client, not to meter exactly.
+Each server worker keeps its own buckets, so with N workers a key may reach N times the limit at most; the
+limit is there to stop a runaway client, not to meter exactly. Keeping them in memory stores nothing about
+raters (their addresses included) in the database.
 """
 
 import math

@@ -4,19 +4,31 @@ Per stimulus a rater answers QUESTIONS in order. After every `attention_check_ev
 of the study's attention checks comes. A rater who fails more than `attention_failures_allowed` of them is
 screened out: their session ends, their assignments are released (other raters take those stimuli) and
 their answers stay stored but apart (analysis and exports leave them out or mark them).
+A session with no request for the study's `session_timeout_minutes` expires: its open stimulus goes back to
+the pool (its partial answers stay stored, the assignment never completes) and the rater's finished stimuli
+still count. Idle sessions are expired when another rater claims a stimulus, and on the rater's own return.
+
+Where a rater stands is kept on their row (models.Rater), so a request reads the one row it locks. The rater's
+requests run here as constant Core statements on the tables, not ORM queries: they are the server's hot path
+(every answer of every rater), and SQLAlchemy's ORM costs several times their database time
+(benchmarks/ratings_load.py).
 
 Assignment is balanced and safe under concurrent raters:
 - the rater's row is locked for the whole request (`FOR UPDATE` on PostgreSQL; on SQLite the writing
   transaction is `BEGIN IMMEDIATE`), so one rater's requests run one at a time;
 - a stimulus is claimed by `UPDATE ... SET assigned_count = assigned_count + 1 WHERE assigned_count < need`,
   which one transaction at a time can win, so no stimulus gets more raters than the plan needs;
-- the least-assigned stimuli come first; ties go in the rater's own random order (recorded on the rater);
+- the least-assigned stimuli come first; ties go in the rater's own random order (`order_key`), which places
+  stimuli added after the rater started at random too; the order each rater met them is recorded
+  (Assignment.position);
 - (rater, stimulus) is unique in the database: never the same stimulus twice to one rater.
 """
 
-from dataclasses import dataclass
+import random
+from dataclasses import dataclass, fields
+from datetime import datetime, timedelta, timezone
 
-from sqlalchemy import func, select, update
+from sqlalchemy import BigInteger, ColumnElement, bindparam, cast, func, insert, select, update
 from sqlalchemy.orm import Session
 
 from exprgen_server.db import begin_write
@@ -40,70 +52,205 @@ PROMPTS = {
 }
 IMAGES = {"character_label": ("character",), "human_label": ("human",), "closeness": ("human", "character")}
 COMPLETED_MESSAGE = "Thank you! You have finished this study."
+EXPIRED_MESSAGE = (
+    "This session has expired: there was no answer for {minutes} minutes, so its questions went to other "
+    "raters. Thank you for the answers you gave; please return the study on your platform."
+)
 SCREENED_OUT_MESSAGE = (
     "Thank you for your time. Some answers did not follow the instructions of the check questions, so this "
     "session has ended here. Please return the study on your platform; you will not be penalised by us."
 )
+ORDER_MODULUS = 2_147_483_647  # a prime above every stimulus id
+CLAIM_BATCH = 8  # candidates fetched per try; on PostgreSQL another rater may win some of them
+
+RATERS, STUDIES, STIMULI = Rater.__table__, Study.__table__, Stimulus.__table__
+ASSIGNMENTS, RESPONSES, OUTCOMES = Assignment.__table__, Response.__table__, AttentionCheckOutcome.__table__
 
 
 class NotTheCurrentQuestion(Exception):
     """An answer to something other than the question being asked now."""
 
 
-@dataclass
-class Position:
-    """Where a rater stands: the open assignment (if any), how many stimuli and checks are done."""
+class UnknownRater(Exception):
+    """No rater has this token (the session was deleted, or it never existed)."""
 
-    open_assignment: Assignment | None
-    answered: set[str]
+
+@dataclass
+class RaterState:
+    """A rater's row as one request of theirs reads it; `save` writes the changes back."""
+
+    id: int
+    study_id: int
+    platform: str
+    platform_params: dict
+    order_seed: int
+    status: str
+    open_assignment_id: int | None
+    open_answered: int
     stimuli_done: int
     checks_done: int
     checks_failed: int
+    last_seen_at: datetime
+    finished_at: datetime | None
 
 
-def lock_rater(session: Session, rater_id: int) -> Rater:
-    """Start a writing transaction holding the rater's row (re-read, so nothing stale is kept)."""
+@dataclass(frozen=True)
+class StudyPlan:
+    """What a rater's way through a study depends on."""
+
+    id: int
+    ratings_per_stimulus: int
+    stimuli_per_rater: int
+    attention_check_every: int
+    attention_failures_allowed: int
+    attention_checks: list
+    completion_code: str
+    session_timeout_minutes: int
+
+
+def _columns(table, record) -> list:
+    return [table.c[field.name] for field in fields(record)]
+
+
+SAVED = ("status", "open_assignment_id", "open_answered", "stimuli_done", "checks_done", "checks_failed",
+         "last_seen_at", "finished_at")
+LOCK_RATER = select(*_columns(RATERS, RaterState)).where(RATERS.c.id == bindparam("rater_id")).with_for_update()
+LOCK_RATER_BY_TOKEN = select(*_columns(RATERS, RaterState)).where(
+    RATERS.c.token_hash == bindparam("token_hash")).with_for_update()
+READ_PLAN = select(*_columns(STUDIES, StudyPlan)).where(STUDIES.c.id == bindparam("study_id"))
+SAVE_RATER = update(RATERS).where(RATERS.c.id == bindparam("rater_id")).values(
+    {name: bindparam(f"new_{name}") for name in SAVED})
+COUNT_STIMULI = select(func.count()).where(STIMULI.c.study_id == bindparam("study_id"))
+STORED_RESPONSE = select(RESPONSES.c.question, RESPONSES.c.assignment_id, RESPONSES.c.label, RESPONSES.c.closeness
+                         ).where(RESPONSES.c.rater_id == bindparam("rater_id"),
+                                 RESPONSES.c.idempotency_key == bindparam("key"))
+STORED_OUTCOME = select(OUTCOMES.c.check_index, OUTCOMES.c.answer).where(
+    OUTCOMES.c.rater_id == bindparam("rater_id"), OUTCOMES.c.idempotency_key == bindparam("key"))
+RELEASE_ASSIGNMENT = update(STIMULI).where(STIMULI.c.id == select(ASSIGNMENTS.c.stimulus_id).where(
+    ASSIGNMENTS.c.id == bindparam("assignment_id")).scalar_subquery()).values(
+    assigned_count=STIMULI.c.assigned_count - 1)
+IDLE_RATERS = select(RATERS.c.id, RATERS.c.open_assignment_id).where(
+    RATERS.c.study_id == bindparam("study_id"), RATERS.c.status == "active", RATERS.c.id != bindparam("rater_id"),
+    RATERS.c.last_seen_at < bindparam("cutoff")).with_for_update(skip_locked=True)
+EXPIRE_RATER = update(RATERS).where(RATERS.c.id == bindparam("rater_id"), RATERS.c.status == "active").values(
+    status="expired", finished_at=bindparam("now"), open_assignment_id=None, open_answered=0)
+CLAIM = update(STIMULI).where(STIMULI.c.id == bindparam("stimulus_id"),
+                              STIMULI.c.assigned_count < bindparam("need")).values(
+    assigned_count=STIMULI.c.assigned_count + 1)
+OPEN_ASSIGNMENT = insert(ASSIGNMENTS).returning(ASSIGNMENTS.c.id)
+COMPLETE_ASSIGNMENT = update(ASSIGNMENTS).where(ASSIGNMENTS.c.id == bindparam("assignment_id")).values(
+    completed_at=bindparam("now"))
+
+
+def order_key() -> ColumnElement[int]:
+    """The rank of each stimulus in a rater's random order: (id + b)^5 mod p, times a, mod p, with a and b from
+    the rater's seed (`order_params`). x -> x^5 is a permutation mod p (5 and p - 1 share no factor), so no two
+    stimuli tie. Computed in the query, so only the few best candidates are fetched, and for any stimulus, old
+    or added later; reduced after every product, the integers stay under 2^62, exact on SQLite and PostgreSQL."""
+    x = cast(STIMULI.c.id, BigInteger) + bindparam("b", type_=BigInteger)
+    x2 = x * x % ORDER_MODULUS
+    x4 = x2 * x2 % ORDER_MODULUS
+    return (x4 * (x % ORDER_MODULUS) % ORDER_MODULUS) * bindparam("a", type_=BigInteger) % ORDER_MODULUS
+
+
+def order_params(seed: int) -> dict[str, int]:
+    return {"a": seed % (ORDER_MODULUS - 1) + 1, "b": (seed // ORDER_MODULUS) % (1 << 30)}
+
+
+CANDIDATES = (
+    select(STIMULI.c.id)
+    .where(STIMULI.c.study_id == bindparam("study_id"), STIMULI.c.assigned_count < bindparam("need"),
+           STIMULI.c.id.not_in(select(ASSIGNMENTS.c.stimulus_id).where(ASSIGNMENTS.c.rater_id == bindparam("rater_id"))))
+    .order_by(STIMULI.c.assigned_count, order_key(), STIMULI.c.id)
+    .limit(CLAIM_BATCH)
+)
+
+
+def draw_order_seed() -> int:
+    return random.SystemRandom().randrange(1, 1 << 61)
+
+
+def as_utc(moment: datetime) -> datetime:
+    """SQLite gives back naive datetimes (stored as UTC); PostgreSQL gives aware ones."""
+    return moment if moment.tzinfo is not None else moment.replace(tzinfo=timezone.utc)
+
+
+def lock_rater(session: Session, rater_id: int) -> RaterState:
+    """Start a writing transaction holding the rater's row, and read it."""
     begin_write(session)
-    statement = select(Rater).where(Rater.id == rater_id).with_for_update()
-    return session.scalars(statement.execution_options(populate_existing=True)).one()
+    return RaterState(**session.execute(LOCK_RATER, {"rater_id": rater_id}).one()._mapping)
 
 
-def locate(session: Session, rater: Rater) -> Position:
-    open_assignment = session.scalars(
-        select(Assignment).where(Assignment.rater_id == rater.id, Assignment.completed_at.is_(None))
-    ).one_or_none()
-    answered = set()
-    if open_assignment is not None:
-        answered = set(session.scalars(select(Response.question).where(Response.assignment_id == open_assignment.id)))
-    stimuli_done = session.scalar(
-        select(func.count()).where(Assignment.rater_id == rater.id, Assignment.completed_at.is_not(None))
-    )
-    outcomes = session.execute(select(AttentionCheckOutcome.passed).where(AttentionCheckOutcome.rater_id == rater.id))
-    passed = [row.passed for row in outcomes]
-    return Position(open_assignment, answered, stimuli_done, len(passed), passed.count(False))
+def save(session: Session, rater: RaterState) -> None:
+    """Write the rater's changed position back (in the transaction `lock_rater` began)."""
+    session.execute(SAVE_RATER, {"rater_id": rater.id, **{f"new_{name}": getattr(rater, name) for name in SAVED}})
 
 
-def planned_stimuli(session: Session, study: Study) -> int:
-    available = session.scalar(select(func.count()).where(Stimulus.study_id == study.id))
+def begin_rater_request(session: Session, token_hash: str) -> tuple[RaterState, StudyPlan]:
+    """Lock the rater whose token this is (else UnknownRater) for a request of theirs, in one writing
+    transaction with no read before it; expire their session if it was idle too long, else note that they were
+    seen now. The caller saves the rater and commits."""
+    begin_write(session)
+    row = session.execute(LOCK_RATER_BY_TOKEN, {"token_hash": token_hash}).one_or_none()
+    if row is None:
+        session.rollback()
+        raise UnknownRater
+    rater = RaterState(**row._mapping)
+    study = StudyPlan(**session.execute(READ_PLAN, {"study_id": rater.study_id}).one()._mapping)
+    now = utc_now()
+    if rater.status == "active" and as_utc(rater.last_seen_at) < idle_cutoff(study, now):
+        expire(session, rater, now)
+    else:
+        rater.last_seen_at = now
+    return rater, study
+
+
+def idle_cutoff(study: StudyPlan, now: datetime) -> datetime:
+    return now - timedelta(minutes=study.session_timeout_minutes)
+
+
+def expire(session: Session, rater: RaterState, now: datetime) -> None:
+    """End an idle session: its open stimulus goes back to the pool. The caller holds the rater's row."""
+    if rater.open_assignment_id is not None:
+        session.execute(RELEASE_ASSIGNMENT, {"assignment_id": rater.open_assignment_id})
+    rater.status, rater.finished_at = "expired", now
+    rater.open_assignment_id, rater.open_answered = None, 0
+
+
+def expire_idle_sessions(session: Session, study: StudyPlan, rater: RaterState) -> None:
+    """Expire the study's other sessions idle past the timeout. Rows locked by a request of their own are
+    skipped (that rater is back); on SQLite the write lock serializes everything anyway."""
+    now = utc_now()
+    idle = session.execute(IDLE_RATERS, {"study_id": study.id, "rater_id": rater.id,
+                                         "cutoff": idle_cutoff(study, now)}).all()
+    for rater_id, open_assignment_id in idle:
+        if session.execute(EXPIRE_RATER, {"rater_id": rater_id, "now": now}).rowcount == 1 and open_assignment_id:
+            session.execute(RELEASE_ASSIGNMENT, {"assignment_id": open_assignment_id})
+
+
+def planned_stimuli(session: Session, study: StudyPlan) -> int:
+    available = session.execute(COUNT_STIMULI, {"study_id": study.id}).scalar_one()
     return min(study.stimuli_per_rater, available)
 
 
-def planned_checks(study: Study, stimuli: int) -> int:
+def planned_checks(study: StudyPlan, stimuli: int) -> int:
     return min(len(study.attention_checks), stimuli // study.attention_check_every)
 
 
-def progress(session: Session, study: Study, position: Position) -> Progress:
+def progress(session: Session, study: StudyPlan, rater: RaterState) -> Progress:
     stimuli = planned_stimuli(session, study)
-    done = position.stimuli_done * len(QUESTIONS) + len(position.answered) + position.checks_done
+    done = rater.stimuli_done * len(QUESTIONS) + rater.open_answered + rater.checks_done
     total = max(stimuli * len(QUESTIONS) + planned_checks(study, stimuli), done)
     return Progress(done=done, total=total)
 
 
-def pending_task(study: Study, position: Position) -> Task | None:
+def pending_task(study: StudyPlan, rater: RaterState) -> Task | None:
     """The question being asked now, if one is: the open assignment's next question, or a due check."""
-    if position.open_assignment is not None:
-        question = next(q for q in QUESTIONS if q not in position.answered)
-        assignment_id = position.open_assignment.id
+    if rater.status != "active":
+        return None
+    if rater.open_assignment_id is not None:
+        question = QUESTIONS[rater.open_answered]
+        assignment_id = rater.open_assignment_id
         return Task(
             kind=question,
             assignment_id=assignment_id,
@@ -111,54 +258,51 @@ def pending_task(study: Study, position: Position) -> Task | None:
             images={role: f"/api/tasks/{assignment_id}/images/{role}" for role in IMAGES[question]},
             options=list(range(1, 6)) if question == "closeness" else list(EXPRESSIONS),
         )
-    due = position.checks_done < len(study.attention_checks) and (
-        position.stimuli_done >= (position.checks_done + 1) * study.attention_check_every
+    due = rater.checks_done < len(study.attention_checks) and (
+        rater.stimuli_done >= (rater.checks_done + 1) * study.attention_check_every
     )
     if due:
-        check = study.attention_checks[position.checks_done]
-        return Task(kind="attention", check_index=position.checks_done, prompt=check["prompt"], images={},
+        check = study.attention_checks[rater.checks_done]
+        return Task(kind="attention", check_index=rater.checks_done, prompt=check["prompt"], images={},
                     options=list(EXPRESSIONS))
     return None
 
 
-def claim_stimulus(session: Session, study: Study, rater: Rater, position: Position) -> Assignment | None:
-    taken = select(Assignment.stimulus_id).where(Assignment.rater_id == rater.id)
-    candidates = session.execute(
-        select(Stimulus.id, Stimulus.assigned_count).where(
-            Stimulus.study_id == study.id,
-            Stimulus.assigned_count < study.ratings_per_stimulus,
-            Stimulus.id.not_in(taken),
-        )
-    ).all()
-    order = {stimulus_id: index for index, stimulus_id in enumerate(rater.stimulus_order)}
-    candidates.sort(key=lambda row: (row.assigned_count, order.get(row.id, len(order)), row.id))
-    for candidate in candidates:
-        claimed = session.execute(
-            update(Stimulus)
-            .where(Stimulus.id == candidate.id, Stimulus.assigned_count < study.ratings_per_stimulus)
-            .values(assigned_count=Stimulus.assigned_count + 1)
-        )
-        if claimed.rowcount == 1:
-            position_in_order = session.scalar(select(func.count()).where(Assignment.rater_id == rater.id))
-            assignment = Assignment(rater_id=rater.id, stimulus_id=candidate.id, position=position_in_order)
-            session.add(assignment)
-            session.flush()
-            return assignment
+def claim_stimulus(session: Session, study: StudyPlan, rater: RaterState) -> int | None:
+    """Claim the least-assigned stimulus this rater has not had (ties in their own order) and open it on the
+    rater; its assignment's id, or None if none is left."""
+    expire_idle_sessions(session, study, rater)
+    query = {"study_id": study.id, "rater_id": rater.id, "need": study.ratings_per_stimulus,
+             **order_params(rater.order_seed)}
+    while batch := session.execute(CANDIDATES, query).scalars().all():
+        for stimulus_id in batch:
+            if session.execute(CLAIM, {"stimulus_id": stimulus_id, "need": study.ratings_per_stimulus}).rowcount:
+                assignment_id = session.execute(OPEN_ASSIGNMENT, {
+                    "rater_id": rater.id, "stimulus_id": stimulus_id, "position": rater.stimuli_done,
+                    "assigned_at": utc_now()}).scalar_one()
+                rater.open_assignment_id, rater.open_answered = assignment_id, 0
+                return assignment_id
     return None
 
 
-def release_assignments(session: Session, rater: Rater) -> None:
-    """Give the rater's stimuli back to the pool (a screened-out or deleted rater's ratings do not count)."""
-    stimulus_ids = list(session.scalars(select(Assignment.stimulus_id).where(Assignment.rater_id == rater.id)))
-    if stimulus_ids:
-        session.execute(
-            update(Stimulus).where(Stimulus.id.in_(stimulus_ids)).values(assigned_count=Stimulus.assigned_count - 1)
-        )
+def release_assignments(session: Session, rater: RaterState) -> None:
+    """Give the stimuli the rater holds back to the pool (a screened-out or deleted rater's ratings do not
+    count): the finished ones and the open one. An unfinished one that is not open was released already (the
+    session expired)."""
+    held = select(Assignment.stimulus_id).where(
+        Assignment.rater_id == rater.id,
+        Assignment.completed_at.is_not(None) | (Assignment.id == rater.open_assignment_id),
+    )
+    session.execute(update(Stimulus).where(Stimulus.id.in_(held)).values(assigned_count=Stimulus.assigned_count - 1))
+    rater.open_assignment_id, rater.open_answered = None, 0
 
 
-def finish(rater: Rater, study: Study) -> Finish:
+def finish(rater: RaterState, study: StudyPlan) -> Finish:
     if rater.status == "screened_out":
         return Finish(status="screened_out", message=SCREENED_OUT_MESSAGE, completion_code=None, redirect=None)
+    if rater.status == "expired":
+        message = EXPIRED_MESSAGE.format(minutes=study.session_timeout_minutes)
+        return Finish(status="expired", message=message, completion_code=None, redirect=None)
     params = rater.platform_params
     redirect = None
     if rater.platform == "prolific":
@@ -166,65 +310,66 @@ def finish(rater: Rater, study: Study) -> Finish:
         redirect = {"url": url, "method": "GET", "fields": {}}
     elif rater.platform == "mturk":
         url = f"{params['turkSubmitTo'].rstrip('/')}/mturk/externalSubmit"
-        fields = {"assignmentId": params["assignmentId"], "completionCode": study.completion_code}
-        redirect = {"url": url, "method": "POST", "fields": fields}
+        form = {"assignmentId": params["assignmentId"], "completionCode": study.completion_code}
+        redirect = {"url": url, "method": "POST", "fields": form}
     return Finish(status="completed", message=COMPLETED_MESSAGE, completion_code=study.completion_code,
                   redirect=redirect)
 
 
-def next_step(session: Session, rater: Rater, study: Study) -> NextOut:
-    """The next question, claiming a new stimulus when none is open; or the ending. The caller commits."""
-    position = locate(session, rater)
+def next_step(session: Session, rater: RaterState, study: StudyPlan) -> NextOut:
+    """The next question, claiming a new stimulus when none is open; or the ending. The caller saves the
+    rater and commits."""
     if rater.status == "active":
-        task = pending_task(study, position)
-        if task is None and position.stimuli_done < study.stimuli_per_rater:
-            assignment = claim_stimulus(session, study, rater, position)
-            if assignment is not None:
-                position.open_assignment = assignment
-                task = pending_task(study, position)
+        task = pending_task(study, rater)
+        if task is None and rater.stimuli_done < study.stimuli_per_rater:
+            if claim_stimulus(session, study, rater) is not None:
+                task = pending_task(study, rater)
         if task is not None:
-            return NextOut(task=task, progress=progress(session, study, position), finish=None)
+            return NextOut(task=task, progress=progress(session, study, rater), finish=None)
         rater.status = "completed"
         rater.finished_at = utc_now()
-    return NextOut(task=None, progress=progress(session, study, position), finish=finish(rater, study))
+    return NextOut(task=None, progress=progress(session, study, rater), finish=finish(rater, study))
 
 
-def record_answer(session: Session, rater: Rater, study: Study, answer: AnswerIn) -> None:
-    """Store an answer to the question being asked now (else NotTheCurrentQuestion). The caller commits."""
-    position = locate(session, rater)
-    task = pending_task(study, position) if rater.status == "active" else None
+def record_answer(session: Session, rater: RaterState, study: StudyPlan, answer: AnswerIn) -> None:
+    """Store an answer to the question being asked now (else NotTheCurrentQuestion). The caller saves the
+    rater and commits."""
+    task = pending_task(study, rater)
     if task is None or (task.kind, task.assignment_id, task.check_index) != (
         answer.kind, answer.assignment_id, answer.check_index
     ):
         raise NotTheCurrentQuestion
+    now = utc_now()
     if answer.kind == "attention":
         passed = answer.label == study.attention_checks[answer.check_index]["answer"]
-        session.add(AttentionCheckOutcome(rater_id=rater.id, check_index=answer.check_index, answer=answer.label,
-                                          passed=passed, idempotency_key=answer.idempotency_key))
-        if not passed and position.checks_failed + 1 > study.attention_failures_allowed:
-            rater.status = "screened_out"
-            rater.finished_at = utc_now()
+        session.execute(insert(OUTCOMES), {"rater_id": rater.id, "check_index": answer.check_index,
+                                           "answer": answer.label, "passed": passed,
+                                           "idempotency_key": answer.idempotency_key, "answered_at": now})
+        rater.checks_done += 1
+        rater.checks_failed += 0 if passed else 1
+        if rater.checks_failed > study.attention_failures_allowed:
+            rater.status, rater.finished_at = "screened_out", now
             release_assignments(session, rater)
         return
-    session.add(Response(rater_id=rater.id, assignment_id=answer.assignment_id, question=answer.kind,
-                         label=answer.label, closeness=answer.closeness, idempotency_key=answer.idempotency_key))
-    if len(position.answered) + 1 == len(QUESTIONS):
-        position.open_assignment.completed_at = utc_now()
+    session.execute(insert(RESPONSES), {"rater_id": rater.id, "assignment_id": answer.assignment_id,
+                                        "question": answer.kind, "label": answer.label,
+                                        "closeness": answer.closeness, "idempotency_key": answer.idempotency_key,
+                                        "answered_at": now})
+    rater.open_answered += 1
+    if rater.open_answered == len(QUESTIONS):
+        session.execute(COMPLETE_ASSIGNMENT, {"assignment_id": rater.open_assignment_id, "now": now})
+        rater.open_assignment_id, rater.open_answered = None, 0
+        rater.stimuli_done += 1
 
 
-def stored_answer(session: Session, rater: Rater, key: str) -> AnswerIn | None:
+def stored_answer(session: Session, rater: RaterState, key: str) -> AnswerIn | None:
     """The answer stored earlier under this idempotency key, if any."""
-    response = session.scalars(
-        select(Response).where(Response.rater_id == rater.id, Response.idempotency_key == key)
-    ).one_or_none()
+    query = {"rater_id": rater.id, "key": key}
+    response = session.execute(STORED_RESPONSE, query).one_or_none()
     if response is not None:
         return AnswerIn(idempotency_key=key, kind=response.question, assignment_id=response.assignment_id,
                         label=response.label, closeness=response.closeness)
-    outcome = session.scalars(
-        select(AttentionCheckOutcome).where(
-            AttentionCheckOutcome.rater_id == rater.id, AttentionCheckOutcome.idempotency_key == key
-        )
-    ).one_or_none()
+    outcome = session.execute(STORED_OUTCOME, query).one_or_none()
     if outcome is not None:
         return AnswerIn(idempotency_key=key, kind="attention", check_index=outcome.check_index, label=outcome.answer)
     return None

@@ -14,6 +14,7 @@ LongText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1,
 PlatformId = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,100}$")]
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"  # Mechanical Turk's assignmentId while a worker previews
 IdempotencyKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
+SessionKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{43,128}$")]  # 256 random bits, base64url
 
 
 class Strict(BaseModel):
@@ -34,6 +35,8 @@ class StudyCreate(Strict):
     attention_check_every: int = Field(5, ge=1, le=1000, description="an attention check after every N stimuli")
     attention_failures_allowed: int = Field(0, ge=0, le=100)
     attention_checks: list[AttentionCheck] = Field(default_factory=list, max_length=100)
+    session_timeout_minutes: int = Field(60, ge=5, le=24 * 60, description="a session with no answer for this "
+                                         "long expires and its open stimulus goes to other raters")
     completion_code: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9]{4,64}$")]
 
 
@@ -87,7 +90,7 @@ class UploadOut(BaseModel):
 class Monitor(BaseModel):
     study: StudyOut
     stimuli: list[StimulusOut]
-    raters: dict[str, int] = Field(description="how many raters by status: active, completed, screened_out")
+    raters: dict[str, int] = Field(description="how many raters by status: active, completed, screened_out, expired")
     responses: int
     ratings_needed: int
     ratings_completed: int
@@ -107,6 +110,10 @@ class SessionStart(Strict):
         None
     )
     participant: PlatformId | None = Field(None, description="a participant id for a study run without a platform")
+    session_key: SessionKey | None = Field(
+        None, description="a secret the page draws (32 random bytes, base64url) and becomes the rater token: "
+        "sending the same start again resumes that session instead of being refused, so a start whose reply "
+        "was lost can be retried. Without one the server draws the token and a retry is a 409.")
 
     @model_validator(mode="after")
     def _one_platform(self) -> "SessionStart":
@@ -139,12 +146,13 @@ class SessionStart(Strict):
         return {"prolific": self.PROLIFIC_PID, "mturk": self.workerId, "direct": self.participant}[self.platform]
 
     def platform_params(self) -> dict[str, str]:
-        return self.model_dump(exclude={"consent"}, exclude_none=True)
+        return self.model_dump(exclude={"consent", "session_key"}, exclude_none=True)
 
 
 
 class SessionOut(BaseModel):
     preview: bool
+    resumed: bool = Field(False, description="true: this start was sent before, its session goes on")
     token: str | None = Field(None, description="send as X-Rater-Token with every later request")
     study: StudyPublic
 
@@ -166,7 +174,7 @@ class Progress(BaseModel):
 
 
 class Finish(BaseModel):
-    status: Literal["completed", "screened_out"]
+    status: Literal["completed", "screened_out", "expired"]
     message: str
     completion_code: str | None
     redirect: dict | None = Field(None, description="{url, method, fields}: where the page sends the rater")

@@ -7,7 +7,7 @@ import warnings
 from dataclasses import dataclass
 
 from fastapi import UploadFile
-from PIL import Image, UnidentifiedImageError
+from PIL import Image, ImageOps, UnidentifiedImageError
 
 MEDIA_TYPES = {"PNG": "image/png", "JPEG": "image/jpeg", "WEBP": "image/webp"}
 
@@ -23,6 +23,16 @@ class CheckedImage:
     width: int
     height: int
     sha256: str
+    pixel_sha256: str
+
+
+def pixel_digest(image: Image.Image) -> str:
+    """SHA-256 of the picture as a viewer shows it (EXIF orientation applied, RGB) and its size: the same for
+    a photo saved again with other metadata or another lossless encoding."""
+    shown = ImageOps.exif_transpose(image).convert("RGB")
+    digest = hashlib.sha256(f"{shown.width}x{shown.height}:".encode())
+    digest.update(shown.tobytes())
+    return digest.hexdigest()
 
 
 def check_image(upload: UploadFile, field: str, *, max_bytes: int, max_pixels: int) -> CheckedImage:
@@ -43,6 +53,7 @@ def check_image(upload: UploadFile, field: str, *, max_bytes: int, max_pixels: i
                         f"{field}: {width}x{height} pixels is more than the limit of {max_pixels} pixels"
                     )
                 image.load()
+                pixels = pixel_digest(image)
     except UnidentifiedImageError:
         raise UploadRejected(f"{field}: not an image (only PNG, JPEG and WebP are accepted)") from None
     except (Image.DecompressionBombError, Image.DecompressionBombWarning):
@@ -51,4 +62,4 @@ def check_image(upload: UploadFile, field: str, *, max_bytes: int, max_pixels: i
         if isinstance(error, UploadRejected):
             raise
         raise UploadRejected(f"{field}: the image is truncated or corrupt ({error})") from None
-    return CheckedImage(data, MEDIA_TYPES[kind], width, height, hashlib.sha256(data).hexdigest())
+    return CheckedImage(data, MEDIA_TYPES[kind], width, height, hashlib.sha256(data).hexdigest(), pixels)

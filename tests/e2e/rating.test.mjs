@@ -106,7 +106,7 @@ after(async () => {
   if (databaseDir) rmSync(databaseDir, { recursive: true, force: true });
 });
 
-test('a whole Prolific session on a phone: consent, instructions, every question, code, redirect', async () => {
+test('a whole Prolific session on a phone: consent, instructions, every question, a reload, code, redirect', async () => {
   const study = await api('POST', '/api/studies', {
     title: 'E2E study', instructions: 'Pick what you see.', consent_text: 'I agree to take part in this test.',
     ratings_per_stimulus: 1, stimuli_per_rater: 2, attention_check_every: 1,
@@ -129,6 +129,10 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   const page = await browser.newPage({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
   const errors = [];
   page.on('pageerror', (error) => errors.push(error.message));
+  const imageLoads = [];
+  page.on('request', (request) => {
+    if (request.url().includes('/images/')) imageLoads.push(new URL(request.url()).pathname);
+  });
   let redirectedTo = null;
   await page.route('https://app.prolific.com/**', (route) => {
     redirectedTo = route.request().url();
@@ -143,6 +147,12 @@ test('a whole Prolific session on a phone: consent, instructions, every question
 
   const seen = [];
   for (let index = 0; index < 7; index += 1) {
+    if (index === 2) {
+      // A reload in the middle: the tab's session key resumes the same session at the same question.
+      await page.reload();
+      await page.click('[data-action="agree"]');
+      await page.click('[data-action="begin"]');
+    }
     const task = page.locator(`.rating-task[data-kind]`);
     await page.waitForFunction((done) => document.querySelector('.rating-progress')?.dataset.done === String(done),
       index);
@@ -170,6 +180,9 @@ test('a whole Prolific session on a phone: consent, instructions, every question
     ['character_label', 'character'], ['human_label', 'human'], ['closeness', 'human+character'], ['attention', ''],
     ['character_label', 'character'], ['human_label', 'human'], ['closeness', 'human+character'],
   ]);
+  // Each image is loaded once per assignment (the reload in the middle loads the first one's again).
+  assert.equal(imageLoads.length, 6, imageLoads.join(' '));
+  assert.equal(new Set(imageLoads).size, 4);
   await page.locator('.rating-code strong').waitFor();
   assert.equal(await page.locator('.rating-code strong').textContent(), CODE);
   assert.equal(await page.locator('.rating-progress').getAttribute('data-done'), '7');

@@ -58,3 +58,20 @@ def database_url(request, tmp_path) -> str:
     if request.param == "sqlite":
         return f"sqlite:///{tmp_path / 'var' / 'studies.sqlite3'}"
     return request.getfixturevalue("postgres_server")()
+
+
+@pytest.fixture
+def settings(database_url, tmp_path):
+    """The server's settings over `database_url`, with the test admin token (study_client.py)."""
+    from study_client import make_settings
+
+    return make_settings(database_url, tmp_path)
+
+
+@pytest.fixture
+def client(settings):
+    """The app under FastAPI's TestClient, on SQLite and then on PostgreSQL."""
+    from study_client import app_client
+
+    with app_client(settings) as test_client:
+        yield test_client

@@ -1,6 +1,7 @@
 """Helpers for the rating-study tests: an app over a given database, images, a study with stimuli, raters."""
 
 import io
+import itertools
 import os
 import json
 import uuid
@@ -8,6 +9,7 @@ from types import SimpleNamespace
 
 from fastapi.testclient import TestClient
 from PIL import Image
+from sqlalchemy import func, select
 
 from exprgen.paths import MODELS_DIR
 from exprgen_server.config import Settings
@@ -49,13 +51,22 @@ def study_body(**overrides) -> dict:
     return body | overrides
 
 
+_uploads = itertools.count()
+
+
+def distinct_face() -> bytes:
+    """A small picture unlike any other this process uploaded (a study refuses the same picture twice)."""
+    index = next(_uploads)
+    return image_bytes(color=(index % 256, index // 256 % 256, 77))
+
+
 def upload(client: TestClient, study_id: int, *, characters=(("mira", "exprgen"),), label="joy", human=None,
            renders=None, info=None, consent=None, raw_consent=None, headers=ADMIN):
     info = info if info is not None else [
         {"character": c, "method": m, "rig": {"browDown_L": 0.5} if c == "mira" else {}} for c, m in characters
     ]
     renders = renders if renders is not None else [image_bytes(color=(i * 40, 10, 10)) for i in range(len(info))]
-    files = [("human_image", ("face.png", human if human is not None else image_bytes(), "image/png"))]
+    files = [("human_image", ("face.png", human if human is not None else distinct_face(), "image/png"))]
     files += [("renders", (f"render{i}.png", data, "image/png")) for i, data in enumerate(renders)]
     consent_field = raw_consent if raw_consent is not None else json.dumps(consent if consent is not None else CONSENT)
     data = {"consent": consent_field, "source": "CK+ S010_006",
@@ -74,10 +85,15 @@ def new_study(client: TestClient, n_humans: int = 3, **overrides) -> int:
     return study_id
 
 
+def start_session(client: TestClient, study_id: int, pid: str, **fields):
+    """POST a Prolific participant's session start, with any other body `fields` (session_key, say)."""
+    return client.post(f"/api/studies/{study_id}/sessions", json={
+        "consent": True, "PROLIFIC_PID": pid, "STUDY_ID": "s1", "SESSION_ID": f"x{pid}"} | fields)
+
+
 def join(client: TestClient, study_id: int, pid: str | None = None) -> SimpleNamespace:
     pid = pid or f"pid{uuid.uuid4().hex[:12]}"
-    response = client.post(f"/api/studies/{study_id}/sessions", json={
-        "consent": True, "PROLIFIC_PID": pid, "STUDY_ID": "s1", "SESSION_ID": f"x{pid}"})
+    response = start_session(client, study_id, pid)
     assert response.status_code == 201, response.text
     return SimpleNamespace(pid=pid, headers={"X-Rater-Token": response.json()["token"]})
 
@@ -92,3 +108,9 @@ def answer_for(task: dict, label: str = "joy", closeness: int = 4) -> dict:
 
 def app_client(settings: Settings) -> TestClient:
     return TestClient(create_app(settings))
+
+
+def count(client: TestClient, model) -> int:
+    """How many rows of `model` the app's database holds."""
+    with client.app.state.session_factory() as session:
+        return session.scalar(select(func.count()).select_from(model))

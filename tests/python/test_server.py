@@ -1,9 +1,11 @@
 """The server: static serving (headers, caching, content types, 404s, traversal), health, settings, `exprgen serve`."""
 
+import fcntl
 import hashlib
 import http.client
 import os
 import subprocess
+import sys
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -393,6 +395,54 @@ def test_sqlite_gets_wal_and_foreign_keys(tmp_path):
     assert (tmp_path / "new" / "folder" / "db.sqlite3").exists()
 
 
+@pytest.mark.parametrize("setting, level", [("normal", 1), ("full", 2)])
+def test_sqlite_synchronous_setting(tmp_path, setting, level):
+    engine = create_db_engine(f"sqlite:///{tmp_path / 'db.sqlite3'}", sqlite_synchronous=setting)
+    with engine.connect() as connection:
+        assert connection.execute(text("PRAGMA synchronous")).scalar_one() == level
+    engine.dispose()
+    with pytest.raises(ValueError, match="'normal' or 'full'"):
+        create_db_engine(f"sqlite:///{tmp_path / 'db.sqlite3'}", sqlite_synchronous="off")
+
+
+def test_sqlite_writers_of_other_processes_queue_on_the_lock_file(tmp_path):
+    """Server processes over one SQLite file take turns on the flock of `<file>-writer.lock` (not SQLite's
+    sleeping busy handler): a writer waits while another process holds it and goes on when it is let go; three
+    processes writing at once lose nothing."""
+    database = f"sqlite:///{tmp_path / 'db.sqlite3'}"
+    script = ("import sys; from sqlalchemy import text; from exprgen_server.db import create_db_engine, WRITE\n"
+              "engine = create_db_engine(sys.argv[1])\n"
+              "for i in range(int(sys.argv[2])):\n"
+              "    with engine.connect().execution_options(**{WRITE: True}) as c, c.begin():\n"
+              "        n = c.execute(text('SELECT n FROM counter')).scalar_one()\n"
+              "        c.execute(text('UPDATE counter SET n = :n'), {'n': n + 1})\n")
+    engine = create_db_engine(database)
+    with engine.begin() as connection:
+        connection.execute(text("CREATE TABLE counter (n INTEGER)"))
+        connection.execute(text("INSERT INTO counter VALUES (0)"))
+
+    def counter() -> int:
+        with engine.connect() as connection:
+            return connection.execute(text("SELECT n FROM counter")).scalar_one()
+
+    with open(tmp_path / "db.sqlite3-writer.lock", "a") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        waiting = subprocess.Popen([sys.executable, "-c", script, database, "1"], stderr=subprocess.PIPE, text=True)
+        time.sleep(3)  # ample time to start and write, were it not waiting
+        assert waiting.poll() is None and counter() == 0
+        fcntl.flock(lock, fcntl.LOCK_UN)
+    assert waiting.wait(timeout=30) == 0, waiting.stderr.read()
+    assert counter() == 1
+
+    workers = [subprocess.Popen([sys.executable, "-c", script, database, "200"], stderr=subprocess.PIPE, text=True)
+               for _ in range(3)]
+    for worker in workers:
+        _, stderr = worker.communicate(timeout=120)
+        assert worker.returncode == 0, stderr
+    assert counter() == 601
+    engine.dispose()
+
+
 # ---- settings
 
 def test_settings_defaults_and_environment(monkeypatch):
@@ -425,7 +475,20 @@ def test_production_hides_api_docs(site):
 
 # ---- the real `exprgen serve`
 
-def test_exprgen_serve(site, free_port, exprgen_command):
+def child_processes(pid: int) -> list[int]:
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rpartition(")")[2].split()
+        except OSError:  # it ended meanwhile
+            continue
+        if int(fields[1]) == pid:
+            children.append(int(stat.parent.name))
+    return children
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_exprgen_serve(site, free_port, exprgen_command, workers):
     env = {
         **os.environ,
         "HOST": "127.0.0.2",  # --host wins over HOST
@@ -434,7 +497,7 @@ def test_exprgen_serve(site, free_port, exprgen_command):
         "EXPRGEN_WEB_DIST_DIR": str(site.dist),
         "DATABASE_URL": f"sqlite:///{site.root / 'serve' / 'db.sqlite3'}",
     }
-    command = [*exprgen_command, "serve", "--host", "127.0.0.1", "--port", str(free_port)]
+    command = [*exprgen_command, "serve", "--host", "127.0.0.1", "--port", str(free_port), "--workers", str(workers)]
     server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         def get(path, headers=None):
@@ -457,6 +520,8 @@ def test_exprgen_serve(site, free_port, exprgen_command):
                 time.sleep(0.1)
         assert status == 200
         assert body == b'{"status":"ok","database":"ok"}'
+        if workers > 1:  # uvicorn's supervisor and its worker processes (and multiprocessing's helper)
+            assert len(child_processes(server.pid)) >= workers
 
         status, headers, body = get("/models/characters/mira.glb")
         assert status == 200

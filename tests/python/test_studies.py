@@ -10,31 +10,16 @@ import zlib
 
 import pytest
 from pydantic import ValidationError
-from sqlalchemy import func, inspect, select
+from sqlalchemy import inspect, select
 
+from exprgen_server.cli import newest_revision
 from exprgen_server.config import Settings
 from exprgen_server.db import create_db_engine
 from exprgen_server.models import EXPRESSIONS, Image, Rater, Response, Stimulus, Study
-from exprgen_server.ratings import lock_rater, next_step
+from exprgen_server.ratings import begin_rater_request, next_step, save
 
-from study_client import ADMIN, CONSENT, answer_for, app_client, image_bytes, join, make_settings, new_study, \
-    noisy_png, study_body, upload
-
-
-@pytest.fixture
-def settings(database_url, tmp_path):
-    return make_settings(database_url, tmp_path)
-
-
-@pytest.fixture
-def client(settings):
-    with app_client(settings) as test_client:
-        yield test_client
-
-
-def count(client, model) -> int:
-    with client.app.state.session_factory() as session:
-        return session.scalar(select(func.count()).select_from(model))
+from study_client import ADMIN, CONSENT, answer_for, app_client, count, image_bytes, join, make_settings, \
+    new_study, noisy_png, study_body, upload
 
 
 def run_session(client, rater, labels=("joy",), attention="surprise"):
@@ -111,7 +96,7 @@ def test_create_monitor_and_public_study(client):
     study = response.json()
     assert study["ratings_per_stimulus"] == 2 and study["attention_checks"][0]["answer"] == "surprise"
     monitor = client.get(f"/api/studies/{study['id']}", headers=ADMIN).json()
-    assert monitor["stimuli"] == [] and monitor["raters"] == {"active": 0, "completed": 0, "screened_out": 0}
+    assert monitor["stimuli"] == [] and monitor["raters"] == {"active": 0, "completed": 0, "screened_out": 0, "expired": 0}
     public = client.get(f"/api/studies/{study['id']}/public").json()
     assert public == {"id": study["id"], "title": "Pilot", "instructions": "Pick the expression you see.",
                       "consent_text": "I agree to take part.", "expressions": list(EXPRESSIONS)}
@@ -222,7 +207,8 @@ def test_start_prolific_session_records_the_platform(client):
         row = session.scalars(select(Rater)).one()
     assert (row.platform, row.platform_rater_id) == ("prolific", "abc123")
     assert row.platform_params == {"PROLIFIC_PID": "abc123", "STUDY_ID": "s1", "SESSION_ID": "xabc123"}
-    assert sorted(row.stimulus_order) == [1, 2, 3]
+    assert 1 <= row.order_seed < 1 << 61 and (row.status, row.stimuli_done, row.open_assignment_id) == (
+        "active", 0, None)
     assert rater.headers["X-Rater-Token"] not in row.token_hash  # only a hash is stored
     again = client.post(f"/api/studies/{study_id}/sessions", json={
         "consent": True, "PROLIFIC_PID": "abc123", "STUDY_ID": "s1", "SESSION_ID": "other"})
@@ -406,22 +392,23 @@ def test_concurrent_raters_get_balanced_stimuli(client):
     raters = [join(client, study_id) for _ in range(8)]
     factory = client.app.state.session_factory
     with factory() as session:
-        rater_ids = [r.id for r in session.scalars(select(Rater).order_by(Rater.id))]
-    barrier = threading.Barrier(len(rater_ids))
+        token_hashes = [r.token_hash for r in session.scalars(select(Rater).order_by(Rater.id))]
+    barrier = threading.Barrier(len(token_hashes))
     results, errors = {}, []
 
-    def claim(rater_id):
+    def claim(token_hash):
         try:
             barrier.wait()
             with factory() as session:
-                rater = lock_rater(session, rater_id)
-                step = next_step(session, rater, session.get(Study, study_id))
+                rater, study = begin_rater_request(session, token_hash)
+                step = next_step(session, rater, study)
+                save(session, rater)
                 session.commit()
-                results[rater_id] = step.task
+                results[token_hash] = step.task
         except Exception as error:  # noqa: BLE001 - reported below
             errors.append(error)
 
-    threads = [threading.Thread(target=claim, args=(rater_id,)) for rater_id in rater_ids]
+    threads = [threading.Thread(target=claim, args=(token_hash,)) for token_hash in token_hashes]
     for thread in threads:
         thread.start()
     for thread in threads:
@@ -512,7 +499,8 @@ def test_several_servers_start_at_once_on_one_database(database_url):
         assert worker.returncode == 0, stderr
     engine = create_db_engine(database_url)
     with engine.connect() as connection:
-        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == ["0001"]
+        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == [
+            newest_revision()]
         assert "responses" in inspect(connection).get_table_names()
     engine.dispose()
 
@@ -527,4 +515,16 @@ def test_exprgen_serve_refuses_production_without_an_admin_token(exprgen_command
                             timeout=60)
     assert result.returncode == 2
     assert "EXPRGEN_ENV=production needs EXPRGEN_ADMIN_TOKEN" in result.stderr
+    assert not (tmp_path / "db.sqlite3").exists()
+
+
+def test_exprgen_serve_refuses_no_workers(exprgen_command, tmp_path):
+    import os
+    import subprocess
+
+    env = {**os.environ, "DATABASE_URL": f"sqlite:///{tmp_path / 'db.sqlite3'}"}
+    result = subprocess.run([*exprgen_command, "serve", "--port", "0", "--workers", "0"], env=env,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2
+    assert "--workers 0: give 1 or more server processes" in result.stderr
     assert not (tmp_path / "db.sqlite3").exists()

@@ -234,3 +234,24 @@ def test_db_upgrade_names_an_unreachable_database(exprgen_command, free_port):
     assert result.returncode == 2
     assert f"cannot upgrade postgresql://exprgen@127.0.0.1:{free_port}/studies" in result.stderr
     assert "check DATABASE_URL" in result.stderr
+
+
+def test_add_stimuli_again_with_the_same_photo_says_it_is_in_the_study(photos, tmp_path, free_port,
+                                                                         exprgen_command):
+    # SQLite only: each run renders every character, which dominates (the upload path is the same on both).
+    settings = make_settings(f"sqlite:///{tmp_path / 'studies.sqlite3'}", tmp_path)
+    with study_server(settings, free_port) as (url, app):
+        study_id = httpx.post(f"{url}/api/studies", json=study_body(), headers=ADMIN).json()["id"]
+        args = ("--study", study_id, "--server", url, "--token-file", photos / "admin.token", "--consent-file",
+                photos / "consent.json", "--size", 64, photos / "face.jpg")
+        first = add_stimuli(exprgen_command, *args)
+        assert first.returncode == 0, first.stderr
+        with app.state.session_factory() as session:
+            [human_id] = session.scalars(select(HumanImage.id)).all()
+            stored = session.scalars(select(Stimulus.id)).all()
+        again = add_stimuli(exprgen_command, *args)
+        assert again.returncode == 0, again.stderr
+        assert f"in study {study_id} already, as human image {human_id}" in again.stdout
+        with app.state.session_factory() as session:
+            assert session.scalars(select(Stimulus.id)).all() == stored
+            assert session.scalars(select(HumanImage.id)).all() == [human_id]

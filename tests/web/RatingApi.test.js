@@ -25,18 +25,32 @@ describe('RatingApi', () => {
     expect(() => new RatingApi(0)).toThrow('RatingApi: bad study id 0');
   });
 
-  test('starts once per tab, then sends the token', async () => {
-    const { fetch, calls } = fakeFetch([{ status: 201, body: { preview: false, token: 'tok' } },
+  test('draws a session key once per tab: a reload resumes the session with it', async () => {
+    const { fetch, calls } = fakeFetch([
+      { status: 201, body: { preview: false, token: 'unused' } },
+      { status: 200, body: { preview: false, resumed: true, token: 'unused' } },
       { body: { task: null, progress: { done: 0, total: 0 }, finish: {} } }]);
     const storage = memoryStorage();
     const api = new RatingApi(4, { fetch, storage });
-    await api.start({ PROLIFIC_PID: 'p1' });
-    expect(calls[0].body).toEqual({ consent: true, PROLIFIC_PID: 'p1' });
+    expect(await api.start({ PROLIFIC_PID: 'p1' })).toEqual({ preview: false, resumed: false });
+    const key = calls[0].body.session_key;
+    expect(key).toMatch(/^[A-Za-z0-9_-]{43}$/);
+    expect(calls[0].body).toEqual({ consent: true, PROLIFIC_PID: 'p1', session_key: key });
     const again = new RatingApi(4, { fetch, storage });
-    await again.start({ PROLIFIC_PID: 'p1' }); // a reload: no second session
-    expect(calls).toHaveLength(1);
+    expect(await again.start({ PROLIFIC_PID: 'p1' })).toEqual({ preview: false, resumed: true });
+    expect(calls[1].body.session_key).toBe(key);
     await again.next();
-    expect(calls[1].headers['X-Rater-Token']).toBe('tok');
+    expect(calls[2].headers['X-Rater-Token']).toBe('unused');
+    expect(RatingApi.drawSessionKey()).not.toBe(RatingApi.drawSessionKey());
+  });
+
+  test('a start whose reply was lost is sent again with the same key', async () => {
+    const { fetch, calls } = fakeFetch([new TypeError('network down'), { status: 201, body: { preview: false, token: 't' } }]);
+    const api = new RatingApi(2, { fetch, storage: memoryStorage() });
+    await api.start({ participant: 'p9' });
+    expect(calls).toHaveLength(2);
+    expect(calls[1].body.session_key).toBe(calls[0].body.session_key);
+    expect(api.token).toBe('t');
   });
 
   test('answers carry the right fields, and a retry after a network failure keeps the key', async () => {

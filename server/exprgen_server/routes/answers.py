@@ -4,18 +4,22 @@ answer (same key, same content) is acknowledged again and not stored twice."""
 from fastapi import APIRouter, HTTPException
 from sqlalchemy.exc import IntegrityError
 
-from exprgen_server.deps import RaterDep, SessionDep
-from exprgen_server.models import Study
-from exprgen_server.ratings import NotTheCurrentQuestion, lock_rater, next_step, record_answer, stored_answer
+from exprgen_server.deps import RaterTokenDep, SessionDep, rater_request
+from exprgen_server.ratings import (
+    NotTheCurrentQuestion,
+    next_step,
+    record_answer,
+    save,
+    stored_answer,
+)
 from exprgen_server.schemas import AnswerIn, AnswerOut
 
 router = APIRouter(prefix="/answers", tags=["answers"])
 
 
 @router.post("", response_model=AnswerOut)
-def submit_answer(answer: AnswerIn, rater: RaterDep, session: SessionDep) -> AnswerOut:
-    rater = lock_rater(session, rater.id)
-    study = session.get(Study, rater.study_id)
+def submit_answer(answer: AnswerIn, token_hash: RaterTokenDep, session: SessionDep) -> AnswerOut:
+    rater, study = rater_request(session, token_hash)
     earlier = stored_answer(session, rater, answer.idempotency_key)
     if earlier is not None:
         if earlier != answer:
@@ -23,11 +27,14 @@ def submit_answer(answer: AnswerIn, rater: RaterDep, session: SessionDep) -> Ans
             raise HTTPException(422, [{"loc": ["body", "idempotency_key"], "type": "value_error",
                                        "msg": "this key was used for a different answer; use a new key per answer"}])
         step = next_step(session, rater, study)
+        save(session, rater)
         session.commit()
         return AnswerOut(accepted=False, next=step)
     if rater.status != "active":
-        session.rollback()
-        raise HTTPException(409, "This session has ended; no more answers are taken.")
+        step = next_step(session, rater, study)
+        save(session, rater)
+        session.commit()  # an expiry found now is kept
+        raise HTTPException(409, f"This session has ended; no more answers are taken. {step.finish.message}")
     try:
         record_answer(session, rater, study, answer)
         session.flush()
@@ -39,5 +46,6 @@ def submit_answer(answer: AnswerIn, rater: RaterDep, session: SessionDep) -> Ans
         session.rollback()
         raise HTTPException(409, "That answer is already stored.") from None
     step = next_step(session, rater, study)
+    save(session, rater)
     session.commit()
     return AnswerOut(accepted=True, next=step)

@@ -3,7 +3,7 @@
 from typing import Literal
 
 from fastapi import APIRouter, HTTPException
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 
 from exprgen_server.deps import AdminDep, SessionDep
 from exprgen_server.models import Rater, Response
@@ -25,6 +25,7 @@ def delete_rater(study_id: int, platform: Literal["prolific", "mturk", "direct"]
     responses = session.scalar(select(func.count()).where(Response.rater_id == rater.id))
     if rater.status != "screened_out":  # a screened-out rater's stimuli were released already
         release_assignments(session, rater)
-    session.delete(rater)  # the database cascades to assignments, responses and attention-check outcomes
+    # The database cascades to assignments, responses and attention-check outcomes.
+    session.execute(delete(Rater).where(Rater.id == rater.id))
     session.commit()
     return {"deleted": True, "responses_deleted": responses}

@@ -1,12 +1,16 @@
 """Stimuli: an admin uploads one human image (with its consent record and known label, if any) and the
 characters' renders and rigs made from it, one stimulus per (character, method). Everything is checked
-before anything is stored: a bad field is a 422 naming it, and nothing of that upload is kept."""
+before anything is stored: a bad field is a 422 naming it, and nothing of that upload is kept. A picture the
+study holds already (the same pixels, whatever the file's encoding or metadata) is a 409 naming it."""
 
 import json
 from typing import Annotated
 
 from fastapi import APIRouter, File, Form, HTTPException, UploadFile
 from pydantic import TypeAdapter, ValidationError
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
 
 from exprgen_server.characters import character_parameters
 from exprgen_server.db import begin_write
@@ -24,6 +28,16 @@ RENDER_INFOS = TypeAdapter(list[RenderInfo])
 
 def invalid(field: str, message: str) -> HTTPException:
     return HTTPException(422, [{"loc": ["body", field], "msg": message, "type": "value_error"}])
+
+
+def already_stored(session: Session, study_id: int, pixel_sha256: str) -> HTTPException | None:
+    """The 409 for a picture this study holds already, naming where it came from; None when it is new."""
+    earlier = session.scalars(select(HumanImage).where(
+        HumanImage.study_id == study_id, HumanImage.pixel_sha256 == pixel_sha256)).one_or_none()
+    if earlier is None:
+        return None
+    return HTTPException(409, f"This picture is in study {study_id} already, as human image {earlier.id} "
+                              f"(source {earlier.source!r}); nothing was stored.")
 
 
 def parse_json_field(field: str, text: str, adapter: TypeAdapter):
@@ -80,6 +94,9 @@ def upload_stimuli(
         raise invalid(field, message) from None
 
     begin_write(session)
+    if duplicate := already_stored(session, study.id, human.pixel_sha256):
+        session.rollback()
+        raise duplicate
 
     def store(image: CheckedImage) -> Image:
         row = Image(study_id=study.id, media_type=image.media_type, width=image.width, height=image.height,
@@ -87,12 +104,17 @@ def upload_stimuli(
         session.add(row)
         return row
 
-    human_row = HumanImage(study_id=study.id, image=store(human), known_label=known_label, source=source,
-                           consent=consent_record.model_dump(mode="json"))
+    human_row = HumanImage(study_id=study.id, image=store(human), pixel_sha256=human.pixel_sha256,
+                           known_label=known_label, source=source, consent=consent_record.model_dump(mode="json"))
     session.add(human_row)
     for info, image in zip(infos, render_images):
         session.add(Stimulus(study_id=study.id, human_image=human_row, character=info.character,
                              method=info.method, render_image=store(image), rig=info.rig, assigned_count=0))
-    session.commit()
+    try:
+        session.commit()
+    except IntegrityError:  # the same picture, uploaded at the same moment by another request
+        session.rollback()
+        duplicate = already_stored(session, study.id, human.pixel_sha256)
+        raise duplicate or HTTPException(409, "A conflicting upload was stored first; nothing was stored.") from None
     stimuli = [s for s in stimuli_out(session, study.id) if s.human_image_id == human_row.id]
     return UploadOut(human_image_id=human_row.id, stimuli=stimuli)

@@ -5,7 +5,7 @@ from sqlalchemy import func, select
 
 from exprgen_server.db import begin_write
 from exprgen_server.deps import AdminDep, SessionDep
-from exprgen_server.models import EXPRESSIONS, Assignment, HumanImage, Rater, Response, Stimulus, Study
+from exprgen_server.models import EXPRESSIONS, RATER_STATUSES, Assignment, HumanImage, Rater, Response, Stimulus, Study
 from exprgen_server.schemas import Monitor, StimulusOut, StudyCreate, StudyOut, StudyPublic
 
 router = APIRouter(prefix="/studies", tags=["studies"])
@@ -64,7 +64,7 @@ def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep) -> Monit
     return Monitor(
         study=StudyOut.model_validate(study, from_attributes=True),
         stimuli=stimuli,
-        raters={status: statuses.get(status, 0) for status in ("active", "completed", "screened_out")},
+        raters={status: statuses.get(status, 0) for status in RATER_STATUSES},
         responses=responses,
         ratings_needed=len(stimuli) * study.ratings_per_stimulus,
         ratings_completed=sum(min(s.completed_count, study.ratings_per_stimulus) for s in stimuli),

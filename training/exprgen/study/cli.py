@@ -125,6 +125,9 @@ def _add_photo(maker: StimulusMaker, server: StudyServer, args: argparse.Namespa
     try:
         reply = server.upload_stimuli(args.study, stimuli, consent, args.source or path.name, args.label)
     except StudyServerError as error:
+        if error.status == 409:  # in the study already (a rerun after a partial one, say): nothing to do
+            print(f"{path}: {error}")
+            return None
         if error.status != 422:  # about the server or the study, not this photo: the others would fail too
             raise
         return str(error)

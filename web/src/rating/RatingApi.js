@@ -22,7 +22,8 @@ export class RatingApi {
     /** @type {number} */
     this.studyId = studyId;
     /**
-     * The rater's token once the session started (kept in sessionStorage, so a reload continues).
+     * The rater's token once the session started (the session key, kept in sessionStorage, so a reload
+     * continues).
      *
      * @type {?string}
      */
@@ -62,24 +63,31 @@ export class RatingApi {
   }
 
   /**
-   * Joins the study (the rater consented), or resumes the session this tab already started.
+   * Joins the study (the rater consented), or resumes the session this tab already started. The session key
+   * is drawn here and kept in sessionStorage before it is sent: it becomes the rater token, so a reload, or a
+   * start whose reply was lost, sends the same key again and the server resumes that session.
    *
    * @param {Object<string, string>} params - The platform's parameters, as in the link.
-   * @returns {Promise<{preview: boolean}>}
+   * @returns {Promise<{preview: boolean, resumed: boolean}>}
    */
   async start(params) {
     const storageKey = `exprgen-rater-${this.studyId}-${JSON.stringify(params)}`;
-    const saved = this.#storage?.getItem(storageKey);
-    if (saved) {
-      this.token = saved;
-      return { preview: false };
-    }
-    const reply = await this.#request('POST', `/api/studies/${this.studyId}/sessions`, { consent: true, ...params });
-    if (!reply.preview) {
-      this.token = reply.token;
-      this.#storage?.setItem(storageKey, reply.token);
-    }
-    return { preview: reply.preview };
+    const sessionKey = this.#storage?.getItem(storageKey) ?? RatingApi.drawSessionKey();
+    this.#storage?.setItem(storageKey, sessionKey);
+    const reply = await this.#request('POST', `/api/studies/${this.studyId}/sessions`,
+      { consent: true, ...params, session_key: sessionKey });
+    if (!reply.preview) this.token = reply.token;
+    return { preview: reply.preview, resumed: Boolean(reply.resumed) };
+  }
+
+  /**
+   * A new session key: 32 random bytes, base64url (43 characters), as the server expects.
+   *
+   * @returns {string}
+   */
+  static drawSessionKey() {
+    const bytes = crypto.getRandomValues(new Uint8Array(32));
+    return btoa(String.fromCharCode(...bytes)).replaceAll('+', '-').replaceAll('/', '_').replace(/=+$/, '');
   }
 
   /**

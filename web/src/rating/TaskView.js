@@ -1,6 +1,8 @@
 /**
  * One question on screen: its images, its prompt, one button per option. Keys 1-9 pick the option of that
- * number. Fires `answer` (detail `{value}`) once per question; `show` replaces the question.
+ * number. Fires `answer` (detail `{value}`) once per question; `show` replaces the question. The questions of
+ * one assignment show the same two images, so each is loaded once per assignment and freed when the next
+ * assignment comes.
  */
 export class TaskView extends EventTarget {
   /**
@@ -29,7 +31,8 @@ export class TaskView extends EventTarget {
   #document = null;
   #options = [];
   #answered = false;
-  #objectUrls = [];
+  #assignmentId = null;
+  #objectUrls = new Map(); // image path -> object URL, for the assignment being shown
 
   /**
    * Starts listening for clicks and the keyboard shortcuts.
@@ -62,17 +65,18 @@ export class TaskView extends EventTarget {
    * @param {{kind: string, prompt: string, images: Object<string, string>, options: Array<string|number>}} task
    */
   async show(task) {
-    this.#freeImages();
+    if (task.assignment_id !== this.#assignmentId) this.#freeImages();
+    this.#assignmentId = task.assignment_id ?? null;
     this.#answered = false;
     this.#options = task.options;
     const figures = document.createElement('div');
     figures.className = 'rating-images';
     const roles = Object.keys(task.images);
-    this.#objectUrls = await Promise.all(roles.map((role) => this.#loadImage(task.images[role])));
+    const urls = await Promise.all(roles.map((role) => this.#image(task.images[role])));
     roles.forEach((role, index) => {
       const figure = document.createElement('figure');
       const image = document.createElement('img');
-      image.src = this.#objectUrls[index];
+      image.src = urls[index];
       image.alt = role === 'human' ? 'the person' : 'the character';
       image.dataset.role = role;
       const caption = document.createElement('figcaption');
@@ -114,8 +118,14 @@ export class TaskView extends EventTarget {
     this.dispatchEvent(new CustomEvent('answer', { detail: { value } }));
   }
 
+  async #image(path) {
+    if (!this.#objectUrls.has(path)) this.#objectUrls.set(path, await this.#loadImage(path));
+    return this.#objectUrls.get(path);
+  }
+
   #freeImages() {
-    for (const url of this.#objectUrls) URL.revokeObjectURL(url);
-    this.#objectUrls = [];
+    for (const url of this.#objectUrls.values()) URL.revokeObjectURL(url);
+    this.#objectUrls.clear();
+    this.#assignmentId = null;
   }
 }
