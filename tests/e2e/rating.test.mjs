@@ -211,11 +211,16 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   await results.click('.results-token button');
   await results.locator('.results-alpha').waitFor();
   assert.match(await results.locator('.results-alpha').textContent(), /1 raters, 6 answers/);
-  const bar = (series) => results.locator(`rect[data-series="${series}"][data-class="anger"]`);
-  assert.equal(await bar('human').getAttribute('height'), '220'); // the person: anger, 2 of 2
-  assert.equal(await bar('exprgen').getAttribute('height'), '0'); // the character: joy, 0 of 1
-  assert.deepEqual(await results.locator('rect.cell[data-count="1"]').count(), 2); // (anger, joy) per method
-  assert.equal(await results.locator('circle[data-class="anger"][data-method]').count(), 2);
+  // The charts' shapes are found by their tooltips, the <title> Plot gives each.
+  const titled = (shape, title) => results.locator(`svg.results-chart ${shape}`,
+    { has: results.locator('title', { hasText: title }) });
+  const humanBar = titled('rect', /^Human, anger: 2\/2$/); // the person: anger, 2 of 2
+  const yRange = await results.locator('figure', { has: humanBar }).evaluate((figure) => figure.scale('y').range);
+  assert.equal(Number(await humanBar.getAttribute('height')), yRange[0] - yRange[1]); // the whole 0-100% range
+  assert.equal(await titled('rect', /^ExprGen, anger: 0\/1$/).getAttribute('height'), '0'); // the character: joy
+  const cellsOfOne = await titled('rect', /^person \w+, character \w+: 1$/).locator('title').allTextContents();
+  assert.deepEqual(cellsOfOne, ['person anger, character joy: 1', 'person anger, character joy: 1']); // per method
+  assert.equal(await titled('circle', /^(ExprGen|Geometric), anger: 4\.00 \(n = 1\)$/).count(), 2);
   const [download] = await Promise.all([results.waitForEvent('download'), results.click('a[data-export="csv"]')]);
   assert.equal(download.suggestedFilename(), `study-${study.id}-responses.csv`);
   assert.deepEqual(errors, []);

@@ -1,48 +1,45 @@
-import { SvgChart } from './SvgChart.js';
+import * as Plot from '@observablehq/plot';
+import { AccuracyChart } from './AccuracyChart.js';
 
-const METHODS = [
-  { key: 'exprgen', label: 'ExprGen', color: '#2f6fde' },
-  { key: 'geometric', label: 'Geometric', color: '#e0803a' },
-];
+const METHODS = AccuracyChart.SERIES.filter((series) => series.key !== 'human');
+const SCORES = [1, 2, 3, 4, 5];
 
 /** Mean closeness (1-5) per class and method, with 95% confidence intervals (Fig. 8). */
 export class ClosenessChart {
   /**
-   * @param {{classes: string[], closeness: Object}} results - From the API.
-   * @returns {SVGSVGElement}
+   * @param {{classes: string[], closeness: Object}} results - From the API; a class a method has no
+   *   closeness answers for is missing from `closeness[method]`.
+   * @returns {HTMLElement} A `<figure>` with the legend, the chart and its caption.
    */
   static draw({ classes, closeness }) {
-    const width = 720;
-    const left = 40;
-    const bottom = 250;
-    const scale = (score) => bottom - ((score - 1) / 4) * 220;
-    const chart = new SvgChart(width, 300, 'Mean closeness per expression and method');
-    for (let score = 1; score <= 5; score += 1) {
-      chart.add('line', { x1: left, x2: width, y1: scale(score), y2: scale(score), class: 'grid' });
-      chart.add('text', { x: left - 6, y: scale(score) + 4, 'text-anchor': 'end' }, String(score));
-    }
-    const groupWidth = (width - left) / classes.length;
-    classes.forEach((name, index) => {
-      METHODS.forEach((method, m) => {
-        const stats = closeness[method.key]?.[name];
-        if (!stats) return;
-        const x = left + index * groupWidth + groupWidth * (m + 1) / (METHODS.length + 1);
-        if (stats.ci_low !== null) {
-          const clamp = (value) => Math.min(5, Math.max(1, value));
-          chart.add('line', { x1: x, x2: x, y1: scale(clamp(stats.ci_low)), y2: scale(clamp(stats.ci_high)),
-            stroke: method.color, 'stroke-width': 2 });
-        }
-        const dot = chart.add('circle', { cx: x, cy: scale(stats.mean), r: 5, fill: method.color,
-          'data-method': method.key, 'data-class': name });
-        chart.add('title', {}, `${method.label}, ${name}: ${stats.mean.toFixed(2)} (n = ${stats.n})`, dot);
-      });
-      chart.add('text', { x: left + index * groupWidth + groupWidth / 2, y: bottom + 18, 'text-anchor': 'middle' },
-        name);
+    // The interval of a small sample can reach past the scale; the scores cannot.
+    const clamp = (value) => Math.min(SCORES.at(-1), Math.max(SCORES[0], value));
+    const points = classes.flatMap((name) => METHODS.filter((method) => closeness[method.key]?.[name])
+      .map((method) => ({ name, method: method.label, ...closeness[method.key][name] })));
+    const intervals = points.filter((point) => point.ci_low !== null)
+      .map((point) => ({ ...point, low: clamp(point.ci_low), high: clamp(point.ci_high) }));
+    const describeMean = (point) => `${point.method}, ${point.name}: ${point.mean.toFixed(2)} (n = ${point.n})`;
+    const describeInterval = (point) => `${point.method}, ${point.name}: 95% CI `
+      + `${point.ci_low.toFixed(2)} to ${point.ci_high.toFixed(2)}`;
+    const labels = METHODS.map((method) => method.label);
+    return Plot.plot({
+      className: 'results-chart',
+      figure: true,
+      ariaLabel: 'Mean closeness per expression and method',
+      caption: 'Mean closeness of the character\'s expression to the person\'s (1 to 5), with 95% confidence '
+        + 'intervals.',
+      width: 720,
+      height: 300,
+      fx: { domain: classes, label: null },
+      x: { domain: labels, axis: null, inset: 20 },
+      y: { domain: [SCORES[0], SCORES.at(-1)], ticks: SCORES, tickFormat: 'd', grid: true, label: 'Closeness' },
+      color: { domain: labels, range: METHODS.map((method) => method.color), legend: true },
+      marks: [
+        Plot.ruleX(intervals, { fx: 'name', x: 'method', y1: 'low', y2: 'high', stroke: 'method', strokeWidth: 2,
+          title: describeInterval, ariaLabel: describeInterval, ariaDescription: '95% confidence intervals' }),
+        Plot.dot(points, { fx: 'name', x: 'method', y: 'mean', fill: 'method', r: 5, title: describeMean,
+          ariaLabel: describeMean, ariaDescription: 'mean closeness' }),
+      ],
     });
-    METHODS.forEach((method, m) => {
-      chart.add('circle', { cx: left + m * 110 + 6, cy: 286, r: 6, fill: method.color });
-      chart.add('text', { x: left + m * 110 + 18, y: 291 }, method.label);
-    });
-    return chart.element;
   }
 }

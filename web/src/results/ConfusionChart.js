@@ -1,36 +1,47 @@
-import { SvgChart } from './SvgChart.js';
+import * as Plot from '@observablehq/plot';
+import { AccuracyChart } from './AccuracyChart.js';
+
+// One colour for both methods, so that their matrices compare at a glance.
+const CELL_COLOR = '#2f6fde';
 
 /** The confusion between the expression seen on the person and on the character, per method (Fig. 6). */
 export class ConfusionChart {
   /**
    * @param {string[]} classes - Row and column labels.
    * @param {number[][]} counts - counts[human][character].
-   * @param {string} method - For the title.
-   * @returns {SVGSVGElement}
+   * @param {string} method - The method's key, e.g. `exprgen`.
+   * @returns {HTMLElement} A `<figure>` with the chart and its caption.
    */
   static draw(classes, counts, method) {
-    const cell = 40;
-    const left = 80;
-    const top = 30;
-    const size = classes.length * cell;
-    const chart = new SvgChart(left + size + 10, top + size + 60, `Confusion matrix, ${method}`);
-    chart.add('text', { x: left + size / 2, y: 16, 'text-anchor': 'middle' }, `${method}: person (rows) by character`);
-    counts.forEach((row, r) => {
+    const series = AccuracyChart.SERIES.find((candidate) => candidate.key === method && candidate.key !== 'human');
+    if (!series) throw new Error(`ConfusionChart: unknown method ${method}`);
+    if (counts.length !== classes.length || counts.some((row) => row.length !== classes.length)) {
+      throw new Error(`ConfusionChart: the ${method} counts are not ${classes.length} by ${classes.length}`);
+    }
+    const cells = counts.flatMap((row, r) => {
       const total = row.reduce((sum, n) => sum + n, 0);
-      row.forEach((n, c) => {
-        const share = total ? n / total : 0;
-        const rect = chart.add('rect', { x: left + c * cell, y: top + r * cell, width: cell - 1, height: cell - 1,
-          fill: `rgba(47, 111, 222, ${share.toFixed(3)})`, class: 'cell', 'data-count': n });
-        chart.add('title', {}, `person ${classes[r]}, character ${classes[c]}: ${n}`, rect);
-        if (n) chart.add('text', { x: left + c * cell + cell / 2, y: top + r * cell + cell / 2 + 4,
-          'text-anchor': 'middle' }, String(n));
-      });
-      chart.add('text', { x: left - 6, y: top + r * cell + cell / 2 + 4, 'text-anchor': 'end' }, classes[r]);
+      return row.map((n, c) => ({ person: classes[r], character: classes[c], n, share: total ? n / total : 0 }));
     });
-    classes.forEach((name, c) => {
-      chart.add('text', { x: left + c * cell + cell / 2, y: top + size + 16, 'text-anchor': 'middle',
-        class: 'small' }, name.slice(0, 4));
+    const describe = (cell) => `person ${cell.person}, character ${cell.character}: ${cell.n}`;
+    return Plot.plot({
+      className: 'results-chart',
+      figure: true,
+      ariaLabel: `Confusion matrix, ${series.label}`,
+      caption: `${series.label}: the person's expression (rows) by the character's (columns).`,
+      width: 360,
+      height: 360,
+      marginLeft: 64,
+      marginBottom: 56,
+      x: { domain: classes, label: 'character', tickRotate: -40 },
+      y: { domain: classes, label: 'person' },
+      // The share of its row, as the opacity of the cells' colour: rows with few answers weigh the same.
+      opacity: { domain: [0, 1], range: [0, 1] },
+      marks: [
+        Plot.cell(cells, { x: 'character', y: 'person', fill: CELL_COLOR, fillOpacity: 'share', title: describe,
+          ariaLabel: describe, ariaDescription: 'answer counts' }),
+        Plot.text(cells.filter((cell) => cell.n > 0), { x: 'character', y: 'person', text: 'n', title: describe,
+          ariaLabel: describe, ariaDescription: 'non-zero answer counts' }),
+      ],
     });
-    return chart.element;
   }
 }
