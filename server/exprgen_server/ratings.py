@@ -114,9 +114,9 @@ def _columns(table, record) -> list:
 
 SAVED = ("status", "open_assignment_id", "open_answered", "stimuli_done", "checks_done", "checks_failed",
          "last_seen_at", "finished_at")
-LOCK_RATER = select(*_columns(RATERS, RaterState)).where(RATERS.c.id == bindparam("rater_id")).with_for_update()
-LOCK_RATER_BY_TOKEN = select(*_columns(RATERS, RaterState)).where(
-    RATERS.c.token_hash == bindparam("token_hash")).with_for_update()
+_RATER_ROW = select(*_columns(RATERS, RaterState))
+LOCK_RATER = _RATER_ROW.where(RATERS.c.id == bindparam("rater_id")).with_for_update()
+LOCK_RATER_BY_TOKEN = _RATER_ROW.where(RATERS.c.token_hash == bindparam("token_hash")).with_for_update()
 READ_PLAN = select(*_columns(STUDIES, StudyPlan)).where(STUDIES.c.id == bindparam("study_id"))
 SAVE_RATER = update(RATERS).where(RATERS.c.id == bindparam("rater_id")).values(
     {name: bindparam(f"new_{name}") for name in SAVED})

@@ -75,3 +75,23 @@ def client(settings):
 
     with app_client(settings) as test_client:
         yield test_client
+
+
+@pytest.fixture(scope="module")
+def face_data():
+    """The face tests' research data (face_photos.py): a failure naming what is missing, not a skip."""
+    from face_photos import MissingDataError, require_data
+
+    try:
+        require_data()
+    except MissingDataError as error:
+        pytest.fail(str(error))
+
+
+@pytest.fixture(scope="module")
+def pipeline():
+    """The face pipeline with dense landmarks, one per test module."""
+    from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
+
+    with FacePipeline(FacePipelineOptions(landmarks=True)) as face_pipeline:
+        yield face_pipeline

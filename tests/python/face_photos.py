@@ -11,9 +11,11 @@ import tarfile
 import zlib
 
 import numpy as np
+import pytest
 from PIL import Image
 
-from exprgen.paths import SHARED_DIR
+from exprgen.data.expressions import FACE_SETS
+from exprgen.paths import SHARED_DATA_DIR, SHARED_DIR
 
 DATA_DIR = SHARED_DIR / "data"
 BACKGROUND = (96, 112, 128)
@@ -29,6 +31,13 @@ def require_data() -> None:
             f"the face tests need the research data sets in {DATA_DIR} (effectnet/test.tar.gz, "
             "fer2013/test.tar.gz; CI has them beside the checkout): they are missing"
         )
+
+
+# For the training tests: skipped, not failed, where the research data sets are absent.
+needs_data = pytest.mark.skipif(
+    not (SHARED_DATA_DIR / FACE_SETS["fer2013-train"].tarball).is_file(),
+    reason=f"the research data sets are not in {SHARED_DATA_DIR}",
+)
 
 
 @functools.cache

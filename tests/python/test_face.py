@@ -13,9 +13,7 @@ import subprocess
 import numpy as np
 import onnxruntime
 import pytest
-from face_photos import (
-    BACKGROUND, MissingDataError, data_images, faces, photo, png, png_16bit_rgb, require_data,
-)
+from face_photos import BACKGROUND, data_images, faces, photo, png, png_16bit_rgb
 from PIL import Image, ImageOps
 
 from exprgen.errors import UserError
@@ -28,18 +26,7 @@ from exprgen.face.warp import box_average, warp_affine
 from exprgen.paths import MANIFEST_PATH, MODELS_DIR
 
 
-@pytest.fixture(scope="module", autouse=True)
-def data():
-    try:
-        require_data()
-    except MissingDataError as error:
-        pytest.fail(str(error))
-
-
-@pytest.fixture(scope="module")
-def pipeline():
-    with FacePipeline(FacePipelineOptions(landmarks=True)) as pipeline:
-        yield pipeline
+pytestmark = pytest.mark.usefixtures("face_data")
 
 
 @pytest.fixture(scope="module")

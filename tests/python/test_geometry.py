@@ -12,7 +12,7 @@ import tarfile
 
 import numpy as np
 import pytest
-from face_photos import DATA_DIR, MissingDataError, data_images, photo, require_data
+from face_photos import DATA_DIR, data_images, photo
 from PIL import Image
 
 from exprgen.characters.landmarks import LANDMARKS
@@ -20,7 +20,6 @@ from exprgen.data.characters import KeyPoseLibrary
 from exprgen.data.expressions import FACE_SETS, expression_classes
 from exprgen.errors import UserError
 from exprgen.face.align import ALIGN_KEYPOINTS, TEMPLATE, similarity_matrix
-from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.geometry import human
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.features import FEATURES, eye_centres, geometric_features, human_points
@@ -34,18 +33,7 @@ PER_CLASS = 40
 PLACE = (200, 120, 240)
 
 
-@pytest.fixture(scope="module", autouse=True)
-def data():
-    try:
-        require_data()
-    except MissingDataError as error:
-        pytest.fail(str(error))
-
-
-@pytest.fixture(scope="module")
-def pipeline():
-    with FacePipeline(FacePipelineOptions(landmarks=True)) as pipeline:
-        yield pipeline
+pytestmark = pytest.mark.usefixtures("face_data")
 
 
 def detector_points(pipeline, image: Image.Image) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

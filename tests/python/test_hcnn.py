@@ -7,8 +7,9 @@ import subprocess
 import numpy as np
 import pytest
 import torch
+from face_photos import needs_data
 
-from exprgen.data.expressions import FACE_SETS, expression_classes, load_faces
+from exprgen.data.expressions import expression_classes, load_faces
 from exprgen.errors import UserError
 from exprgen.face.align import equalize_histogram
 from exprgen.networks.augment import AugmentConfig, augment
@@ -16,13 +17,7 @@ from exprgen.networks.export import MirrorAveraged, export_onnx, publish
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
 from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict
-from exprgen.paths import MANIFEST_PATH, SHARED_DATA_DIR
-
-needs_data = pytest.mark.skipif(
-    not (SHARED_DATA_DIR / FACE_SETS["fer2013-train"].tarball).is_file(),
-    reason=f"the research data sets are not in {SHARED_DATA_DIR}",
-)
-
+from exprgen.paths import MANIFEST_PATH
 
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory, exprgen_command):

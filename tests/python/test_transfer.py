@@ -7,17 +7,12 @@ import subprocess
 
 import pytest
 import torch
+from face_photos import needs_data
 
-from exprgen.data.expressions import FACE_SETS
 from exprgen.networks.rigcnn import mirror_permutation
-from exprgen.paths import MODELS_DIR, SHARED_DATA_DIR
+from exprgen.paths import MODELS_DIR
 from exprgen.transfer.checkpoints import load_stage
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, triplet_masks
-
-needs_data = pytest.mark.skipif(
-    not (SHARED_DATA_DIR / FACE_SETS["fer2013-train"].tarball).is_file(),
-    reason=f"the research data sets are not in {SHARED_DATA_DIR}",
-)
 
 
 @pytest.fixture(scope="module")
