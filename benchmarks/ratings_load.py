@@ -137,8 +137,8 @@ class Reply:
 class Load:
     def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float) -> None:
         self.bases, self.study_id, self.think, self.ramp, self.deadline = bases, study_id, think, ramp, deadline
-        self.latencies: list[float] = []
-        self.timeline: list[tuple[float, float]] = []
+        self.latencies: list[tuple[float, float]] = []  # (when it was sent, in seconds from the start; latency)
+        self.started = time.perf_counter()
         self.errors: list[str] = []
         self.acknowledged: list[str] = []  # idempotency keys of answers that got a success reply
         self.finished = 0
@@ -159,8 +159,7 @@ class Load:
                 await asyncio.sleep(0.2)
                 continue
             if self.record_latency:
-                self.latencies.append(time.perf_counter() - started)
-                self.timeline.append((started, time.perf_counter() - started))
+                self.latencies.append((started - self.started, time.perf_counter() - started))
             if response.status_code >= 500:
                 self.errors.append(f"{method} {path}: {response.status_code}")
                 await asyncio.sleep(0.2)
@@ -218,6 +217,7 @@ class Load:
             self.finished += 1
 
     async def run(self, raters: int) -> None:
+        self.started = time.perf_counter()
         # aiohttp: httpx's pool costs the client so much CPU per request at 500 connections that the client,
         # not the server, set the latency measured.
         connector = aiohttp.TCPConnector(limit=raters)
@@ -273,11 +273,18 @@ def run_backend(name: str, database_url: str, args) -> None:
                 server.stop()
         name_servers = f"{name}x{args.servers}" if args.servers > 1 else name
         if phase == "load":
-            lat = sorted(load.latencies)
+            lat = sorted(latency for _, latency in load.latencies)
+            arriving = [latency for sent, latency in load.latencies if sent < args.ramp]
+            after = [latency for sent, latency in load.latencies if sent >= args.ramp]
             print(f"{name_servers:12s} load : {args.raters} raters, {len(lat)} requests in {wall:.1f} s = "
                   f"{len(lat) / wall:.0f} requests/s; latency p50 {percentile(lat, 50) * 1000:.1f} ms, "
                   f"p99 {percentile(lat, 99) * 1000:.1f} ms, max {lat[-1] * 1000:.1f} ms; "
                   f"{load.finished} finished; errors {len(load.errors)}")
+            # Most of the load's peak is its first RAMP seconds: every rater starts, asks for a question and loads
+            # its images then, and none of them is thinking yet.
+            print(f"{'':12s}        p99 while the raters arrive (first {args.ramp:.0f} s, {len(arriving)} requests) "
+                  f"{percentile(sorted(arriving), 99) * 1000:.1f} ms, after that "
+                  f"{percentile(sorted(after), 99) * 1000:.1f} ms")
         else:
             counts = stored_keys(database_url)
             missing = [key for key in load.acknowledged if counts.get(key, 0) == 0]

@@ -40,6 +40,13 @@ class Settings(BaseSettings):
     session_starts_per_ip_per_minute: int = Field(
         20, gt=0, validation_alias="EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE")
 
+    # Threads per server process that run the endpoints' blocking work (database, image checks). Few: SQLite
+    # takes one writer at a time, and every thread beyond the few that can progress competes for the GIL with
+    # the one holding the write lock, which then takes several times longer to let go of it.
+    # benchmarks/ratings_load.py, 500 raters on one process: p99 0.26-1.4 s with 40 threads (the default of
+    # Starlette's pool), 17-250 ms with 4 (four runs of five under 60 ms).
+    worker_threads: int = Field(4, ge=1, le=256, validation_alias="EXPRGEN_WORKER_THREADS")
+
     @model_validator(mode="after")
     def _production_needs_an_admin_token(self) -> "Settings":
         if self.environment == "production" and len(self.admin_token.get_secret_value()) < MIN_ADMIN_TOKEN_LENGTH:

@@ -1,18 +1,18 @@
 """The routers' dependencies, as `Annotated` aliases: the database session, the settings, the admin check,
-the current rater's token (with their rate limit)."""
+and a rater's request (their token, within its rate limit, with a database session)."""
 
 import hashlib
 import hmac
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, Header, HTTPException, Request
-from sqlalchemy import bindparam, select
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from exprgen_server.config import Settings
-from exprgen_server.models import Rater
 from exprgen_server.ratings import RaterState, StudyPlan, UnknownRater, begin_rater_request
 
 
@@ -23,15 +23,22 @@ def get_settings_of_app(request: Request) -> Settings:
 SettingsDep = Annotated[Settings, Depends(get_settings_of_app)]
 
 
-async def get_session(request: Request) -> AsyncIterator[Session]:
-    """A session for the request. FastAPI runs each sync dependency and the endpoint in a worker thread of
-    its own; this one is async so that closing the session (giving back its connection, and on SQLite the
-    write lock) runs on the event loop and never waits for a free worker."""
+@contextmanager
+def request_session(request: Request) -> Iterator[Session]:
+    """A database session for the request, once the schema is migrated (a 503 that says why when it cannot be)."""
     try:
         request.app.state.schema.ensure()
     except (SQLAlchemyError, OSError) as error:
         raise HTTPException(503, f"The database cannot be reached ({type(error).__name__}); check DATABASE_URL.")
     with request.app.state.session_factory() as session:
+        yield session
+
+
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    """FastAPI runs each sync dependency and the endpoint in a worker thread of its own; this one is async so
+    that closing the session (giving back its connection, and on SQLite the write lock) runs on the event loop
+    and never waits for a free worker."""
+    with request_session(request) as session:
         yield session
 
 
@@ -55,11 +62,20 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
 
 
-async def rater_token_hash(
+@dataclass
+class RaterCall:
+    """A request of a rater's: the hash of the token it came with, and its database session."""
+
+    token_hash: str
+    session: Session
+
+
+async def rater_call(
     request: Request,
     x_rater_token: Annotated[str | None, Header(description="the token that starting a session returned")] = None,
-) -> str:
-    """The hash of the rater token the request came with, within that token's rate limit. The endpoint finds the
+) -> AsyncIterator[RaterCall]:
+    """The rater's token, within its rate limit, and a session (async for the reason `get_session` is). One
+    dependency, not two: FastAPI's per-dependency cost shows on the raters' hot path. The endpoint finds the
     rater in the transaction that locks their row (`rater_request`): one database round, no read before it."""
     if not x_rater_token:
         raise HTTPException(401, "No rater token: send the X-Rater-Token header that starting a session returned.")
@@ -68,25 +84,17 @@ async def rater_token_hash(
     if retry_after is not None:
         raise HTTPException(429, "Too many requests from this rater; slow down.",
                             headers={"Retry-After": str(retry_after)})
-    return token_hash
+    with request_session(request) as session:
+        yield RaterCall(token_hash, session)
 
 
-RaterTokenDep = Annotated[str, Depends(rater_token_hash)]
-RATER_ID = select(Rater.id).where(Rater.token_hash == bindparam("token_hash"))
+RaterCallDep = Annotated[RaterCall, Depends(rater_call)]
 UNKNOWN_RATER = "Unknown rater token (the session was deleted, or it never existed)."
 
 
-def rater_request(session: Session, token_hash: str) -> tuple[RaterState, StudyPlan]:
+def rater_request(call: RaterCall) -> tuple[RaterState, StudyPlan]:
     """`ratings.begin_rater_request`, with an unknown token as the 401 it is."""
     try:
-        return begin_rater_request(session, token_hash)
+        return begin_rater_request(call.session, call.token_hash)
     except UnknownRater:
         raise HTTPException(401, UNKNOWN_RATER) from None
-
-
-def rater_id_of(session: Session, token_hash: str) -> int:
-    """The id of the token's rater, for a request that only reads."""
-    rater_id = session.execute(RATER_ID, {"token_hash": token_hash}).scalar_one_or_none()
-    if rater_id is None:
-        raise HTTPException(401, UNKNOWN_RATER)
-    return rater_id

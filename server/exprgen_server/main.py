@@ -3,6 +3,7 @@
 import logging
 from contextlib import asynccontextmanager
 
+from anyio import to_thread
 from fastapi import FastAPI
 from sqlalchemy.exc import SQLAlchemyError
 
@@ -23,6 +24,8 @@ def create_app(settings: Settings) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI):
+        # The pool that runs sync endpoints and dependencies (Starlette's run_in_threadpool) is this loop's.
+        to_thread.current_default_thread_limiter().total_tokens = settings.worker_threads
         try:
             schema.ensure()
         except (SQLAlchemyError, OSError) as error:
@@ -45,7 +48,7 @@ def create_app(settings: Settings) -> FastAPI:
     app.state.rater_limiter = RateLimiter(settings.rater_requests_per_minute)
     app.state.session_start_limiter = RateLimiter(settings.session_starts_per_ip_per_minute)
 
-    for router in (health, studies, stimuli, sessions, tasks, answers, exports, results, raters):
+    for router in (tasks, answers, sessions, health, studies, stimuli, exports, results, raters):
         app.include_router(router.router, prefix="/api")
     # The largest request there is: an upload of the most renders, every image at its cap, plus the form.
     app.add_middleware(BodyLimit, max_bytes=(stimuli.MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20))

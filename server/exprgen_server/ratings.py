@@ -28,7 +28,19 @@ import random
 from dataclasses import dataclass, fields
 from datetime import datetime, timedelta, timezone
 
-from sqlalchemy import BigInteger, ColumnElement, bindparam, cast, func, insert, select, update
+from sqlalchemy import (
+    BigInteger,
+    ColumnElement,
+    bindparam,
+    cast,
+    func,
+    insert,
+    literal,
+    null,
+    select,
+    union_all,
+    update,
+)
 from sqlalchemy.orm import Session
 
 from exprgen_server.db import begin_write
@@ -106,6 +118,7 @@ class StudyPlan:
     attention_checks: list
     completion_code: str
     session_timeout_minutes: int
+    stimuli_in_study: int  # counted when the request began
 
 
 def _columns(table, record) -> list:
@@ -114,18 +127,27 @@ def _columns(table, record) -> list:
 
 SAVED = ("status", "open_assignment_id", "open_answered", "stimuli_done", "checks_done", "checks_failed",
          "last_seen_at", "finished_at")
-_RATER_ROW = select(*_columns(RATERS, RaterState))
-LOCK_RATER = _RATER_ROW.where(RATERS.c.id == bindparam("rater_id")).with_for_update()
-LOCK_RATER_BY_TOKEN = _RATER_ROW.where(RATERS.c.token_hash == bindparam("token_hash")).with_for_update()
-READ_PLAN = select(*_columns(STUDIES, StudyPlan)).where(STUDIES.c.id == bindparam("study_id"))
+_PLAN = "plan_"  # the prefix of the StudyPlan columns in a rater's row
+_RATER_ROW = (
+    select(*_columns(RATERS, RaterState),
+           *(STUDIES.c[field.name].label(_PLAN + field.name) for field in fields(StudyPlan)
+             if field.name != "stimuli_in_study"),
+           select(func.count()).where(STIMULI.c.study_id == RATERS.c.study_id).scalar_subquery()
+           .label(_PLAN + "stimuli_in_study"))
+    .join(STUDIES, STUDIES.c.id == RATERS.c.study_id)
+    .with_for_update(of=RATERS)
+)
+LOCK_RATER = _RATER_ROW.where(RATERS.c.id == bindparam("rater_id"))
+LOCK_RATER_BY_TOKEN = _RATER_ROW.where(RATERS.c.token_hash == bindparam("token_hash"))
 SAVE_RATER = update(RATERS).where(RATERS.c.id == bindparam("rater_id")).values(
     {name: bindparam(f"new_{name}") for name in SAVED})
-COUNT_STIMULI = select(func.count()).where(STIMULI.c.study_id == bindparam("study_id"))
-STORED_RESPONSE = select(RESPONSES.c.question, RESPONSES.c.assignment_id, RESPONSES.c.label, RESPONSES.c.closeness
-                         ).where(RESPONSES.c.rater_id == bindparam("rater_id"),
-                                 RESPONSES.c.idempotency_key == bindparam("key"))
-STORED_OUTCOME = select(OUTCOMES.c.check_index, OUTCOMES.c.answer).where(
-    OUTCOMES.c.rater_id == bindparam("rater_id"), OUTCOMES.c.idempotency_key == bindparam("key"))
+STORED_ANSWER = union_all(
+    select(RESPONSES.c.question.label("kind"), RESPONSES.c.assignment_id, null().label("check_index"),
+           RESPONSES.c.label, RESPONSES.c.closeness)
+    .where(RESPONSES.c.rater_id == bindparam("rater_id"), RESPONSES.c.idempotency_key == bindparam("key")),
+    select(literal("attention").label("kind"), null(), OUTCOMES.c.check_index, OUTCOMES.c.answer, null())
+    .where(OUTCOMES.c.rater_id == bindparam("rater_id"), OUTCOMES.c.idempotency_key == bindparam("key")),
+)
 RELEASE_ASSIGNMENT = update(STIMULI).where(STIMULI.c.id == select(ASSIGNMENTS.c.stimulus_id).where(
     ASSIGNMENTS.c.id == bindparam("assignment_id")).scalar_subquery()).values(
     assigned_count=STIMULI.c.assigned_count - 1)
@@ -175,10 +197,16 @@ def as_utc(moment: datetime) -> datetime:
     return moment if moment.tzinfo is not None else moment.replace(tzinfo=timezone.utc)
 
 
+def _rater_and_plan(row) -> tuple[RaterState, StudyPlan]:
+    values = row._mapping
+    return (RaterState(**{field.name: values[field.name] for field in fields(RaterState)}),
+            StudyPlan(**{field.name: values[_PLAN + field.name] for field in fields(StudyPlan)}))
+
+
 def lock_rater(session: Session, rater_id: int) -> RaterState:
     """Start a writing transaction holding the rater's row, and read it."""
     begin_write(session)
-    return RaterState(**session.execute(LOCK_RATER, {"rater_id": rater_id}).one()._mapping)
+    return _rater_and_plan(session.execute(LOCK_RATER, {"rater_id": rater_id}).one())[0]
 
 
 def save(session: Session, rater: RaterState) -> None:
@@ -188,15 +216,14 @@ def save(session: Session, rater: RaterState) -> None:
 
 def begin_rater_request(session: Session, token_hash: str) -> tuple[RaterState, StudyPlan]:
     """Lock the rater whose token this is (else UnknownRater) for a request of theirs, in one writing
-    transaction with no read before it; expire their session if it was idle too long, else note that they were
-    seen now. The caller saves the rater and commits."""
+    transaction with no read before it, and read their study's plan in the same query; expire their session if
+    it was idle too long, else note that they were seen now. The caller saves the rater and commits."""
     begin_write(session)
     row = session.execute(LOCK_RATER_BY_TOKEN, {"token_hash": token_hash}).one_or_none()
     if row is None:
         session.rollback()
         raise UnknownRater
-    rater = RaterState(**row._mapping)
-    study = StudyPlan(**session.execute(READ_PLAN, {"study_id": rater.study_id}).one()._mapping)
+    rater, study = _rater_and_plan(row)
     now = utc_now()
     if rater.status == "active" and as_utc(rater.last_seen_at) < idle_cutoff(study, now):
         expire(session, rater, now)
@@ -228,17 +255,16 @@ def expire_idle_sessions(session: Session, study: StudyPlan, rater: RaterState) 
             session.execute(RELEASE_ASSIGNMENT, {"assignment_id": open_assignment_id})
 
 
-def planned_stimuli(session: Session, study: StudyPlan) -> int:
-    available = session.execute(COUNT_STIMULI, {"study_id": study.id}).scalar_one()
-    return min(study.stimuli_per_rater, available)
+def planned_stimuli(study: StudyPlan) -> int:
+    return min(study.stimuli_per_rater, study.stimuli_in_study)
 
 
 def planned_checks(study: StudyPlan, stimuli: int) -> int:
     return min(len(study.attention_checks), stimuli // study.attention_check_every)
 
 
-def progress(session: Session, study: StudyPlan, rater: RaterState) -> Progress:
-    stimuli = planned_stimuli(session, study)
+def progress(study: StudyPlan, rater: RaterState) -> Progress:
+    stimuli = planned_stimuli(study)
     done = rater.stimuli_done * len(QUESTIONS) + rater.open_answered + rater.checks_done
     total = max(stimuli * len(QUESTIONS) + planned_checks(study, stimuli), done)
     return Progress(done=done, total=total)
@@ -325,10 +351,10 @@ def next_step(session: Session, rater: RaterState, study: StudyPlan) -> NextOut:
             if claim_stimulus(session, study, rater) is not None:
                 task = pending_task(study, rater)
         if task is not None:
-            return NextOut(task=task, progress=progress(session, study, rater), finish=None)
+            return NextOut(task=task, progress=progress(study, rater), finish=None)
         rater.status = "completed"
         rater.finished_at = utc_now()
-    return NextOut(task=None, progress=progress(session, study, rater), finish=finish(rater, study))
+    return NextOut(task=None, progress=progress(study, rater), finish=finish(rater, study))
 
 
 def record_answer(session: Session, rater: RaterState, study: StudyPlan, answer: AnswerIn) -> None:
@@ -364,12 +390,5 @@ def record_answer(session: Session, rater: RaterState, study: StudyPlan, answer:
 
 def stored_answer(session: Session, rater: RaterState, key: str) -> AnswerIn | None:
     """The answer stored earlier under this idempotency key, if any."""
-    query = {"rater_id": rater.id, "key": key}
-    response = session.execute(STORED_RESPONSE, query).one_or_none()
-    if response is not None:
-        return AnswerIn(idempotency_key=key, kind=response.question, assignment_id=response.assignment_id,
-                        label=response.label, closeness=response.closeness)
-    outcome = session.execute(STORED_OUTCOME, query).one_or_none()
-    if outcome is not None:
-        return AnswerIn(idempotency_key=key, kind="attention", check_index=outcome.check_index, label=outcome.answer)
-    return None
+    stored = session.execute(STORED_ANSWER, {"rater_id": rater.id, "key": key}).one_or_none()
+    return None if stored is None else AnswerIn(idempotency_key=key, **stored._mapping)

@@ -3,6 +3,7 @@
 from datetime import datetime
 from typing import Annotated, Literal
 
+from fastapi.responses import Response
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
 from exprgen_server.models import EXPRESSIONS, METHODS
@@ -15,6 +16,13 @@ PlatformId = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,100}$")
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"  # Mechanical Turk's assignmentId while a worker previews
 IdempotencyKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
 SessionKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{43,128}$")]  # 256 random bits, base64url
+
+
+def json_reply(body: BaseModel, status_code: int = 200) -> Response:
+    """`body` as the JSON reply, serialized once. FastAPI would validate a returned model against the endpoint's
+    `response_model` again before serializing it; on the raters' hot path (an answer, the next question) that
+    costs as much as their database work. The endpoint still declares `response_model`, for the API's schema."""
+    return Response(body.model_dump_json(), status_code=status_code, media_type="application/json")
 
 
 class Strict(BaseModel):

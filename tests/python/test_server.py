@@ -466,6 +466,22 @@ def test_settings_defaults_and_environment(monkeypatch):
     assert settings.environment == "production"
 
 
+def test_worker_threads_setting_sizes_the_pool_of_sync_endpoints(site, monkeypatch):
+    """The threads that run sync endpoints (Starlette's pool, anyio's default limiter) are the setting's count."""
+
+    async def threads_of_the_pool() -> int:
+        return anyio.to_thread.current_default_thread_limiter().total_tokens
+
+    assert Settings().worker_threads == 4
+    for threads in (1, 7):
+        with TestClient(create_app(site.settings.model_copy(update={"worker_threads": threads}))) as client:
+            assert client.portal.call(threads_of_the_pool) == threads
+            assert client.get("/api/health").status_code == 200
+    monkeypatch.setenv("EXPRGEN_WORKER_THREADS", "0")
+    with pytest.raises(ValueError, match="EXPRGEN_WORKER_THREADS"):
+        Settings()
+
+
 def test_production_hides_api_docs(site):
     development = TestClient(create_app(site.settings))
     production = TestClient(create_app(site.settings.model_copy(update={"environment": "production"})))

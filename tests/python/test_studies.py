@@ -15,7 +15,7 @@ from sqlalchemy import inspect, select
 from exprgen_server.cli import newest_revision
 from exprgen_server.config import Settings
 from exprgen_server.db import create_db_engine
-from exprgen_server.models import EXPRESSIONS, Image, Rater, Response, Stimulus, Study
+from exprgen_server.models import EXPRESSIONS, Assignment, Image, Rater, Response, Stimulus, Study
 from exprgen_server.ratings import begin_rater_request, next_step, save
 
 from study_client import ADMIN, CONSENT, answer_for, app_client, count, image_bytes, join, make_settings, \
@@ -268,7 +268,12 @@ def test_whole_session_from_first_task_to_completion_code(client):
 
     step = client.post("/api/answers", json=answer_for(task, "anger"), headers=rater.headers).json()["next"]
     assert step["task"]["kind"] == "human_label" and list(step["task"]["images"]) == ["human"]
-    assert client.get(human_url, headers=rater.headers).status_code == 200
+    human = client.get(human_url, headers=rater.headers)
+    assert human.status_code == 200
+    with client.app.state.session_factory() as session:  # each role is its own picture of the assignment's stimulus
+        stimulus = session.get(Assignment, task["assignment_id"]).stimulus
+        assert character.content == stimulus.render_image.data
+        assert human.content == stimulus.human_image.image.data != character.content
     step = client.post("/api/answers", json=answer_for(step["task"]), headers=rater.headers).json()["next"]
     assert step["task"]["kind"] == "closeness" and set(step["task"]["images"]) == {"human", "character"}
     assert step["task"]["options"] == [1, 2, 3, 4, 5]

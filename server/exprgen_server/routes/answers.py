@@ -2,9 +2,10 @@
 answer (same key, same content) is acknowledged again and not stored twice."""
 
 from fastapi import APIRouter, HTTPException
+from fastapi.responses import Response as HTTPResponse
 from sqlalchemy.exc import IntegrityError
 
-from exprgen_server.deps import RaterTokenDep, SessionDep, rater_request
+from exprgen_server.deps import RaterCallDep, rater_request
 from exprgen_server.ratings import (
     NotTheCurrentQuestion,
     next_step,
@@ -12,14 +13,15 @@ from exprgen_server.ratings import (
     save,
     stored_answer,
 )
-from exprgen_server.schemas import AnswerIn, AnswerOut
+from exprgen_server.schemas import AnswerIn, AnswerOut, json_reply
 
 router = APIRouter(prefix="/answers", tags=["answers"])
 
 
 @router.post("", response_model=AnswerOut)
-def submit_answer(answer: AnswerIn, token_hash: RaterTokenDep, session: SessionDep) -> AnswerOut:
-    rater, study = rater_request(session, token_hash)
+def submit_answer(answer: AnswerIn, call: RaterCallDep) -> HTTPResponse:
+    session = call.session
+    rater, study = rater_request(call)
     earlier = stored_answer(session, rater, answer.idempotency_key)
     if earlier is not None:
         if earlier != answer:
@@ -29,7 +31,7 @@ def submit_answer(answer: AnswerIn, token_hash: RaterTokenDep, session: SessionD
         step = next_step(session, rater, study)
         save(session, rater)
         session.commit()
-        return AnswerOut(accepted=False, next=step)
+        return json_reply(AnswerOut(accepted=False, next=step))
     if rater.status != "active":
         step = next_step(session, rater, study)
         save(session, rater)
@@ -48,4 +50,4 @@ def submit_answer(answer: AnswerIn, token_hash: RaterTokenDep, session: SessionD
     step = next_step(session, rater, study)
     save(session, rater)
     session.commit()
-    return AnswerOut(accepted=True, next=step)
+    return json_reply(AnswerOut(accepted=True, next=step))

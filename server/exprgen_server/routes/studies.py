@@ -1,7 +1,7 @@
 """Studies: create and monitor (admin), and what a rater may read of one before joining."""
 
 from fastapi import APIRouter, HTTPException
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, func, select
 
 from exprgen_server.db import begin_write
 from exprgen_server.deps import AdminDep, SessionDep
@@ -71,8 +71,18 @@ def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep) -> Monit
     )
 
 
+PUBLIC_STUDY = select(Study.id, Study.title, Study.instructions, Study.consent_text).where(
+    Study.id == bindparam("study_id"))
+
+
+def read_public_study(session, study_id: int) -> StudyPublic:
+    """What a rater may read of the study (a 404 if there is none), in one query: every session start reads it."""
+    row = session.execute(PUBLIC_STUDY, {"study_id": study_id}).one_or_none()
+    if row is None:
+        raise HTTPException(404, f"No study {study_id}.")
+    return StudyPublic(**row._mapping, expressions=list(EXPRESSIONS))
+
+
 @router.get("/{study_id}/public", response_model=StudyPublic)
 def public_study(study_id: int, session: SessionDep) -> StudyPublic:
-    study = get_study(session, study_id)
-    return StudyPublic(id=study.id, title=study.title, instructions=study.instructions,
-                       consent_text=study.consent_text, expressions=list(EXPRESSIONS))
+    return read_public_study(session, study_id)

@@ -4,50 +4,58 @@ from typing import Literal
 
 from fastapi import APIRouter, HTTPException
 from fastapi.responses import Response as HTTPResponse
-from sqlalchemy import bindparam, select
+from sqlalchemy import bindparam, case, select
 
-from exprgen_server.deps import RaterTokenDep, SessionDep, rater_id_of, rater_request
-from exprgen_server.models import Assignment, HumanImage, Image, Response, Stimulus
+from exprgen_server.deps import UNKNOWN_RATER, RaterCallDep, rater_request
+from exprgen_server.models import Assignment, HumanImage, Image, Rater, Response, Stimulus
 from exprgen_server.ratings import next_step, save
-from exprgen_server.schemas import NextOut
+from exprgen_server.schemas import NextOut, json_reply
 
 router = APIRouter(prefix="/tasks", tags=["tasks"])
 
 
 @router.post("/next", response_model=NextOut)
-def next_task(token_hash: RaterTokenDep, session: SessionDep) -> NextOut:
+def next_task(call: RaterCallDep) -> HTTPResponse:
     """POST because asking may claim a stimulus for this rater; asking again returns the same question."""
-    rater, study = rater_request(session, token_hash)
-    step = next_step(session, rater, study)
-    save(session, rater)
-    session.commit()
-    return step
+    rater, study = rater_request(call)
+    step = next_step(call.session, rater, study)
+    save(call.session, rater)
+    call.session.commit()
+    return json_reply(step)
 
 
-# Read-only and asked for every question shown: one query finds the image the rater may see, one reads it.
-TASK_IMAGES = (
-    select(Stimulus.render_image_id, HumanImage.image_id.label("human_image_id"),
-           select(Response.id).where(Response.assignment_id == Assignment.id,
-                                     Response.question == "character_label").exists().label("character_answered"))
-    .select_from(Assignment)
+# Read-only and asked for every image shown, so one query: the token's rater, their assignment (if it is
+# theirs), whether its character was answered, and the image of the role asked for.
+_assignment = (
+    select(Assignment.id, Assignment.rater_id, Stimulus.render_image_id, HumanImage.image_id.label("human_image_id"))
     .join(Stimulus, Stimulus.id == Assignment.stimulus_id)
     .join(HumanImage, HumanImage.id == Stimulus.human_image_id)
-    .where(Assignment.id == bindparam("assignment_id"), Assignment.rater_id == bindparam("rater_id"))
+    .where(Assignment.id == bindparam("assignment_id"))
+    .subquery()
 )
-IMAGE_DATA = select(Image.media_type, Image.data).where(Image.id == bindparam("image_id"))
+TASK_IMAGE = (
+    select(Rater.id.label("rater_id"), _assignment.c.id.label("assignment_id"),
+           select(Response.id).where(Response.assignment_id == _assignment.c.id,
+                                     Response.question == "character_label").exists().label("character_answered"),
+           Image.media_type, Image.data)
+    .select_from(Rater)
+    .outerjoin(_assignment, _assignment.c.rater_id == Rater.id)
+    .outerjoin(Image, Image.id == case((bindparam("role") == "human", _assignment.c.human_image_id),
+                                       else_=_assignment.c.render_image_id))
+    .where(Rater.token_hash == bindparam("token_hash"))
+)
 
 
 @router.get("/{assignment_id}/images/{role}")
-def task_image(assignment_id: int, role: Literal["human", "character"], token_hash: RaterTokenDep,
-               session: SessionDep) -> HTTPResponse:
-    rater_id = rater_id_of(session, token_hash)
-    images = session.execute(TASK_IMAGES, {"assignment_id": assignment_id, "rater_id": rater_id}).one_or_none()
-    if images is None:
+def task_image(assignment_id: int, role: Literal["human", "character"], call: RaterCallDep) -> HTTPResponse:
+    found = call.session.execute(
+        TASK_IMAGE, {"assignment_id": assignment_id, "role": role, "token_hash": call.token_hash}).one_or_none()
+    if found is None:
+        raise HTTPException(401, UNKNOWN_RATER)
+    if found.assignment_id is None:
         raise HTTPException(404, f"No assignment {assignment_id} for this rater.")
-    if role == "human" and not images.character_answered:
+    if role == "human" and not found.character_answered:
         raise HTTPException(409, "The person's image is shown only after the character's expression is "
                                  "answered (so that answer is not primed).")
-    image_id = images.human_image_id if role == "human" else images.render_image_id
-    image = session.execute(IMAGE_DATA, {"image_id": image_id}).one()
-    return HTTPResponse(image.data, media_type=image.media_type,
+    return HTTPResponse(found.data, media_type=found.media_type,
                         headers={"Cache-Control": "private, no-store", "X-Content-Type-Options": "nosniff"})
