@@ -79,7 +79,7 @@ def run_serve(args: argparse.Namespace) -> int:
         print(f"exprgen serve: {settings.web_dist_dir} is missing, so / answers 503; `npm start` builds it.")
     options = {"host": settings.host, "port": settings.port, "log_level": "info", "access_log": args.access_log}
     if args.workers == 1:
-        uvicorn.run(create_app(settings), **options)
+        uvicorn.run(create_app(settings, freeze_after_start=True), **options)
     else:  # each worker process builds the app from the same environment (exprgen_server.main:app)
         uvicorn.run("exprgen_server.main:app", workers=args.workers, **options)
     return 0

@@ -44,7 +44,7 @@ class Settings(BaseSettings):
     # takes one writer at a time, and every thread beyond the few that can progress competes for the GIL with
     # the one holding the write lock, which then takes several times longer to let go of it.
     # benchmarks/ratings_load.py, 500 raters on one process: p99 0.26-1.4 s with 40 threads (the default of
-    # Starlette's pool), 17-250 ms with 4 (four runs of five under 60 ms).
+    # Starlette's pool), 17-250 ms with 4, and 18-154 ms once main.freeze_startup_objects came too.
     worker_threads: int = Field(4, ge=1, le=256, validation_alias="EXPRGEN_WORKER_THREADS")
 
     @model_validator(mode="after")

@@ -1,5 +1,6 @@
 """Assembles the app: the API routers under `/api/`, then `models/` at `/models/`, then the web app at `/`."""
 
+import gc
 import logging
 from contextlib import asynccontextmanager
 
@@ -18,7 +19,18 @@ logger = logging.getLogger("exprgen_server")
 NOT_BUILT = "The web app is not built (no {dist}). Run `npm start`, which builds it and starts the server."
 
 
-def create_app(settings: Settings) -> FastAPI:
+def freeze_startup_objects() -> None:
+    """Leave what the process built to start (modules, the app and its routes, SQLAlchemy's and pydantic's
+    caches: some 170,000 objects) out of the garbage collector's full passes. Python runs one every so many
+    allocations, and over all of them it holds the GIL for about 90 ms, which every request in flight waits out.
+    For a process that serves until it ends: what is frozen is never collected."""
+    gc.collect()
+    gc.freeze()
+
+
+def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastAPI:
+    """The app over `settings`' database. `freeze_after_start`: for a server process, `freeze_startup_objects`
+    once its startup (the migrations included) is done."""
     engine = create_db_engine(settings.database_url, settings.sqlite_synchronous)
     schema = Schema(engine)
 
@@ -30,6 +42,8 @@ def create_app(settings: Settings) -> FastAPI:
             schema.ensure()
         except (SQLAlchemyError, OSError) as error:
             logger.warning("database not migrated at start (%s); retrying at the first request", error)
+        if freeze_after_start:
+            freeze_startup_objects()
         yield
         engine.dispose()
 
@@ -74,5 +88,5 @@ def create_app(settings: Settings) -> FastAPI:
 def __getattr__(name: str):
     """`exprgen_server.main:app` for uvicorn, built on first use (importing this module stays cheap)."""
     if name == "app":
-        return create_app(get_settings())
+        return create_app(get_settings(), freeze_after_start=True)
     raise AttributeError(name)

@@ -1,6 +1,7 @@
 """The server: static serving (headers, caching, content types, 404s, traversal), health, settings, `exprgen serve`."""
 
 import fcntl
+import gc
 import hashlib
 import http.client
 import os
@@ -480,6 +481,23 @@ def test_worker_threads_setting_sizes_the_pool_of_sync_endpoints(site, monkeypat
     monkeypatch.setenv("EXPRGEN_WORKER_THREADS", "0")
     with pytest.raises(ValueError, match="EXPRGEN_WORKER_THREADS"):
         Settings()
+
+
+def test_a_server_process_freezes_its_startup_objects_out_of_full_collections(site):
+    """`exprgen serve` builds the app with freeze_after_start: after its startup, the collector's full passes
+    leave the startup's objects alone. Other apps (the tests' own) freeze nothing."""
+    gc.collect()
+    assert gc.get_freeze_count() == 0
+    with TestClient(create_app(site.settings)) as client:
+        assert client.get("/api/health").status_code == 200
+        assert gc.get_freeze_count() == 0
+    try:
+        with TestClient(create_app(site.settings, freeze_after_start=True)) as client:
+            frozen = gc.get_freeze_count()
+            assert frozen > 10_000  # the modules, the app, its routes: far more than a handful
+            assert client.get("/api/health").status_code == 200
+    finally:
+        gc.unfreeze()  # this test process goes on: let those objects be collected again
 
 
 def test_production_hides_api_docs(site):
