@@ -20,8 +20,8 @@ SessionKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{43,128}$"
 
 def json_reply(body: BaseModel, status_code: int = 200) -> Response:
     """`body` as the JSON reply, serialized once. FastAPI would validate a returned model against the endpoint's
-    `response_model` again before serializing it; on the raters' hot path (an answer, the next question) that
-    costs as much as their database work. The endpoint still declares `response_model`, for the API's schema."""
+    `response_model` again before serializing it, a measurable share of the CPU of the raters' hot path (an
+    answer, the next question). The endpoint still declares `response_model`, for the API's schema."""
     return Response(body.model_dump_json(), status_code=status_code, media_type="application/json")
 
 
