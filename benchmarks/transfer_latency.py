@@ -28,11 +28,11 @@ def main() -> None:
     networks = TransferNetworks.load(MODELS_DIR, threads=1)
     faces = load_faces("fer2013-test").images
     crop = faces[:1]
+    features = geometric_features(crop_points(faces[:args.faces]))
     print(f"ms per face, median (fastest) of {args.runs} runs, batch 1, one thread")
     print(f"transfer graph (expression + {len(networks.rig_outputs)} rigs), with equalization: "
-          f"{timing(lambda: networks.transfer(crop), args.runs)}")
+          f"{timing(lambda: networks.transfer(crop, features[:1]), args.runs)}")
     print(f"SCNN on one character crop, with equalization: {timing(lambda: networks.perceive(crop), args.runs)}")
-    features = geometric_features(crop_points(faces[:args.faces]))
     for name, retargeter in geometric_baseline(networks.manifest, MODELS_DIR).items():
         began = time.perf_counter()
         retargeter.fit(features)

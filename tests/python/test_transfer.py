@@ -58,6 +58,10 @@ def test_fcnn_matches_humans_to_their_class_and_near_geometry(quick_pipeline):
 def test_rigcnn_and_cmlps_beat_answering_the_mean_rig(quick_pipeline):
     last = history(quick_pipeline, "rigcnn")[-1]
     assert last["validation_mae"] < 0.9 * last["mean_rig_mae"], last
+    # Following the measured geometry makes the rigs follow the validation faces' shape more than the class
+    # experts alone do.
+    assert last["validation_geometry_correlation"] > last["validation_expert_geometry_correlation"] + 0.1, last
+    assert last["validation_geometry_correlation"] > 0.4, last
     for name in ("bruno", "finn", "bolt"):
         cmlp = history(quick_pipeline, f"cmlp-{name}")[-1]
         assert cmlp["validation_mae"] < 0.8 * cmlp["mean_rig_mae"], (name, cmlp)

@@ -3,10 +3,11 @@
     .venv/bin/python tests/python/transfer_reference.py OUT_DIR MODELS_DIR
 
 Takes a few 48x48 gray crops (FER2013 test images as they are, and the face pipeline's aligned crop of a
-photo), runs TransferNetworks.transfer and perceive on them with MODELS_DIR's networks, and writes
-OUT_DIR/cases.json and, per case, OUT_DIR/NAME.gray: the crop's bytes, which the JS test feeds to
-ExpressionTransfer. Exits 3 with the reason on stderr when ../shared/data is missing, 2 when MODELS_DIR
-has no transfer networks.
+photo) with their face-mesh landmarks (the crop's own for FER2013, the photo's for the photo), runs
+TransferNetworks.transfer and perceive on them with MODELS_DIR's networks, and writes OUT_DIR/cases.json (with
+each case's landmarks and geometric features) and, per case, OUT_DIR/NAME.gray: the crop's bytes, which the JS
+test feeds to ExpressionTransfer with the landmarks. Exits 3 with the reason on stderr when ../shared/data is
+missing, 2 when MODELS_DIR has no transfer networks.
 """
 
 import json
@@ -22,18 +23,23 @@ from face_photos import MissingDataError, data_images, faces, photo  # noqa: E40
 
 from exprgen.errors import UserError  # noqa: E402
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions  # noqa: E402
+from exprgen.geometry.human import CropLandmarker  # noqa: E402
+from exprgen.transfer.rigs import face_geometry  # noqa: E402
 from exprgen.transfer.runtime import TransferNetworks  # noqa: E402
 
 
-def crops() -> list[tuple[str, np.ndarray]]:
-    """(name, (48, 48) uint8 crop, not equalized) pairs."""
+def crops() -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """(name, (48, 48) uint8 crop, not equalized, (468, 3) landmarks) triples."""
     # Every 1700th by sorted name: spread over the class folders.
     fer = [np.asarray(image.convert("L")) for image in data_images("fer2013/test.tar.gz", 4, every=1700)]
-    with FacePipeline(FacePipelineOptions()) as pipeline:
+    with CropLandmarker() as landmarker:
+        fer_landmarks = [landmarker.landmarks(np.repeat(crop[..., None], 3, axis=2)) for crop in fer]
+    with FacePipeline(FacePipelineOptions(landmarks=True)) as pipeline:
         face = pipeline.detect(np.asarray(photo([(faces(1)[0], 200, 90, 260, 8.0)])))
     if face is None:
         raise RuntimeError("transfer_reference.py: the face pipeline found no face in the test photo")
-    return [*((f"fer2013-{index}", crop) for index, crop in enumerate(fer)), ("photo-crop", face.crop)]
+    return [*((f"fer2013-{index}", crop, points) for index, (crop, points) in enumerate(zip(fer, fer_landmarks))),
+            ("photo-crop", face.crop, face.landmarks)]
 
 
 def main(out_dir: Path, models_dir: Path) -> None:
@@ -41,17 +47,20 @@ def main(out_dir: Path, models_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     cases = crops()
     networks = TransferNetworks.load(models_dir)
-    batch = np.stack([crop for _, crop in cases])  # (N, 48, 48)
-    transfer = networks.transfer(batch)
+    batch = np.stack([crop for _, crop, _ in cases])  # (N, 48, 48)
+    geometry = np.concatenate([face_geometry(landmarks) for _, _, landmarks in cases])  # (N, features)
+    transfer = networks.transfer(batch, geometry)
     perceived = networks.perceive(batch)
     written = []
-    for index, (name, crop) in enumerate(cases):
+    for index, (name, crop, landmarks) in enumerate(cases):
         (out_dir / f"{name}.gray").write_bytes(crop.tobytes())
         written.append({
             "name": name,
             "crop": f"{name}.gray",
             "width": crop.shape[1],
             "height": crop.shape[0],
+            "landmarks": np.asarray(landmarks).tolist(),
+            "geometry": geometry[index].tolist(),
             "transfer": {
                 "expression": dict(zip(networks.classes, transfer.expression[index].tolist())),
                 "rigs": {character: dict(zip(networks.parameters[character], rig[index].tolist()))

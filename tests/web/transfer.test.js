@@ -11,6 +11,7 @@ import * as ort from 'onnxruntime-web';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 
 import { Manifest } from '../../web/src/Manifest.js';
+import { FEATURES, geometricFeatures } from '../../web/src/face/geometry.js';
 import { ExpressionTransfer } from '../../web/src/transfer/ExpressionTransfer.js';
 
 const ROOT = fileURLToPath(new URL('../..', import.meta.url));
@@ -18,6 +19,8 @@ const ROOT = fileURLToPath(new URL('../..', import.meta.url));
 const MODELS = join(ROOT, 'models');
 // Probabilities and rig values are in [0, 1]; the two runtimes may differ in float32 rounding only.
 const TOLERANCE = 1e-4;
+// Geometric features are ratios of float64 distances in both languages.
+const GEOMETRY_TOLERANCE = 1e-9;
 
 ort.env.wasm.numThreads = 1;
 
@@ -67,9 +70,23 @@ describe('ExpressionTransfer (JS) against Python', () => {
     expect(cases.length).toBeGreaterThanOrEqual(3);
   });
 
+  it("measures Python's geometric features from the same landmarks", () => {
+    const { landmarks } = manifestJson.networks.find((entry) => entry.name === 'transfer').inputs[1];
+    for (const testCase of cases) {
+      const points = Object.fromEntries(Object.entries(landmarks).map(([name, index]) => [name,
+        testCase.landmarks[index]]));
+      const features = geometricFeatures(points);
+      expect(features).toHaveLength(FEATURES.length);
+      features.forEach((value, k) => {
+        const difference = Math.abs(value - testCase.geometry[k]);
+        expect(difference, `${testCase.name} ${FEATURES[k]}`).toBeLessThan(GEOMETRY_TOLERANCE);
+      });
+    }
+  });
+
   it("gives Python's expression probabilities and every rig value", async () => {
     for (const testCase of cases) {
-      const { expression, rigs } = await transfer.transfer(cropOf(testCase));
+      const { expression, rigs } = await transfer.transfer(cropOf(testCase), testCase.landmarks);
       expect(maxDifference(expression, testCase.transfer.expression), testCase.name).toBeLessThan(TOLERANCE);
       expect(Object.keys(rigs)).toEqual(Object.keys(testCase.transfer.rigs));
       for (const [character, rig] of Object.entries(testCase.transfer.rigs)) {
@@ -89,7 +106,7 @@ describe('ExpressionTransfer (JS) against Python', () => {
 
   it('keys every rig by its character\'s parameters, in the manifest\'s order', async () => {
     const manifest = new Manifest(manifestJson, null);
-    const { rigs } = await transfer.transfer(cropOf(cases[0]));
+    const { rigs } = await transfer.transfer(cropOf(cases[0]), cases[0].landmarks);
     expect(Object.keys(rigs)).toEqual(transfer.characters);
     for (const character of transfer.characters) {
       const names = manifest.character(character).parameters.map((parameter) => parameter.name);
@@ -169,9 +186,36 @@ describe('ExpressionTransfer refuses', () => {
     );
   });
 
+  it('a geometry input of other features than the browser measures', async () => {
+    const json = withTransferEntry((entry) => {
+      entry.inputs[1].features = [...entry.inputs[1].features].reverse();
+    });
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'ExpressionTransfer: the transfer network\'s input "geometry" must be the geometric features '
+      + `${FEATURES.join(', ')} (face/geometry.js)`,
+    );
+  });
+
+  it('a transfer network without its geometry input', async () => {
+    const json = withTransferEntry((entry) => entry.inputs.pop());
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'ExpressionTransfer: the transfer network must have 2 inputs, the first of (batch, 1, size, size) gray crops',
+    );
+  });
+
+  it('a face without its face-mesh landmarks, naming the option that gives them', async () => {
+    await expect(transfer.transfer(cropOf(cases[0]), null)).rejects.toThrow(
+      "ExpressionTransfer: transfer() needs the face's face-mesh landmarks, 468 [x, y, z] points, as "
+      + 'FacePipeline gives with its `landmarks` option; got null',
+    );
+    await expect(transfer.transfer(cropOf(cases[0]), cases[0].landmarks.slice(0, 100))).rejects.toThrow(
+      'got 100 points',
+    );
+  });
+
   it('a crop of another size or colour', async () => {
     const rgb = { data: new Uint8Array(48 * 48 * 3), width: 48, height: 48, channels: 3 };
-    await expect(transfer.transfer(rgb)).rejects.toThrow(
+    await expect(transfer.transfer(rgb, cases[0].landmarks)).rejects.toThrow(
       'ExpressionTransfer: transfer() needs a 48x48 gray crop, as FacePipeline makes with its default cropSize '
       + 'and grayscale; got 48x48 with 3 channels',
     );
@@ -182,7 +226,9 @@ describe('ExpressionTransfer refuses', () => {
   it('to run after close()', async () => {
     const closing = await ExpressionTransfer.create({ manifest: manifestJson, ...models() });
     await closing.close();
-    await expect(closing.transfer(cropOf(cases[0]))).rejects.toThrow('ExpressionTransfer: transfer() after close()');
+    await expect(closing.transfer(cropOf(cases[0]), cases[0].landmarks)).rejects.toThrow(
+      'ExpressionTransfer: transfer() after close()',
+    );
     await expect(closing.perceive(cropOf(cases[0]))).rejects.toThrow('ExpressionTransfer: perceive() after close()');
   });
 });

@@ -3,6 +3,7 @@
 import hashlib
 import io
 import warnings
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -57,14 +58,16 @@ def export_onnx(model: Hcnn, path: Path, mirror: bool = True, tolerance: float =
 
 
 def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, int], output_names: list[str],
-                   tolerance: float = TOLERANCE, check_batches: int = 4) -> bytes:
+                   tolerance: float = TOLERANCE, check_batches: int = 4,
+                   extra_inputs: dict[str, Callable[[int, torch.Generator], torch.Tensor]] | None = None) -> bytes:
     """Write `model` (images (N, *image_shape) in, a tensor or a tuple of them out) to `path` as ONNX, batch
-    dimension dynamic, input named INPUT_NAME, and return the file's bytes.
+    dimension dynamic, input named INPUT_NAME, and return the file's bytes. `extra_inputs` names the model's
+    further inputs, in order, each with a function (batch size, generator) -> a plausible batch of it.
 
     Before anything is written, onnxruntime runs the graph on `check_batches` random batches (sizes 1 to 50,
-    pixels uniform in [0, 1], a fixed seed) and every output must match torch's within `tolerance`
-    (absolute), else ExportError. The model is exported in evaluation mode (dropout off, batch norm on its
-    running statistics) and in float32, whatever precision it was trained in.
+    pixels uniform in [0, 1], extra inputs drawn by their functions, a fixed seed) and every output must
+    match torch's within `tolerance` (absolute), else ExportError. The model is exported in evaluation mode
+    (dropout off, batch norm on its running statistics) and in float32, whatever precision it was trained in.
 
     The TorchScript-based exporter is used (`dynamo=False`): these plain convolution stacks need nothing the
     torch.export-based one adds, and that one needs the extra `onnxscript` package.
@@ -72,25 +75,32 @@ def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, in
     import onnxruntime
 
     model = model.eval().float()
-    example = torch.rand(1, *image_shape)
+    extra_inputs = extra_inputs or {}
+    input_names = [INPUT_NAME, *extra_inputs]
+
+    def batch(size: int, generator: torch.Generator) -> tuple[torch.Tensor, ...]:
+        images = torch.rand(size, *image_shape, generator=generator)
+        return (images, *(draw(size, generator) for draw in extra_inputs.values()))
+
+    example = batch(1, torch.Generator().manual_seed(0))
     buffer = io.BytesIO()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)  # the notice that dynamo=True is the new default
         torch.onnx.export(
-            model, (example,), buffer, dynamo=False, opset_version=OPSET,
-            input_names=[INPUT_NAME], output_names=output_names,
-            dynamic_axes={name: {0: "batch"} for name in [INPUT_NAME, *output_names]},
+            model, example, buffer, dynamo=False, opset_version=OPSET,
+            input_names=input_names, output_names=output_names,
+            dynamic_axes={name: {0: "batch"} for name in [*input_names, *output_names]},
         )
     onnx_bytes = buffer.getvalue()
 
     session = onnxruntime.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     generator = torch.Generator().manual_seed(0)
     for size in np.linspace(1, 50, check_batches).astype(int):
-        images = torch.rand(int(size), *image_shape, generator=generator)
+        inputs = batch(int(size), generator)
         with torch.no_grad():
-            expected = model(images)
+            expected = model(*inputs)
         expected = [expected] if isinstance(expected, torch.Tensor) else list(expected)
-        actual = session.run(output_names, {INPUT_NAME: images.numpy()})
+        actual = session.run(output_names, {name: value.numpy() for name, value in zip(input_names, inputs)})
         for name, want, got in zip(output_names, expected, actual):
             error = float(np.abs(got - want.numpy()).max())
             if error > tolerance:

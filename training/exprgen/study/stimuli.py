@@ -65,7 +65,7 @@ class StimulusMaker:
 
         self.networks = TransferNetworks.load(models_dir)
         self.retargeters = geometric_baseline(self.networks.manifest, models_dir)
-        # Landmarks for the geometric baseline; the crop the networks see does not depend on them.
+        # Landmarks: both methods follow the face's geometry; the crop the networks see does not depend on them.
         self.detector = FacePipeline(FacePipelineOptions(landmarks=True, models_dir=models_dir))
         self.renderer = CharacterRenderer(web_dist, models_dir)
         self.size = size
@@ -81,15 +81,16 @@ class StimulusMaker:
     def make(self, path: Path) -> Stimuli | None:
         """The stimuli of one photo; None when it has no face. ImageError when it cannot be read."""
         from exprgen.face.images import load_image
-        from exprgen.transfer.rigs import geometric_rigs, network_rigs
+        from exprgen.transfer.rigs import face_geometry, geometric_rigs, network_rigs
 
         pixels = load_image(path)
         face = self.detector.detect(pixels)
         if face is None:
             return None
+        geometry = face_geometry(face.landmarks)
         rigs = {
-            "exprgen": network_rigs(self.networks, self.networks.transfer(face.crop[None])),
-            "geometric": geometric_rigs(self.networks, self.retargeters, face.landmarks),
+            "exprgen": network_rigs(self.networks, self.networks.transfer(face.crop[None], geometry)),
+            "geometric": geometric_rigs(self.networks, self.retargeters, geometry),
         }
         renders = []
         for character in self.networks.parameters:

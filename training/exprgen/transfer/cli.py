@@ -113,15 +113,16 @@ def _transfer(args: argparse.Namespace) -> int:
     from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
     from exprgen.geometry.human import CropLandmarker
     from exprgen.transfer.baseline import geometric_baseline
-    from exprgen.transfer.rigs import geometric_rigs, network_rigs
+    from exprgen.transfer.rigs import face_geometry, geometric_rigs, network_rigs
     from exprgen.transfer.runtime import TransferNetworks
 
     geometric = args.method == "geometric"
     networks = TransferNetworks.load(args.models_dir)
     retargeters = geometric_baseline(networks.manifest, args.models_dir) if geometric else None
-    detector = None if args.face_crop else FacePipeline(FacePipelineOptions(landmarks=geometric,
+    # Landmarks for both methods: each follows the face's geometry.
+    detector = None if args.face_crop else FacePipeline(FacePipelineOptions(landmarks=True,
                                                                             models_dir=args.models_dir))
-    landmarker = CropLandmarker(models_dir=args.models_dir) if geometric and args.face_crop else None
+    landmarker = CropLandmarker(models_dir=args.models_dir) if args.face_crop else None
     failed = 0
     for path in args.images:
         try:
@@ -139,7 +140,7 @@ def _transfer(args: argparse.Namespace) -> int:
                 continue
             crop = _crop_from_image(pixels)
             summary = {"box": [0, 0, pixels.shape[1], pixels.shape[0]], "score": None, "count": 1}
-            landmarks = landmarker.landmarks(pixels[..., :3]) if landmarker else None
+            landmarks = landmarker.landmarks(pixels[..., :3])
         else:
             face = detector.detect(pixels)
             if face is None:
@@ -147,9 +148,10 @@ def _transfer(args: argparse.Namespace) -> int:
                       if args.json else f"{path}: no face found")
                 continue
             crop, summary, landmarks = face.crop, face.summary(), face.landmarks
-        result = networks.transfer(crop[None])
+        geometry = face_geometry(landmarks)
+        result = networks.transfer(crop[None], geometry)
         expression = {name: round(float(p), 4) for name, p in zip(networks.classes, result.expression[0])}
-        rigs = geometric_rigs(networks, retargeters, landmarks) if geometric else network_rigs(networks, result)
+        rigs = geometric_rigs(networks, retargeters, geometry) if geometric else network_rigs(networks, result)
         if args.json:
             print(json.dumps({"file": str(path), "face": summary, "expression": expression, "rigs": rigs,
                               "method": args.method}))

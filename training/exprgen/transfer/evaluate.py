@@ -1,10 +1,12 @@
 """`exprgen evaluate transfer`: ExprGen against the geometric baseline on human images no stage trained on.
 
-For every test image, both methods give every character a rig; each rig is rendered by the viewer's own
-stage and read back by the SCNN (the paper's protocol, with the HCNN standing in for the raters who
-perceived the human). The same renders are also read by the judge, an SCNN trained from random weights
-(exprgen.transfer.scnn_stage): agreement measured by both cannot owe itself to the SCNN sharing the HCNN's
-starting weights.
+For every test image, both methods give every character a rig from the image and its face-mesh geometry; each
+rig is rendered by the viewer's own stage and read back by the SCNN (the paper's protocol, with the HCNN
+standing in for the raters who perceived the human). The same renders are also read by the judge, an SCNN
+trained from random weights (exprgen.transfer.scnn_stage): agreement measured by both cannot owe itself to the
+SCNN sharing the HCNN's starting weights. Both methods follow the geometry they are compared against; the
+correlation is also measured against the face mesh run again on the mirrored crop, whose measurement noise no
+rig followed.
 """
 
 from dataclasses import dataclass, field
@@ -56,7 +58,8 @@ class SetResult:
     test_set: TestSet
     labels: np.ndarray  # (N,) true classes
     human: np.ndarray  # (N, classes) the HCNN's probabilities
-    human_features: np.ndarray  # (N, F)
+    human_features: np.ndarray  # (N, F) what both methods follow
+    mirror_features: np.ndarray  # (N, F) measured again on the mirrored crops: noise the rigs never saw
     methods: dict[str, dict[str, MethodResult]] = field(default_factory=dict)  # method -> character -> result
 
 
@@ -89,8 +92,11 @@ def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> Transfer
             index = np.sort(np.random.default_rng(seed).permutation(index)[:per_set])
             images = faces.images[index]
             human_features = geometric_features(crop_points(images, models_dir))
-            transferred = networks.transfer(images)
-            result = SetResult(test_set, faces.labels[index], transferred.expression, human_features)
+            # The features are left-right symmetric, so the mirrored crop measures the same face again.
+            mirror_features = geometric_features(crop_points(images[:, :, ::-1], models_dir))
+            transferred = networks.transfer(images, human_features)
+            result = SetResult(test_set, faces.labels[index], transferred.expression, human_features,
+                               mirror_features)
             rigs_by_method = {
                 "exprgen": transferred.rigs,
                 "geometric": {name: baseline[name].fit(human_features) for name in characters},

@@ -1,12 +1,18 @@
 """ONNX for the browser and the command line: the transfer graph and the SCNN, with their manifest entries.
 
-transfer.onnx takes an aligned face crop and gives everything at once, in one onnxruntime call:
+transfer.onnx takes an aligned face crop and the face's geometry and gives everything at once, in one
+onnxruntime call:
 
     input       (N, 1, 48, 48)  the HCNN's preprocessing
+    geometry    (N, F)          the face's geometric features (exprgen.geometry.features, FEATURES order)
+                                from its face-mesh landmarks
     expression  (N, 7)          probabilities in `classes` order (the HCNN, mirror-averaged)
     rig_<name>  (N, P)          each character's rig in its parameter order: the primary's from the 3D-CNN
-                                (mirror-averaged, left and right swapped for the mirror), each secondary's
-                                from its C-MLP on the primary's
+                                expert of the HCNN's class (mirror-averaged, left and right swapped for the
+                                mirror), moved to follow the face's geometry (exprgen.networks.follow); each
+                                secondary's from its C-MLP on the primary's
+
+The 3D-CNN's convolutions are the HCNN's (frozen in its training), so the graph runs them once per view.
 
 scnn.onnx takes an aligned 48x48 crop of a character render and gives expression logits (mirror-averaged);
 judge.onnx is the evaluation's independent reader of the same crops (exprgen.transfer.scnn_stage).
@@ -19,11 +25,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import expression_classes
-from exprgen.geometry.features import FEATURES
+from exprgen.geometry.features import FEATURES, HUMAN_LANDMARKS
 from exprgen.manifest import update_manifest
 from exprgen.networks.cmlp import Cmlp
 from exprgen.networks.export import INPUT_NAME, OUTPUT_NAME, MirrorAveraged, export_checked
+from exprgen.networks.follow import GeometricFollow
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
 from exprgen.networks.rigcnn import RigCnn, mirror_permutation
@@ -33,36 +41,76 @@ TRANSFER_FILE = "transfer.onnx"
 SCNN_FILE = "scnn.onnx"
 JUDGE_FILE = "judge.onnx"
 EXPRESSION_OUTPUT = "expression"
+GEOMETRY_INPUT = "geometry"
 
 
 def rig_output(character: str) -> str:
     return f"rig_{character}"
 
 
-class TransferGraph(nn.Module):
-    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, cmlps: dict[str, Cmlp]) -> None:
+class FacePass(nn.Module):
+    """The HCNN's convolutions once, then both heads on their features: (N, 1, 48, 48) images ->
+    (N, classes + classes * parameters), the HCNN's logits then every class's 3D-CNN expert rig, flattened
+    (one tensor, so MirrorAveraged can average it over each face and its mirror image)."""
+
+    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn) -> None:
         super().__init__()
-        self.hcnn = MirrorAveraged(hcnn)
-        self.rigcnn = MirrorAveraged(rigcnn, mirror_permutation(rigcnn.config.parameters))
+        frozen = rigcnn.trunk.stages.state_dict()
+        if any(not torch.equal(value, frozen[name]) for name, value in hcnn.stages.state_dict().items()):
+            raise ValueError("FacePass: the 3D-CNN's convolutions are not this HCNN's; train it from this HCNN "
+                             "(`exprgen train all` does)")
+        self.hcnn = hcnn
+        self.rigcnn = rigcnn
+
+    def forward(self, images: torch.Tensor) -> torch.Tensor:
+        features = self.hcnn.forward_features(images)  # (N, D)
+        experts = self.rigcnn.forward_head(features)  # (N, classes, parameters)
+        return torch.cat([self.hcnn.forward_head(features), experts.flatten(1)], dim=1)
+
+    def mirror_permutation(self) -> list[int]:
+        """The mirror's output order: logits stay, each expert's left and right controls swap."""
+        classes, parameters = self.rigcnn.config.classes, len(self.rigcnn.config.parameters)
+        rig = mirror_permutation(self.rigcnn.config.parameters)
+        return list(range(classes)) + [classes + c * parameters + j for c in range(classes) for j in rig]
+
+
+class TransferGraph(nn.Module):
+    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, follow: GeometricFollow, cmlps: dict[str, Cmlp]) -> None:
+        super().__init__()
+        face_pass = FacePass(hcnn, rigcnn)
+        self.faces = MirrorAveraged(face_pass, face_pass.mirror_permutation())
+        self.classes = rigcnn.config.classes
+        self.parameters = len(rigcnn.config.parameters)
+        self.follow = follow
         self.secondaries = list(cmlps)
         self.cmlps = nn.ModuleList(cmlps.values())
 
-    def forward(self, images: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        expression = torch.softmax(self.hcnn(images), dim=1)  # (N, classes)
-        primary = self.rigcnn(images)  # (N, primary parameters)
-        return (expression, primary, *(cmlp(primary) for cmlp in self.cmlps))
+    def forward(self, images: torch.Tensor, geometry: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        both = self.faces(images)  # (N, classes + classes * parameters), mirror-averaged
+        logits = both[:, :self.classes]
+        experts = both[:, self.classes:].reshape(-1, self.classes, self.parameters)  # (N, classes, parameters)
+        classes = logits.argmax(1)
+        primary = self.follow(RigCnn.select(experts, classes), classes, geometry)  # (N, parameters)
+        return (torch.softmax(logits, dim=1), primary, *(cmlp(primary) for cmlp in self.cmlps))
 
 
 def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[dict]:
     """Write transfer.onnx, scnn.onnx and judge.onnx (each checked against torch) and their manifest entries;
     also the geometric baseline's calibration. Returns the entries."""
-    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.cmlps)
+    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.follow, trained.cmlps)
     primary = trained.rigcnn.config.character
     characters = [primary, *graph.secondaries]
     outputs = [EXPRESSION_OUTPUT, *(rig_output(name) for name in characters)]
     c = trained.hcnn.config
     shape = (c.in_channels, c.image_size, c.image_size)
-    transfer_bytes = export_checked(graph, models_dir / TRANSFER_FILE, shape, outputs)
+    space = trained.human_space
+
+    def plausible_geometry(size: int, generator: torch.Generator) -> torch.Tensor:
+        spread = torch.randn(size, len(FEATURES), generator=generator)
+        return torch.from_numpy(space.neutral).float() + spread * torch.from_numpy(space.scale).float()
+
+    transfer_bytes = export_checked(graph, models_dir / TRANSFER_FILE, shape, outputs,
+                                    extra_inputs={GEOMETRY_INPUT: plausible_geometry})
     scnn_bytes = export_checked(MirrorAveraged(trained.scnn), models_dir / SCNN_FILE, shape, [OUTPUT_NAME])
     judge_bytes = export_checked(MirrorAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
     classes = list(expression_classes())
@@ -73,7 +121,14 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
         "name": "transfer",
         "file": TRANSFER_FILE,
         **_digest(transfer_bytes),
-        "inputs": image_input,
+        "inputs": [*image_input, {
+            "name": GEOMETRY_INPUT, "shape": ["batch", len(FEATURES)], "dtype": "float32",
+            "features": list(FEATURES),
+            "landmarks": {name: HUMAN_LANDMARKS[name] for name in LANDMARKS},
+            "meaning": "the face's geometric features (exprgen.geometry.features), in `features` order, from "
+                       "the face-mesh landmarks that `landmarks` names (their indices among the mesh's 468), in "
+                       "any one pixel frame: the features are measured in the face's own frame",
+        }],
         "outputs": [{"name": EXPRESSION_OUTPUT, "shape": ["batch", len(classes)], "dtype": "float32",
                      "meaning": "expression probabilities in `classes` order"}]
         + [{"name": rig_output(name), "shape": ["batch", len(parameters[name])], "dtype": "float32",

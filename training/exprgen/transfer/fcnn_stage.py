@@ -119,11 +119,23 @@ def train_fcnn(config: FcnnTrainConfig, humans: Side, validation: Side, characte
 
 
 @torch.no_grad()
-def best_matches(model: FusedSimilarity, humans: torch.Tensor, characters: torch.Tensor) -> torch.Tensor:
-    """(N,) index of the character image (rows of `characters`' features) nearest to each human's features."""
+def best_matches(model: FusedSimilarity, humans: torch.Tensor, characters: torch.Tensor,
+                 classes: tuple[torch.Tensor, torch.Tensor] | None = None) -> torch.Tensor:
+    """(N,) index of the character image (rows of `characters`' features) nearest to each human's features.
+
+    With `classes`, the (N,) humans' and (K,) character images' classes, only images of the human's class
+    compete, as only they are positives in training: the 3D-CNN's targets then never cross classes (the
+    nearest image overall has another class for 9% of FER2013's training faces). A human whose class no image
+    has gets the nearest overall."""
     model.eval()
-    return torch.cat([model.pairwise(humans[i:i + MATCH_BATCH], characters).argmin(1)
-                      for i in range(0, len(humans), MATCH_BATCH)])
+    matches = []
+    for i in range(0, len(humans), MATCH_BATCH):
+        distance = model.pairwise(humans[i:i + MATCH_BATCH], characters)  # (B, K)
+        if classes is not None:
+            same = classes[0][i:i + MATCH_BATCH, None] == classes[1][None, :]  # (B, K)
+            distance = torch.where(same | ~same.any(1, keepdim=True), distance, torch.inf)
+        matches.append(distance.argmin(1))
+    return torch.cat(matches)
 
 
 def match_quality(model: FusedSimilarity, humans: Side, characters: Side) -> dict:

@@ -21,21 +21,22 @@ from tqdm import tqdm
 from exprgen.data.characters import CharacterDatabaseConfig, CharacterImages, build_character_database
 from exprgen.data.expressions import Faces, expression_classes, load_faces
 from exprgen.errors import UserError
-from exprgen.geometry.features import geometric_features
-from exprgen.geometry.human import crop_points
+from exprgen.geometry.features import FEATURES, geometric_features
+from exprgen.geometry.human import crop_points, face_set_points
 from exprgen.geometry.space import GeometrySpace
 from exprgen.manifest import read_manifest
 from exprgen.networks.cmlp import Cmlp, CmlpConfig
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
+from exprgen.networks.follow import FollowConfig, GeometricFollow
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
-from exprgen.networks.rigcnn import RigCnn, RigCnnConfig
+from exprgen.networks.rigcnn import RigCnn, RigCnnConfig, mirror_permutation
 from exprgen.networks.train import TrainConfig, load_checkpoint, resume_hcnn, train_hcnn
 from exprgen.paths import MANIFEST_PATH
 from exprgen.transfer.checkpoints import load_stage, save_stage
 from exprgen.transfer.cmlp_stage import CmlpTrainConfig, Readings, pair_images, train_cmlp
 from exprgen.transfer.data import batched, network_input
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, best_matches, train_fcnn
-from exprgen.transfer.rig_stage import RigTrainConfig, rig_targets, train_rigcnn
+from exprgen.transfer.rig_stage import RigExamples, RigTrainConfig, train_rigcnn
 from exprgen.transfer.scnn_stage import ScnnTrainConfig, train_scnn
 
 HUMAN_VALIDATION_SET = "fer2013-test-equalized"
@@ -74,7 +75,6 @@ class PipelineConfig:
             scnn=replace(ScnnTrainConfig(), epochs=8, lr=0.03),
             judge=replace(ScnnTrainConfig.judge(), epochs=8),
             fcnn=replace(FcnnTrainConfig(), epochs=6, pool=128),
-            rigcnn=replace(RigTrainConfig(), epochs=3),
             cmlp=replace(CmlpTrainConfig(), epochs=400),
         )
 
@@ -88,6 +88,7 @@ class TrainedPipeline:
     judge: Hcnn
     fcnn: FusedSimilarity
     rigcnn: RigCnn
+    follow: GeometricFollow
     cmlps: dict[str, Cmlp]
     scnn_characters: list[str]
     held_out: str | None
@@ -177,17 +178,30 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     def train_rig(path: Path) -> dict:
         humans = _human_images(config.human_set, None, config.human_limit, config.seed)
         human_inputs = network_input(humans.images)
-        human_features = batched(hcnn, human_inputs, "forward_features")
-        targets = rig_targets(primary_images.rigs, best_matches(fcnn, human_features, character_side.features))
-        validation_targets = rig_targets(primary_images.rigs,
-                                         best_matches(fcnn, validation_side.features, character_side.features))
-        return train_rigcnn(config.rigcnn, hcnn, primary, primary_images.parameters, human_inputs, targets,
-                            validation_inputs, validation_targets, path, command)[1]
+        if config.human_limit is None:  # the whole set's face-mesh points are cached with the data set
+            features = geometric_features(face_set_points(config.human_set))
+        else:
+            features = _with_geometry(humans, runs_dir / "humans" / f"{config.human_set}-{config.human_limit}"
+                                      f"-{config.seed}.npz").features
+        examples = _rig_examples(hcnn, fcnn, human_inputs, torch.from_numpy(features).float(), character_side,
+                                 primary_images.rigs, mirror=permutation)
+        validation_examples = _rig_examples(hcnn, fcnn, validation_inputs,
+                                            torch.from_numpy(validation.features).float(), character_side,
+                                            primary_images.rigs)
+        class_rigs = torch.stack([torch.from_numpy(primary_images.rigs[primary_images.labels == c].mean(0))
+                                  for c in range(len(classes))]).float()
+        return train_rigcnn(config.rigcnn, hcnn, primary, primary_images.parameters, examples, validation_examples,
+                            class_rigs, primary_images.rigs, primary_space(primary_images.features), human_space,
+                            path, command)[2]
 
+    permutation = mirror_permutation(primary_images.parameters)
     rig_checkpoint, _ = stage("rigcnn", config.rigcnn, [fcnn_key], keyed(train_rig))
     rigcnn = RigCnn(RigCnnConfig.from_dict(rig_checkpoint["model_config"]))
     rigcnn.load_state_dict(rig_checkpoint["model"])
     rigcnn.eval()
+    follow = GeometricFollow(FollowConfig(**rig_checkpoint["train_config"]["follow"]), len(primary_images.parameters),
+                             len(FEATURES), len(classes))
+    follow.load_state_dict(rig_checkpoint["follow"])
 
     held_out = config.scnn.held_out
     primary_readings = _readings(scnn, primary_images, primary_space)
@@ -208,8 +222,8 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
         cmlps[name] = Cmlp(CmlpConfig.from_dict(checkpoint["model_config"]))
         cmlps[name].load_state_dict(checkpoint["model"])
         cmlps[name].eval()
-    return TrainedPipeline(hcnn.eval(), scnn, judge, fcnn, rigcnn, cmlps, scnn_checkpoint["characters"], held_out,
-                           human_space, history)
+    return TrainedPipeline(hcnn.eval(), scnn, judge, fcnn, rigcnn, follow, cmlps, scnn_checkpoint["characters"],
+                           held_out, human_space, history)
 
 
 def _hcnn_stage(config: TrainConfig, run: Path, command: str) -> tuple[Hcnn, str]:
@@ -263,6 +277,22 @@ def _with_geometry(humans: HumanImages, cache: Path) -> HumanImages:
     np.savez(partial, key=key, features=features)
     partial.replace(cache)
     return replace(humans, features=features)
+
+
+def _rig_examples(hcnn: Hcnn, fcnn: FusedSimilarity, inputs: torch.Tensor, geometry: torch.Tensor,
+                  characters: Side, rigs: np.ndarray, mirror: list[int] | None = None) -> RigExamples:
+    """The 3D-CNN's examples from (N, 1, 48, 48) human network inputs and their (N, F) raw geometric
+    features: the HCNN's features and class, and the rig of the primary image the f-CNN matches best among
+    that class's; with `mirror` (the rig's left-right permutation), every face's mirror image as well."""
+    features = batched(hcnn, inputs, "forward_features")
+    classes = batched(hcnn, features, "forward_head").argmax(1)
+    targets = torch.from_numpy(np.asarray(rigs, dtype=np.float32)[
+        best_matches(fcnn, features, characters.features, (classes, characters.classes)).numpy()])
+    if mirror is None:
+        return RigExamples(features, classes, targets, geometry)
+    mirrored = batched(hcnn, inputs.flip(-1), "forward_features")
+    return RigExamples(torch.cat([features, mirrored]), classes.repeat(2), torch.cat([targets, targets[:, mirror]]),
+                       geometry.repeat(2, 1))
 
 
 def _readings(scnn: Hcnn, images: CharacterImages, space: GeometrySpace) -> Readings:

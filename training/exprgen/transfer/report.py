@@ -21,7 +21,8 @@ def summarise(evaluation: TransferEvaluation) -> dict:
     k = len(evaluation.classes)
     pooled = {"labels": np.concatenate([s.labels for s in evaluation.sets]),
               "human": np.concatenate([s.human for s in evaluation.sets]),
-              "human_features": np.concatenate([s.human_features for s in evaluation.sets])}
+              "human_features": np.concatenate([s.human_features for s in evaluation.sets]),
+              "mirror_features": np.concatenate([s.mirror_features for s in evaluation.sets])}
     hcnn_class = pooled["human"].argmax(1)
     out = {"classes": list(evaluation.classes), "primary": evaluation.primary, "held_out": evaluation.held_out,
            "images": {s.test_set.key: int(len(s.labels)) for s in evaluation.sets},
@@ -48,11 +49,13 @@ def summarise(evaluation: TransferEvaluation) -> dict:
                     "true_label_overall": true_overall, "per_set": per_set,
                 }
             correlation = geometric_correlation(pooled["human_features"], features)
-            valid = [v for v in correlation.values() if v is not None]
+            mirror_correlation = geometric_correlation(pooled["mirror_features"], features)
             out["characters"][name][method] = {
                 "readers": figures,
                 "geometric_correlation": correlation,
-                "geometric_correlation_mean": float(np.mean(valid)) if valid else None,
+                "geometric_correlation_mean": _mean(correlation),
+                "geometric_correlation_mirror": mirror_correlation,
+                "geometric_correlation_mirror_mean": _mean(mirror_correlation),
                 "consistency": consistency(rigs, hcnn_class, k),
             }
     return out
@@ -82,6 +85,11 @@ def write_report(evaluation: TransferEvaluation, out_dir: Path) -> list[Path]:
     readme = out_dir / "README.md"
     readme.write_text(markdown(evaluation, summary))
     return [*written, bars, results, readme]
+
+
+def _mean(correlation: dict[str, float | None]) -> float | None:
+    valid = [v for v in correlation.values() if v is not None]
+    return float(np.mean(valid)) if valid else None
 
 
 def _pct(value: float | None) -> str:
@@ -156,10 +164,18 @@ def markdown(evaluation: TransferEvaluation, summary: dict) -> str:
                          + " |")
     lines += ["", f"## Geometric consistency ({primary})", "",
               "Per feature, the correlation over the test images between the human's feature and the character's "
-              "under the rig.", "", "| feature | exprgen | geometric |", "|---|---:|---:|"]
-    for feature in FEATURES:
-        values = [c[primary][method]["geometric_correlation"][feature] for method in METHODS]
-        lines.append(f"| {feature} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
+              "under the rig. Both methods follow the face mesh's measurement of the human, the one the first two "
+              "columns compare with, so its noise counts in their favour; the last two compare with the face mesh "
+              "run again on the mirrored crop (the features are left-right symmetric), a second measurement of the "
+              "same faces whose noise no rig followed.", "",
+              "| feature | exprgen | geometric | exprgen (mirror measurement) | geometric (mirror measurement) |",
+              "|---|---:|---:|---:|---:|"]
+    for feature in [*FEATURES, None]:
+        keys = ("geometric_correlation", "geometric_correlation_mirror")
+        values = [c[primary][method][key][feature] if feature else c[primary][method][f"{key}_mean"]
+                  for key in keys for method in METHODS]
+        label = feature or "**mean**"
+        lines.append(f"| {label} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
     lines += ["", f"## Consistency across people (Fig. 7, {primary})", "",
               "Mean distance between the rigs of two people the HCNN gives the same class, beside the mean distance "
               "between rigs of different classes: the lower the first against the second, the more alike one "

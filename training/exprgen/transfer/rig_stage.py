@@ -1,63 +1,122 @@
-"""Training the 3D-CNN (paper section 4.2.1): human images in, the rig of the primary character image the
-f-CNN matches best out (targets made by exprgen.transfer.fcnn_stage.best_matches)."""
+"""Training the 3D-CNN (paper section 4.2.1): human faces in, the rig of the primary character image the
+f-CNN matches best out (targets made by exprgen.transfer.fcnn_stage.best_matches, within the HCNN's class),
+and fitting the geometric following that moves its rigs with the face's measured shape
+(exprgen.networks.follow).
 
-from dataclasses import dataclass
+The HCNN's convolutions are frozen (exprgen.networks.rigcnn says why), so the head learns from their pooled
+features, computed once, for each face and its mirror image (the mirror's rig has left and right swapped):
+the squared error of each face's class expert against its target rig.
+"""
+
+import time
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
-from exprgen.networks.fit import SgdRecipe, fit_epochs
+from exprgen.geometry.space import GeometrySpace
+from exprgen.networks.follow import FollowConfig, GeometricFollow
 from exprgen.networks.hcnn import Hcnn
-from exprgen.networks.rigcnn import RigCnn, mirror_permutation
+from exprgen.networks.rigcnn import RigCnn
 from exprgen.transfer.checkpoints import save_stage
-from exprgen.transfer.data import batched
 
 STAGE = "rigcnn"
 
 
 @dataclass(frozen=True)
-class RigTrainConfig(SgdRecipe):
-    """SgdRecipe with the HCNN's augmentation; a mirrored face gets its rig mirrored (left and right controls
-    swapped)."""
+class RigTrainConfig:
+    epochs: int = 15
+    batch_size: int = 100
+    lr: float = 1e-3
+    """Adam's: the head learns from fixed features."""
+    weight_decay: float = 1e-5
+    seed: int = 0
+    follow: FollowConfig = field(default_factory=FollowConfig)
 
-    epochs: int = 6
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class RigExamples:
+    """Faces for the 3D-CNN, each with the class whose expert learns it and its target rig."""
+
+    features: torch.Tensor  # (N, D) the HCNN's pooled features
+    classes: torch.Tensor  # (N,) int64: the HCNN's class (the target rig is matched within it)
+    rigs: torch.Tensor  # (N, P) the target rigs
+    geometry: torch.Tensor  # (N, F) the human's raw geometric features (exprgen.geometry.features)
+
+    def __len__(self) -> int:
+        return len(self.classes)
 
 
 def train_rigcnn(config: RigTrainConfig, hcnn: Hcnn, character: str, parameters: tuple[str, ...],
-                 inputs: torch.Tensor, targets: torch.Tensor, validation_inputs: torch.Tensor,
-                 validation_targets: torch.Tensor, out_path: Path, command: str) -> tuple[RigCnn, dict]:
-    """Train on (N, 1, 48, 48) network inputs and their (N, parameters) target rigs; the validation set is
-    scored by mean absolute error, beside what always answering the mean target rig would score."""
+                 examples: RigExamples, validation: RigExamples, class_rigs: torch.Tensor,
+                 database_rigs: np.ndarray, database_deviations: np.ndarray, human_space: GeometrySpace,
+                 out_path: Path, command: str) -> tuple[RigCnn, GeometricFollow, dict]:
+    """Train the head on `examples` and fit the following; `validation` is scored after every epoch by mean
+    absolute rig error of the experts (beside what always answering the mean target rig would score) and by
+    the mean correlation of each geometric feature between the humans and the character under the followed
+    rigs (by the linear model of the character's features). `class_rigs` (classes, P) is each class's
+    typical rig, where its expert starts; the character database's (N, P) rigs and their (N, F) feature
+    deviations give the following its linear model."""
     model = RigCnn.from_hcnn(hcnn, character, parameters, config.seed)
-    with torch.no_grad():  # start at the mean target rig rather than 0.5 everywhere (most controls rest near 0)
-        model.head[-1].bias.copy_(torch.logit(targets.mean(0).clamp(0.01, 0.99)))
-    optimizer = config.optimizer(model)
-    permutation = torch.tensor(mirror_permutation(parameters))
-    mean_rig_error = float((validation_targets - targets.mean(0)).abs().mean())
+    model.set_normalization(examples.features)
+    model.start_experts_at(class_rigs)
+    follow = GeometricFollow.fit(config.follow, database_rigs, database_deviations, human_space,
+                                 examples.classes, examples.rigs, examples.geometry, len(class_rigs))
+    optimizer = torch.optim.Adam(model.head.parameters(), lr=config.lr, weight_decay=config.weight_decay)
+    mean_rig_error = float((validation.rigs - examples.rigs.mean(0)).abs().mean())
+    history: list[dict] = []
+    generator = torch.Generator().manual_seed(config.seed)
+    torch.manual_seed(config.seed)  # dropout
+    began = time.perf_counter()
+    for epoch in range(config.epochs):
+        order = torch.randperm(len(examples), generator=generator)
+        model.train()
+        total_loss, total_error = 0.0, 0.0
+        for start in tqdm(range(0, len(order), config.batch_size), desc=f"3D-CNN epoch {epoch + 1}/{config.epochs}",
+                          leave=False):
+            batch = order[start:start + config.batch_size]
+            rigs = RigCnn.select(model.forward_head(examples.features[batch]), examples.classes[batch])
+            # The whole rig's squared error per face, not per parameter: averaged over the parameters as well,
+            # the gradient is a 29th as large.
+            loss = (rigs - examples.rigs[batch]).square().sum(1).mean()
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            total_loss += loss.item() * len(batch)
+            total_error += float((rigs.detach() - examples.rigs[batch]).abs().mean(1).sum())
+        metrics = _validate(model, follow, validation)
+        history.append({"epoch": epoch + 1, "loss": round(total_loss / len(examples), 4),
+                        "train_mae": round(total_error / len(examples), 4), **metrics,
+                        "mean_rig_mae": round(mean_rig_error, 4), "seconds": round(time.perf_counter() - began, 1)})
+        tqdm.write(f"3D-CNN epoch {epoch + 1}/{config.epochs}: validation rig error {metrics['validation_mae']:.4f} "
+                   f"(the mean rig's {mean_rig_error:.4f}), geometric correlation "
+                   f"{metrics['validation_geometry_correlation']:.3f} followed, "
+                   f"{metrics['validation_expert_geometry_correlation']:.3f} as the experts give them")
+    checkpoint = {"model_config": model.config.as_dict(), "train_config": config.as_dict(),
+                  "model": model.state_dict(), "follow": follow.state_dict(), "history": history, "command": command}
+    save_stage(out_path, STAGE, checkpoint)
+    return model.eval(), follow, checkpoint
 
-    def loss(rigs: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, float]:
-        # The squared error of the whole rig per face, not per parameter: averaged over the 29 parameters as
-        # well, the gradient was a 29th as large and the network never left the mean rig (validation error
-        # 0.102 against the mean's 0.100 after two epochs, where this learned 0.075 in one).
-        return (rigs - y).square().sum(1).mean(), float((rigs - y).abs().mean(1).sum())
 
-    def validate() -> dict:
-        error = float((batched(model, validation_inputs) - validation_targets).abs().mean())
-        return {"validation_mae": error, "mean_rig_mae": mean_rig_error}
-
-    checkpoint: dict = {}
-
-    def save(history: list[dict]) -> None:
-        checkpoint.update({"model_config": model.config.as_dict(), "train_config": config.as_dict(),
-                           "model": model.state_dict(), "history": history, "command": command})
-        save_stage(out_path, STAGE, checkpoint)
-
-    fit_epochs(model, optimizer, config.plan(), inputs, targets, loss, validate, [], save,
-               mirror_targets=lambda rigs: rigs[:, permutation], score_name="train_mae")
-    return model.eval(), checkpoint
+@torch.no_grad()
+def _validate(model: RigCnn, follow: GeometricFollow, validation: RigExamples) -> dict:
+    model.eval()
+    experts = RigCnn.select(model.forward_head(validation.features), validation.classes)
+    followed = follow(experts, validation.classes, validation.geometry)
+    human = follow.human_deviations(validation.geometry)
+    return {"validation_mae": round(float((experts - validation.rigs).abs().mean()), 4),
+            "validation_geometry_correlation": round(_mean_correlation(human, follow.linear(followed)), 4),
+            "validation_expert_geometry_correlation": round(_mean_correlation(human, follow.linear(experts)), 4)}
 
 
-def rig_targets(rigs: np.ndarray, matches: torch.Tensor) -> torch.Tensor:
-    """(N, parameters) float32 targets: the rigs of the matched character images."""
-    return torch.from_numpy(np.asarray(rigs, dtype=np.float32)[matches.numpy()])
+def _mean_correlation(human: torch.Tensor, character: torch.Tensor) -> float:
+    """The mean over features of the Pearson correlation of (N, F) human and character features (features that
+    do not vary on one side are left out)."""
+    correlations = [float(np.corrcoef(human[:, k], character[:, k])[0, 1]) for k in range(human.shape[1])
+                    if human[:, k].std() > 1e-9 and character[:, k].std() > 1e-9]
+    return float(np.mean(correlations))

@@ -2,7 +2,7 @@
 `exprgen perceive` and the evaluation call.
 
     networks = TransferNetworks.load()
-    result = networks.transfer(crops)      # crops: (N, 48, 48) uint8 aligned faces
+    result = networks.transfer(crops, geometry)  # (N, 48, 48) uint8 aligned faces, (N, F) their features
     result.expression                      # (N, 7) probabilities
     result.rigs["mira"]                    # (N, 29) in mira's parameter order
     networks.perceive(character_crops)     # (N, 7) the SCNN's probabilities
@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from exprgen.errors import UserError
+from exprgen.geometry.features import FEATURES
 from exprgen.manifest import read_manifest
 from exprgen.networks.export import INPUT_NAME
 from exprgen.paths import MODELS_DIR
@@ -64,16 +65,23 @@ class TransferNetworks:
     def load(cls, models_dir: Path = MODELS_DIR, threads: int = 1) -> "TransferNetworks":
         return cls(models_dir, threads)
 
-    def _run(self, name: str, crops: np.ndarray, outputs: list[str]) -> list[np.ndarray]:
-        inputs = network_input(crops).numpy()
-        parts = [self._sessions[name].run(outputs, {INPUT_NAME: inputs[i:i + BATCH]})
-                 for i in range(0, len(inputs), BATCH)]
+    def _run(self, name: str, crops: np.ndarray, outputs: list[str], **extra: np.ndarray) -> list[np.ndarray]:
+        inputs = {INPUT_NAME: network_input(crops).numpy(), **extra}
+        parts = [self._sessions[name].run(outputs, {key: value[i:i + BATCH] for key, value in inputs.items()})
+                 for i in range(0, len(crops), BATCH)]
         return [np.concatenate([part[k] for part in parts]) for k in range(len(outputs))]
 
-    def transfer(self, crops: np.ndarray) -> TransferResult:
-        """(N, 48, 48) uint8 aligned face crops (not equalized) -> expression probabilities and every rig."""
+    def transfer(self, crops: np.ndarray, geometry: np.ndarray) -> TransferResult:
+        """(N, 48, 48) uint8 aligned face crops (not equalized) and the faces' (N, F) geometric features
+        (exprgen.geometry.features, from their face-mesh landmarks) -> expression probabilities and every
+        rig."""
+        geometry = np.asarray(geometry, dtype=np.float32)
+        if geometry.shape != (len(crops), len(FEATURES)):
+            raise ValueError(f"TransferNetworks.transfer: geometry must be ({len(crops)}, {len(FEATURES)}), one "
+                             f"row of features per crop, not {geometry.shape}")
         names = list(self.rig_outputs)
-        expression, *rigs = self._run("transfer", crops, ["expression", *(self.rig_outputs[n] for n in names)])
+        expression, *rigs = self._run("transfer", crops, ["expression", *(self.rig_outputs[n] for n in names)],
+                                      geometry=geometry)
         return TransferResult(expression, dict(zip(names, rigs)))
 
     def perceive(self, crops: np.ndarray, reader: str = "scnn") -> np.ndarray:

@@ -1,6 +1,7 @@
 import * as ort from 'onnxruntime-web';
 
 import { equalizeHistogram } from '../face/align.js';
+import { FEATURES, geometricFeatures } from '../face/geometry.js';
 import { Manifest } from '../Manifest.js';
 
 /**
@@ -41,15 +42,17 @@ const DEFAULTS = {
 const RETRAIN = 'run `exprgen train all` to export the networks again';
 
 /**
- * The expression transfer in the browser: an aligned face crop to expression probabilities and a rig for
- * each character, and the SCNN's reading of a crop, with the numbers of Python's TransferNetworks
- * (training/exprgen/transfer/runtime.py). Both networks read what the manifest describes: the 48x48 gray
- * crop, histogram-equalized here as Pillow's ImageOps.equalize does, scaled to [0, 1], NCHW.
+ * The expression transfer in the browser: an aligned face crop and the face's landmarks to expression
+ * probabilities and a rig for each character, and the SCNN's reading of a crop, with the numbers of Python's
+ * TransferNetworks (training/exprgen/transfer/runtime.py). Both networks read what the manifest describes:
+ * the 48x48 gray crop, histogram-equalized here as Pillow's ImageOps.equalize does, scaled to [0, 1], NCHW;
+ * the transfer network also the face's geometric features (face/geometry.js) from the landmarks its entry
+ * names, which the primary character's rig follows.
  *
  * ```js
  * const transfer = await ExpressionTransfer.create({ manifest });
- * const face = await pipeline.detect(file); // FacePipeline with its default crop
- * const { expression, rigs } = await transfer.transfer(face.crop);
+ * const face = await pipeline.detect(file); // FacePipeline with its default crop and `landmarks: true`
+ * const { expression, rigs } = await transfer.transfer(face.crop, face.landmarks);
  * animator.animateTo(rigs.mira);
  * await transfer.close();
  * ```
@@ -115,12 +118,18 @@ export class ExpressionTransfer {
    *
    * @param {import('../face/align.js').Crop} crop - The face pipeline's aligned crop: 48x48 gray, not
    *   equalized (FacePipeline's defaults).
+   * @param {number[][]} landmarks - The same face's 468 face-mesh landmarks, `[x, y, z]` in any one pixel
+   *   frame (FacePipeline's with its `landmarks` option).
    * @returns {Promise<Transfer>}
-   * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, or after close().
+   * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, landmarks that are not
+   *   the face mesh's, or after close().
    */
-  async transfer(crop) {
-    const { session, input, rigs } = this.#open(this.#transfer, 'transfer');
-    const outputs = await session.run({ [input]: this.#tensor(crop, 'transfer') });
+  async transfer(crop, landmarks) {
+    const { session, input, geometry, rigs } = this.#open(this.#transfer, 'transfer');
+    const outputs = await session.run({
+      [input]: this.#tensor(crop, 'transfer'),
+      [geometry.input]: geometryTensor(landmarks, geometry.landmarks),
+    });
     return {
       expression: this.#probabilities(outputs.expression.data),
       rigs: Object.fromEntries(rigs.map(({ character, output, parameters }) => {
@@ -188,11 +197,13 @@ export class ExpressionTransfer {
 /**
  * The manifest's transfer network, checked against the characters and classes it serves.
  *
- * @returns {{entry: Object, input: string, size: number, rigs: RigOutput[]}}
+ * @returns {{entry: Object, input: string, size: number, geometry: {input: string, landmarks: Object<string,
+ *   number>}, rigs: RigOutput[]}}
  */
 function describeTransfer(manifest) {
   const entry = findNetwork(manifest, 'transfer');
-  const { input, size } = describeInput(entry);
+  const { input, size } = describeInput(entry, 2);
+  const geometry = describeGeometry(entry);
   expectClassOutput(manifest, entry, 'expression');
   const rigs = entry.outputs.filter((output) => 'character' in output).map((output) => {
     const { name, character, parameters, shape } = output;
@@ -216,7 +227,7 @@ function describeTransfer(manifest) {
   if (rigs.length === 0) {
     throw new Error(`ExpressionTransfer: the transfer network has no rig outputs (with a character); ${RETRAIN}`);
   }
-  return { entry, input, size, rigs };
+  return { entry, input, size, geometry, rigs };
 }
 
 /**
@@ -226,7 +237,7 @@ function describeTransfer(manifest) {
  */
 function describeScnn(manifest, size) {
   const entry = findNetwork(manifest, 'scnn');
-  const input = describeInput(entry);
+  const input = describeInput(entry, 1);
   if (input.size !== size) {
     throw new Error(
       `ExpressionTransfer: the scnn network reads ${input.size}x${input.size} crops, the transfer network `
@@ -254,18 +265,57 @@ function findNetwork(manifest, name) {
   return entry;
 }
 
-/** The one input: gray square crops, (batch, 1, size, size). */
-function describeInput(entry) {
+/** The first of `count` inputs: gray square crops, (batch, 1, size, size). */
+function describeInput(entry, count) {
   const shape = entry.inputs[0].shape;
-  const square = entry.inputs.length === 1 && shape.length === 4 && shape[1] === 1 && Number.isInteger(shape[2])
-    && shape[2] === shape[3];
+  const square = entry.inputs.length === count && shape.length === 4 && shape[1] === 1
+    && Number.isInteger(shape[2]) && shape[2] === shape[3];
   if (!square) {
+    const what = count === 1 ? 'one input' : `${count} inputs, the first`;
     throw new Error(
-      `ExpressionTransfer: the ${entry.name} network must have one input of (batch, 1, size, size) gray crops, `
+      `ExpressionTransfer: the ${entry.name} network must have ${what} of (batch, 1, size, size) gray crops, `
       + `not ${JSON.stringify(entry.inputs.map((input) => input.shape))}; ${RETRAIN}`,
     );
   }
   return { input: entry.inputs[0].name, size: shape[2] };
+}
+
+/** The transfer network's second input: the features of face/geometry.js from the landmarks it names. */
+function describeGeometry(entry) {
+  const { name, shape, features, landmarks } = entry.inputs[1];
+  const same = Array.isArray(features) && features.join('\n') === FEATURES.join('\n')
+    && shape.length === 2 && shape[1] === FEATURES.length;
+  if (!same) {
+    throw new Error(
+      `ExpressionTransfer: the transfer network's input "${name}" must be the geometric features `
+      + `${FEATURES.join(', ')} (face/geometry.js), not ${JSON.stringify(features)}; ${RETRAIN}`,
+    );
+  }
+  const indices = Object.values(landmarks ?? {});
+  if (indices.length === 0 || !indices.every((index) => Number.isInteger(index) && index >= 0)) {
+    throw new Error(
+      `ExpressionTransfer: the transfer network's input "${name}" must name its face-mesh landmarks (name to `
+      + `index); ${RETRAIN}`,
+    );
+  }
+  return { input: name, landmarks };
+}
+
+/** The (1, features) geometry input of one face's face-mesh landmarks. */
+function geometryTensor(landmarks, named) {
+  const largest = Math.max(...Object.values(named));
+  const usable = Array.isArray(landmarks) && landmarks.length > largest
+    && landmarks.every((point) => Array.isArray(point) && Number.isFinite(point[0]) && Number.isFinite(point[1]));
+  if (!usable) {
+    const got = Array.isArray(landmarks) ? `${landmarks.length} points` : String(landmarks);
+    throw new Error(
+      'ExpressionTransfer: transfer() needs the face\'s face-mesh landmarks, 468 [x, y, z] points, as '
+      + `FacePipeline gives with its \`landmarks\` option; got ${got}`,
+    );
+  }
+  const points = Object.fromEntries(Object.entries(named).map(([name, index]) => [name, landmarks[index]]));
+  const features = geometricFeatures(points);
+  return new ort.Tensor('float32', Float32Array.from(features), [1, features.length]);
 }
 
 /** An output of (batch, classes) in the manifest's class order. */
