@@ -5,6 +5,7 @@ import json
 import shutil
 import subprocess
 
+import numpy as np
 import pytest
 import torch
 from face_photos import needs_data
@@ -12,6 +13,7 @@ from face_photos import needs_data
 from exprgen.networks.rigcnn import mirror_permutation
 from exprgen.paths import MODELS_DIR
 from exprgen.transfer.checkpoints import load_stage
+from exprgen.transfer.cmlp_stage import Readings, pair_images
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, triplet_masks
 
 
@@ -104,6 +106,20 @@ def test_triplet_masks_pick_the_nearest_of_the_class_and_refuse_far_or_wrong_ima
     assert positive.tolist() == [[True, False, True, False, False]]
     # Far images of the right class and the image of another class (however near) are negatives.
     assert negative.tolist() == [[False, True, False, True, True]]
+
+
+def test_pairs_prefer_secondary_images_the_scnn_reads_surely():
+    def readings(probabilities, geometry):
+        probabilities = np.array(probabilities)
+        return Readings(np.zeros((len(probabilities), 1)), probabilities, np.array(geometry, dtype=float))
+
+    primary = readings([[0.9, 0.1, 0.0], [0.0, 0.2, 0.8]], [[0.0], [0.0]])
+    # Image 0 is the nearest of class 0 but read unsurely, image 1 farther and sure; class 2's only image
+    # is unsure, so it is taken all the same; image 3 is of class 1.
+    secondary = readings([[0.6, 0.4, 0.0], [0.99, 0.01, 0.0], [0.1, 0.2, 0.7], [0.0, 1.0, 0.0]],
+                         [[0.1], [2.0], [0.5], [0.0]])
+    assert pair_images(primary, secondary, seen=True, confidence=0.95).tolist() == [1, 2]
+    assert pair_images(primary, secondary, seen=True, confidence=0.0).tolist() == [0, 2]
 
 
 # ---- the command lines, on the quick pipeline's models

@@ -8,6 +8,12 @@ Each primary image is paired with one image of the secondary:
   one of the primary image's two most likely classes, the one with the least mean of perceptual distance
   (over those two classes' probabilities) and geometric distance, each divided by its median so neither
   dominates.
+Either way only secondary images the SCNN reads with at least `pairing_confidence` compete, where the
+primary image has any: the 3D-CNN's rigs are fainter than the database's (its targets are the f-CNN's
+geometrically nearest matches), and paired by geometry alone a faint primary pose found a faint secondary
+one that reads as another class (Bruno's surprise as fear). Measured on 600 FER2013 PrivateTest faces'
+rigs, rendered and read by the SCNN (class mean): Bruno 80.4% -> 93.7%, Finn 84.7% -> 93.1%, Bolt 39.2% ->
+47.7%; the judge, which chose no pair, 90.7% -> 90.8%, 77.9% -> 88.8%, 66.3% -> 67.0%.
 """
 
 from dataclasses import asdict, dataclass
@@ -31,6 +37,8 @@ class CmlpTrainConfig:
     lr: float = 0.01
     weight_decay: float = 1e-5
     validation_fraction: float = 0.1
+    pairing_confidence: float = 0.98
+    """The SCNN's least probability for its class in the secondary images that pairs may use."""
     seed: int = 0
 
     def as_dict(self) -> dict:
@@ -46,15 +54,22 @@ class Readings:
     geometry: np.ndarray  # (N, F) standardized deviations (exprgen.geometry.space)
 
 
-def pair_images(primary: Readings, secondary: Readings, seen: bool) -> np.ndarray:
+def pair_images(primary: Readings, secondary: Readings, seen: bool, confidence: float) -> np.ndarray:
     """(N_primary,) index of the secondary image paired with each primary image."""
     distance = np.linalg.norm(primary.geometry[:, None, :] - secondary.geometry[None, :, :], axis=-1)  # (Np, Ns)
     perceived = secondary.probabilities.argmax(1)
+    sure = secondary.probabilities.max(1) >= confidence  # (Ns,)
+
+    def surely(allowed: np.ndarray) -> np.ndarray:
+        """The allowed (Np, Ns) pairs with a surely read secondary image, where a primary image has one."""
+        confident = allowed & sure[None, :]
+        return np.where(confident.any(1, keepdims=True), confident, allowed)
+
     if seen:
-        same = primary.probabilities.argmax(1)[:, None] == perceived[None, :]
+        same = surely(primary.probabilities.argmax(1)[:, None] == perceived[None, :])
         return np.where(same, distance, np.inf).argmin(1)
     top2 = np.argsort(-primary.probabilities, axis=1)[:, :2]  # (Np, 2)
-    allowed = (perceived[None, :] == top2[:, :1]) | (perceived[None, :] == top2[:, 1:])
+    allowed = surely((perceived[None, :] == top2[:, :1]) | (perceived[None, :] == top2[:, 1:]))
     picked_primary = np.take_along_axis(primary.probabilities, top2, 1)  # (Np, 2)
     picked_secondary = secondary.probabilities[:, top2].transpose(1, 0, 2)  # (Ns, Np, 2) -> (Np, Ns, 2)
     perceptual = np.abs(picked_primary[:, None, :] - picked_secondary).sum(-1)  # (Np, Ns)

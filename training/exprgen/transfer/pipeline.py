@@ -213,7 +213,8 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
 
         def train_pair(path: Path, name=name, secondary_space=secondary_space) -> dict:
             readings = _readings(scnn, database[name], secondary_space)
-            paired = pair_images(primary_readings, readings, seen=name != held_out)
+            paired = pair_images(primary_readings, readings, seen=name != held_out,
+                                 confidence=config.cmlp.pairing_confidence)
             model_config = CmlpConfig(primary, name, primary_images.parameters, database[name].parameters)
             return train_cmlp(config.cmlp, model_config, primary_images.rigs, database[name].rigs[paired], path,
                               command)[1]
