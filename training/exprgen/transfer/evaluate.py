@@ -146,6 +146,12 @@ def geometric_correlation(human: np.ndarray, character: np.ndarray) -> dict[str,
     return out
 
 
+def correlation_mean(correlation: dict[str, float | None]) -> float | None:
+    """The mean of geometric_correlation's per-feature values, leaving out the features it could not measure."""
+    valid = [v for v in correlation.values() if v is not None]
+    return float(np.mean(valid)) if valid else None
+
+
 def consistency(rigs: np.ndarray, classes_of: np.ndarray, classes: int) -> dict:
     """Fig. 7's question, how alike the rigs of different people with one expression are: per class, the mean
     distance between two rigs of that class, beside the mean distance between rigs of different classes."""

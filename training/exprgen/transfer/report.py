@@ -10,7 +10,7 @@ import numpy as np
 from exprgen.geometry.features import FEATURES
 from exprgen.networks.report import SHORT_NAMES, draw_bars, draw_matrix
 from exprgen.transfer.evaluate import (METHODS, READERS, TransferEvaluation, agreement, class_mean, consistency,
-                                       geometric_correlation)
+                                       correlation_mean, geometric_correlation)
 
 TARGETS = {"primary": 0.90, "secondary": 0.85, "true_label_gap": 0.05, "over_baseline": 0.10,
            "geometric_correlation": 0.6}
@@ -53,9 +53,9 @@ def summarise(evaluation: TransferEvaluation) -> dict:
             out["characters"][name][method] = {
                 "readers": figures,
                 "geometric_correlation": correlation,
-                "geometric_correlation_mean": _mean(correlation),
+                "geometric_correlation_mean": correlation_mean(correlation),
                 "geometric_correlation_mirror": mirror_correlation,
-                "geometric_correlation_mirror_mean": _mean(mirror_correlation),
+                "geometric_correlation_mirror_mean": correlation_mean(mirror_correlation),
                 "consistency": consistency(rigs, hcnn_class, k),
             }
     return out
@@ -85,11 +85,6 @@ def write_report(evaluation: TransferEvaluation, out_dir: Path) -> list[Path]:
     readme = out_dir / "README.md"
     readme.write_text(markdown(evaluation, summary))
     return [*written, bars, results, readme]
-
-
-def _mean(correlation: dict[str, float | None]) -> float | None:
-    valid = [v for v in correlation.values() if v is not None]
-    return float(np.mean(valid)) if valid else None
 
 
 def _pct(value: float | None) -> str:

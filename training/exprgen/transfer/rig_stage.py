@@ -21,6 +21,7 @@ from exprgen.networks.follow import FollowConfig, GeometricFollow
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.rigcnn import RigCnn
 from exprgen.transfer.checkpoints import save_stage
+from exprgen.transfer.evaluate import correlation_mean, geometric_correlation
 
 STAGE = "rigcnn"
 
@@ -115,8 +116,5 @@ def _validate(model: RigCnn, follow: GeometricFollow, validation: RigExamples) -
 
 
 def _mean_correlation(human: torch.Tensor, character: torch.Tensor) -> float:
-    """The mean over features of the Pearson correlation of (N, F) human and character features (features that
-    do not vary on one side are left out)."""
-    correlations = [float(np.corrcoef(human[:, k], character[:, k])[0, 1]) for k in range(human.shape[1])
-                    if human[:, k].std() > 1e-9 and character[:, k].std() > 1e-9]
-    return float(np.mean(correlations))
+    """The evaluation's mean geometric correlation of (N, F) human and character features."""
+    return correlation_mean(geometric_correlation(human.numpy(), character.numpy()))
