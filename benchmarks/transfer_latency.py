@@ -32,7 +32,8 @@ def main() -> None:
     print(f"ms per face, median (fastest) of {args.runs} runs, batch 1, one thread")
     print(f"transfer graph (expression + {len(networks.rig_outputs)} rigs), with equalization: "
           f"{timing(lambda: networks.transfer(crop, features[:1]), args.runs)}")
-    print(f"SCNN on one character crop, with equalization: {timing(lambda: networks.perceive(crop), args.runs)}")
+    print(f"SCNN on one character crop and its rest crop, with equalization: "
+          f"{timing(lambda: networks.perceive(crop, networks.primary), args.runs)}")
     for name, retargeter in geometric_baseline(networks.manifest, MODELS_DIR).items():
         began = time.perf_counter()
         retargeter.fit(features)

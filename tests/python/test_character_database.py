@@ -133,6 +133,12 @@ def test_database_holds_labelled_crops_rigs_and_features(database, geometries):
         assert images.images.max() < 255 or images.images.min() > 0
         part = images.subset(np.array([3, 1]))
         assert np.array_equal(part.rigs, images.rigs[[3, 1]]) and part.name == name
+        assert part.rest is images.rest
+        # The rest pose's crop: nearest to the neutral samples (rest plus a little noise), far from the others.
+        assert images.rest.shape == (48, 48) and images.rest.dtype == np.uint8
+        distance = np.abs(images.images.astype(float) - images.rest).mean(axis=(1, 2))
+        neutral = images.labels == CLASSES.index("neutral")
+        assert np.median(distance[neutral]) < np.median(distance[~neutral])
 
 
 def test_crops_centre_the_face_like_fer2013(database, geometries):

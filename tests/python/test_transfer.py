@@ -41,6 +41,9 @@ def test_scnn_learns_the_characters_expressions(quick_pipeline):
     for name in ("mira", "bruno", "finn"):
         assert last[f"{name}_accuracy"] > 0.5, last
     assert "bolt_accuracy" in last  # the held-out character is measured, not trained on
+    checkpoint = load_stage(quick_pipeline["runs"] / "scnn" / "last.pt", "scnn")
+    assert checkpoint["characters"] == ["mira", "bruno", "finn"]
+    assert checkpoint["variants"] == ["variant00", "variant01", "variant02"]
     judge = history(quick_pipeline, "judge")[-1]
     assert all(judge[f"{name}_accuracy"] > 0.4 for name in ("mira", "bruno", "finn", "bolt")), judge
 
@@ -214,6 +217,9 @@ def test_perceive_reads_key_poses_of_a_trained_character(quick_pipeline, exprgen
     Image.new("RGB", (200, 100)).save(not_square)
     refused = run_cli(exprgen_command, "perceive", str(not_square), models=quick_pipeline["models"])
     assert refused.returncode != 0 and "square" in refused.stdout
+    unknown = run_cli(exprgen_command, "perceive", str(files[0]), "--character", "nobody",
+                      models=quick_pipeline["models"])
+    assert unknown.returncode == 2 and "unknown character 'nobody'" in unknown.stderr
 
 
 def test_transfer_without_exported_networks_names_the_fix(exprgen_command, tmp_path):

@@ -50,7 +50,7 @@ def main(out_dir: Path, models_dir: Path) -> None:
     batch = np.stack([crop for _, crop, _ in cases])  # (N, 48, 48)
     geometry = np.concatenate([face_geometry(landmarks) for _, _, landmarks in cases])  # (N, features)
     transfer = networks.transfer(batch, geometry)
-    perceived = networks.perceive(batch)
+    perceived = networks.perceive(batch, networks.primary)  # read against the primary's rest pose
     written = []
     for index, (name, crop, landmarks) in enumerate(cases):
         (out_dir / f"{name}.gray").write_bytes(crop.tobytes())

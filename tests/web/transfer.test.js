@@ -95,13 +95,25 @@ describe('ExpressionTransfer (JS) against Python', () => {
     }
   }, 60_000);
 
-  it("gives Python's SCNN probabilities", async () => {
+  it("gives Python's SCNN probabilities, read against the primary's rest crop", async () => {
     for (const testCase of cases) {
-      const { expression } = await transfer.perceive(cropOf(testCase));
+      const { expression } = await transfer.perceive(cropOf(testCase), manifestJson.characters[0].name);
       expect(maxDifference(expression, testCase.perceive.expression), testCase.name).toBeLessThan(TOLERANCE);
       const total = Object.values(expression).reduce((sum, p) => sum + p, 0);
       expect(Math.abs(total - 1)).toBeLessThan(1e-9);
     }
+  }, 60_000);
+
+  it('reads a crop against a rest crop given as pixels as against the same character named', async () => {
+    const scnn = manifestJson.networks.find((entry) => entry.name === 'scnn');
+    const name = Object.keys(scnn.restCrops).at(-1);
+    const data = Uint8Array.from(Buffer.from(scnn.restCrops[name], 'base64'));
+    const named = await transfer.perceive(cropOf(cases[0]), name);
+    const given = await transfer.perceive(cropOf(cases[0]), { data, width: 48, height: 48, channels: 1 });
+    expect(maxDifference(given.expression, named.expression)).toBe(0);
+    // Another character's rest pose is another reading: the rest crop is used, not ignored.
+    const other = await transfer.perceive(cropOf(cases[0]), Object.keys(scnn.restCrops)[0]);
+    expect(maxDifference(other.expression, named.expression)).toBeGreaterThan(1e-3);
   }, 60_000);
 
   it('keys every rig by its character\'s parameters, in the manifest\'s order', async () => {
@@ -220,7 +232,19 @@ describe('ExpressionTransfer refuses', () => {
       + 'and grayscale; got 48x48 with 3 channels',
     );
     const large = { data: new Uint8Array(64 * 64), width: 64, height: 64, channels: 1 };
-    await expect(transfer.perceive(large)).rejects.toThrow('ExpressionTransfer: perceive() needs a 48x48 gray crop');
+    await expect(transfer.perceive(large, 'mira')).rejects.toThrow(
+      'ExpressionTransfer: perceive() needs a 48x48 gray crop',
+    );
+    await expect(transfer.perceive(cropOf(cases[0]), large)).rejects.toThrow(
+      'ExpressionTransfer: perceive() needs a 48x48 gray crop',
+    );
+  });
+
+  it('a character without a rest crop', async () => {
+    await expect(transfer.perceive(cropOf(cases[0]), 'nobody')).rejects.toThrow(
+      'ExpressionTransfer: perceive() has no rest crop of "nobody"; known: mira, bruno, finn, bolt. Pass that '
+      + "character's own rest-pose crop instead",
+    );
   });
 
   it('to run after close()', async () => {
@@ -229,6 +253,8 @@ describe('ExpressionTransfer refuses', () => {
     await expect(closing.transfer(cropOf(cases[0]), cases[0].landmarks)).rejects.toThrow(
       'ExpressionTransfer: transfer() after close()',
     );
-    await expect(closing.perceive(cropOf(cases[0]))).rejects.toThrow('ExpressionTransfer: perceive() after close()');
+    await expect(closing.perceive(cropOf(cases[0]), 'mira')).rejects.toThrow(
+      'ExpressionTransfer: perceive() after close()',
+    );
   });
 });

@@ -7,6 +7,7 @@ viewer's stage, cropped the way human photos are, and labelled with their class,
     mira.labels    # (N,) int64, indices into expression_classes()
     mira.rigs      # (N, len(mira.parameters)) float32 in [0, 1], in the manifest's parameter order
     mira.features  # (N, len(geometry.features.FEATURES)) float32, measured from the landmark vertices
+    mira.rest      # (48, 48) uint8 the rest pose's crop (every parameter 0), what the SCNN reads against
 
 Each character is cached as .npz under var/data/characters, keyed by its GLB, its rig, key poses and camera
 (from the manifest), the config and CACHE_VERSION: a rerun with the same inputs loads in a second.
@@ -37,7 +38,7 @@ from exprgen.render.rigs import character_entry
 CACHE_DIR = DATA_CACHE_DIR / "characters"
 # Bump when sampling, rendering or cropping changes in a way the config does not show, so stale caches are
 # rebuilt rather than read.
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: the rest pose's crop
 # Rigs per render_frames call: one progress-bar step, a few seconds of rendering.
 RENDER_CHUNK = 256
 NEUTRAL = "neutral"
@@ -92,6 +93,7 @@ class CharacterImages:
     features: np.ndarray  # (N, len(FEATURES)) float32
     parameters: tuple[str, ...]  # the rig's P parameter names, in order
     name: str
+    rest: np.ndarray  # (48, 48) uint8 the rest pose's aligned crop, not equalized
 
     def __len__(self) -> int:
         return len(self.labels)
@@ -100,7 +102,7 @@ class CharacterImages:
         """The images at `indices`, in that order."""
         return CharacterImages(
             self.images[indices], self.labels[indices], self.rigs[indices], self.features[indices],
-            self.parameters, self.name,
+            self.parameters, self.name, self.rest,
         )
 
 
@@ -255,7 +257,8 @@ def _render_character(renderer, entry: dict, config: CharacterDatabaseConfig, mo
             images[start : start + len(chunk)] = crop_renders(frames, matrix)
             progress.update(len(chunk))
     features = geometry.features(rigs).astype(np.float32)
-    return CharacterImages(images, labels, rigs, features, tuple(parameters), name)
+    rest = crop_renders(renderer.render_frames(name, [{}], config.render_size), matrix)[0]
+    return CharacterImages(images, labels, rigs, features, tuple(parameters), name, rest)
 
 
 def _cache_key(entry: dict, config: CharacterDatabaseConfig, classes: tuple[str, ...]) -> str:
@@ -285,7 +288,7 @@ def _read_cache(entry: dict, config: CharacterDatabaseConfig, classes: tuple[str
             return None
         return CharacterImages(
             cached["images"], cached["labels"], cached["rigs"], cached["features"],
-            tuple(cached["parameters"].tolist()), str(cached["name"]),
+            tuple(cached["parameters"].tolist()), str(cached["name"]), cached["rest"],
         )
 
 
@@ -294,6 +297,6 @@ def _write_cache(images: CharacterImages, entry: dict, config: CharacterDatabase
     out = io.BytesIO()
     np.savez(
         out, key=_cache_key(entry, config, classes), images=images.images, labels=images.labels, rigs=images.rigs,
-        features=images.features, parameters=np.array(images.parameters), name=images.name,
+        features=images.features, parameters=np.array(images.parameters), name=images.name, rest=images.rest,
     )
     write_atomically(_cache_path(entry, config, classes, cache_dir), out.getvalue())

@@ -43,7 +43,8 @@ def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
                                    "draws them (square, the character's own view).")
     perceive.add_argument("images", nargs="+", type=Path, metavar="IMAGE", help="square renders of one character")
     perceive.add_argument("--character", default=None,
-                          help="whose renders they are, for the face crop (default: the primary character)")
+                          help="whose renders they are: their face crop, and the rest pose the SCNN reads them "
+                          "against (default: the primary character)")
     perceive.add_argument("--reader", choices=("scnn", "judge"), default="scnn",
                           help="scnn (default), or the evaluation's independent judge")
     perceive.add_argument("--json", action="store_true", help='one JSON object a line: {"file", "expression"}')
@@ -183,7 +184,7 @@ def _perceive(args: argparse.Namespace) -> int:
             print(json.dumps({"file": str(path), "error": str(error)}) if args.json else f"{path}: {error}")
             continue
         crop = crop_renders(pixels[None, ..., :3], character_crop(entry, pixels.shape[0]))
-        probabilities = networks.perceive(crop, args.reader)[0]
+        probabilities = networks.perceive(crop, entry["name"], args.reader)[0]
         expression = {name: round(float(p), 4) for name, p in zip(networks.classes, probabilities)}
         if args.json:
             print(json.dumps({"file": str(path), "expression": expression}))

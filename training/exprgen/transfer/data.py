@@ -13,6 +13,13 @@ def network_input(crops: np.ndarray) -> torch.Tensor:
     return to_tensor(equalize(crops))
 
 
+def pair_input(crops: np.ndarray, rest: np.ndarray) -> torch.Tensor:
+    """(N, 48, 48) uint8 crops of one character and its (48, 48) rest-pose crop -> (N, 2, 48, 48), the SCNN's
+    input (exprgen.networks.scnn.RestRelative): each crop stacked with the rest, both preprocessed alike."""
+    images = network_input(crops)
+    return torch.cat([images, network_input(rest[None]).expand(len(images), -1, -1, -1)], dim=1)
+
+
 @torch.no_grad()
 def batched(model: torch.nn.Module, inputs: torch.Tensor, method: str = "forward") -> torch.Tensor:
     """model.<method> over `inputs` in evaluation mode, BATCH at a time (the model is left in evaluation mode)."""

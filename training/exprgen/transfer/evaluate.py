@@ -1,10 +1,11 @@
 """`exprgen evaluate transfer`: ExprGen against the geometric baseline on human images no stage trained on.
 
 For every test image, both methods give every character a rig from the image and its face-mesh geometry; each
-rig is rendered by the viewer's own stage and read back by the SCNN (the paper's protocol, with the HCNN
-standing in for the raters who perceived the human). The same renders are also read by the judge, an SCNN
-trained from random weights (exprgen.transfer.scnn_stage): agreement measured by both cannot owe itself to the
-SCNN sharing the HCNN's starting weights. Both methods follow the geometry they are compared against; the
+rig is rendered by the viewer's own stage and read back by the SCNN, against the character's rest pose (the
+paper's protocol, with the HCNN standing in for the raters who perceived the human). The same renders are also
+read by the judge, a reader of images alone trained from random weights on every character and no variant
+(exprgen.transfer.scnn_stage): agreement measured by both cannot owe itself to the SCNN sharing the HCNN's
+starting weights or to its rest-pose reading. Both methods follow the geometry they are compared against; the
 correlation is also measured against the face mesh run again on the mirrored crop, whose measurement noise no
 rig followed.
 """
@@ -110,7 +111,7 @@ def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> Transfer
                     character_crops = crop_renders(frames, crops[name])
                     result.methods[method][name] = MethodResult(
                         rigs[name],
-                        {reader: networks.perceive(character_crops, reader) for reader in READERS},
+                        {reader: networks.perceive(character_crops, name, reader) for reader in READERS},
                         geometries[name].features(rigs[name]),
                     )
             results.append(result)

@@ -14,9 +14,13 @@ onnxruntime call:
 
 The 3D-CNN's convolutions are the HCNN's (frozen in its training), so the graph runs them once per view.
 
-scnn.onnx takes an aligned 48x48 crop of a character render and gives expression logits (mirror-averaged);
-judge.onnx is the evaluation's independent reader of the same crops (exprgen.transfer.scnn_stage).
+scnn.onnx takes an aligned 48x48 crop of a character render stacked with the same character's rest-pose
+crop, (N, 2, 48, 48), and gives expression logits (mirror-averaged; exprgen.networks.scnn.RestRelative). Its
+manifest entry carries every shipped character's rest crop (`restCrops`). judge.onnx is the evaluation's
+independent reader of the crops alone (exprgen.transfer.scnn_stage).
 """
+
+import base64
 
 import hashlib
 from pathlib import Path
@@ -111,7 +115,8 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
 
     transfer_bytes = export_checked(graph, models_dir / TRANSFER_FILE, shape, outputs,
                                     extra_inputs={GEOMETRY_INPUT: plausible_geometry})
-    scnn_bytes = export_checked(MirrorAveraged(trained.scnn), models_dir / SCNN_FILE, shape, [OUTPUT_NAME])
+    pair_shape = (2, c.image_size, c.image_size)
+    scnn_bytes = export_checked(MirrorAveraged(trained.scnn), models_dir / SCNN_FILE, pair_shape, [OUTPUT_NAME])
     judge_bytes = export_checked(MirrorAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
     classes = list(expression_classes())
     parameters = {primary: list(trained.rigcnn.config.parameters),
@@ -139,12 +144,12 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
         "primary": primary,
         "training": {"command": command, "stages": {name: _summary(h) for name, h in trained.history.items()}},
     }
-    def reader(name: str, file: str, data: bytes, trained_on: list[str], note: str) -> dict:
+    def reader(name: str, file: str, data: bytes, trained_on: list[str], note: str, inputs: list[dict]) -> dict:
         return {
             "name": name,
             "file": file,
             **_digest(data),
-            "inputs": image_input,
+            "inputs": inputs,
             "outputs": [{"name": OUTPUT_NAME, "shape": ["batch", len(classes)], "dtype": "float32"}],
             "preprocessing": {**PREPROCESSING, "crop": "the character render's fixed aligned crop "
                               "(exprgen.data.characters.character_crop: its rest-pose eyes and mouth, seen "
@@ -154,10 +159,20 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
             "note": note,
         }
 
+    pair_input = [{"name": INPUT_NAME, "shape": ["batch", *pair_shape], "dtype": "float32",
+                   "channels": ["crop", "rest"],
+                   "meaning": "channel 0: the character image's crop; channel 1: the same character's crop at "
+                              "rest (every parameter 0, `restCrops` for the shipped ones); both preprocessed"}]
     scnn = reader("scnn", SCNN_FILE, scnn_bytes, trained.scnn_characters,
-                  f"the SCNN, from the HCNN's weights; {trained.held_out} held out of its training")
+                  f"the SCNN, from the HCNN's weights, reading each crop against its character's rest pose; "
+                  f"{trained.held_out} held out of its training, {len(trained.scnn_variants)} training "
+                  "variants in it (exprgen.characters.variants)", pair_input)
+    scnn["restCrops"] = {name: base64.b64encode(np.ascontiguousarray(rest, dtype=np.uint8).tobytes()).decode()
+                         for name, rest in trained.rest_crops.items()}
+    scnn["restCropFormat"] = (f"base64 of {c.image_size}x{c.image_size} uint8 gray pixels, row by row, not "
+                              "equalized: each character's rest pose rendered and cropped as its database is")
     judge = reader("judge", JUDGE_FILE, judge_bytes, list(trained.cmlps) + [primary],
-                   "the evaluation's independent reader: random initial weights, every character")
+                   "the evaluation's independent reader: random initial weights, every character", image_input)
     geometric = {
         "name": "geometric-baseline",
         "features": list(FEATURES),

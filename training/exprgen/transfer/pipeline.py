@@ -1,7 +1,7 @@
 """`exprgen train all`: every stage from the data in ../shared to the networks in models/, in order.
 
-    hcnn -> character database -> human geometry -> scnn, judge -> fcnn -> rigcnn -> cmlp (each secondary)
-    -> export
+    hcnn -> character database -> human geometry -> training variants -> scnn, judge -> fcnn -> rigcnn
+    -> cmlp (each secondary) -> export
 
 Each stage's checkpoint records a key of its configuration and of everything upstream; a rerun loads the
 stages whose key still matches and trains from the first that changed or never finished, so an interrupted
@@ -18,6 +18,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from exprgen.characters.specs import character
+from exprgen.characters.variants import VariantConfig, variant_specs, write_variants
 from exprgen.data.characters import CharacterDatabaseConfig, CharacterImages, build_character_database
 from exprgen.data.expressions import Faces, expression_classes, load_faces
 from exprgen.errors import UserError
@@ -30,17 +32,19 @@ from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
 from exprgen.networks.follow import FollowConfig, GeometricFollow
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.rigcnn import RigCnn, RigCnnConfig, mirror_permutation
+from exprgen.networks.scnn import RestRelative
 from exprgen.networks.train import TrainConfig, load_checkpoint, resume_hcnn, train_hcnn
-from exprgen.paths import MANIFEST_PATH
+from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH
 from exprgen.transfer.checkpoints import load_stage, save_stage
 from exprgen.transfer.cmlp_stage import CmlpTrainConfig, Readings, pair_images, train_cmlp
 from exprgen.transfer.data import batched, network_input
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, best_matches, train_fcnn
 from exprgen.transfer.rig_stage import RigExamples, RigTrainConfig, train_rigcnn
-from exprgen.transfer.scnn_stage import ScnnTrainConfig, train_scnn
+from exprgen.transfer.scnn_stage import ScnnTrainConfig, load_reader, reader_input, train_scnn
 
 HUMAN_VALIDATION_SET = "fer2013-test-equalized"
 HUMAN_VALIDATION_MARK = "PublicTest_"  # the HCNN's validation split; PrivateTest stays for the evaluation
+VARIANTS_DIR = DATA_CACHE_DIR / "variants"  # the training variants' GLBs and manifest, rebuilt in seconds
 
 
 @dataclass(frozen=True)
@@ -56,6 +60,8 @@ class PipelineConfig:
     """Human images whose geometry is measured (the face mesh, about 10 ms each) for the f-CNN's triplets."""
     validation_limit: int | None = 1000
     """FER2013 PublicTest images that score the f-CNN and 3D-CNN after every epoch."""
+    variants: VariantConfig = field(default_factory=VariantConfig)
+    """Characters drawn around the SCNN's training characters, added to its database only."""
     scnn: ScnnTrainConfig = field(default_factory=ScnnTrainConfig)
     judge: ScnnTrainConfig = field(default_factory=ScnnTrainConfig.judge)
     fcnn: FcnnTrainConfig = field(default_factory=FcnnTrainConfig)
@@ -72,6 +78,7 @@ class PipelineConfig:
             human_limit=4000,
             geometry_humans=1500,
             validation_limit=300,
+            variants=replace(VariantConfig(), count=3, images_per_variant=280),
             scnn=replace(ScnnTrainConfig(), epochs=8, lr=0.03),
             judge=replace(ScnnTrainConfig.judge(), epochs=8),
             fcnn=replace(FcnnTrainConfig(), epochs=6, pool=128),
@@ -84,13 +91,16 @@ class TrainedPipeline:
     """The trained networks, and the calibration the geometric baseline and the evaluation reuse."""
 
     hcnn: Hcnn
-    scnn: Hcnn
+    scnn: RestRelative
     judge: Hcnn
     fcnn: FusedSimilarity
     rigcnn: RigCnn
     follow: GeometricFollow
     cmlps: dict[str, Cmlp]
     scnn_characters: list[str]
+    scnn_variants: list[str]
+    rest_crops: dict[str, np.ndarray]
+    """Every shipped character's (48, 48) uint8 rest-pose crop, what the SCNN reads its images against."""
     held_out: str | None
     human_space: GeometrySpace
     history: dict[str, list[dict]]
@@ -112,10 +122,12 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     database_key = _key(asdict(config.database), {name: entries[name]["sha256"] for name in database})
 
     # The f-CNN learns from a draw of the training humans whose geometry is measured; the 3D-CNN from every
-    # one of them (loaded in its stage, only when it trains).
-    geometry_humans = _with_geometry(
-        _human_images(config.human_set, None, config.geometry_humans, config.seed + 1),
-        runs_dir / "humans" / f"{config.human_set}-{config.geometry_humans}.npz")
+    # one of them (loaded in its stage, only when it trains). The full recipe measures the whole set once (its
+    # face-mesh points are cached with the data set) and both draw from it; the quick one measures its draws.
+    whole_set = config.human_limit is None
+    geometry_humans = _human_images(config.human_set, None, config.geometry_humans, config.seed + 1)
+    geometry_humans = (_from_whole_set(geometry_humans, config.human_set) if whole_set else _with_geometry(
+        geometry_humans, runs_dir / "humans" / f"{config.human_set}-{config.geometry_humans}.npz"))
     human_space = GeometrySpace.human(geometry_humans.features, geometry_humans.labels, classes.index("neutral"))
     validation = _with_geometry(
         _human_images(HUMAN_VALIDATION_SET, HUMAN_VALIDATION_MARK, config.validation_limit, config.seed),
@@ -149,12 +161,24 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
             return checkpoint
         return run
 
-    scnn_checkpoint, scnn_key = stage("scnn", config.scnn, [hcnn_key, database_key], keyed(
-        lambda path: train_scnn(config.scnn, hcnn, database, path, command)[1]))
-    scnn = _load_hcnn_like(scnn_checkpoint)
+    variants_key = _key(config.variants.as_dict(), {name: entries[name]["sha256"] for name in database})
+
+    def train_reader(path: Path) -> dict:
+        # The variants are drawn, built and rendered (or read from the database cache) only to train on.
+        bases = [character(name) for name in database if name != config.scnn.held_out]
+        variants_dir = VARIANTS_DIR / variants_key[:16]  # a folder per draw: the quick one and the full one apart
+        variants = build_character_database(
+            replace(config.database, images_per_character=config.variants.images_per_variant),
+            manifest_path=write_variants(variant_specs(bases, config.variants), variants_dir),
+            models_dir=variants_dir)
+        return train_scnn(config.scnn, hcnn, database, path, command, variants=variants)[1]
+
+    scnn_checkpoint, scnn_key = stage("scnn", config.scnn, [hcnn_key, database_key, variants_key],
+                                      keyed(train_reader))
+    scnn = load_reader(scnn_checkpoint)
     judge_checkpoint, _ = stage("judge", config.judge, [hcnn_key, database_key], keyed(
         lambda path: train_scnn(config.judge, hcnn, database, path, command, stage="judge")[1]))
-    judge = _load_hcnn_like(judge_checkpoint)
+    judge = load_reader(judge_checkpoint)
 
     primary_images = database[primary]
     models_dir = manifest_path.parent
@@ -164,8 +188,8 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     validation_side = Side(batched(hcnn, validation_inputs, "forward_features"),
                            batched(hcnn, validation_inputs).argmax(1),
                            torch.from_numpy(human_space(validation.features)).float())
-    character_inputs = network_input(primary_images.images)
-    character_side = Side(batched(scnn, character_inputs, "forward_features"), torch.from_numpy(primary_images.labels),
+    character_side = Side(batched(scnn, reader_input(primary_images, rest_relative=True), "forward_features"),
+                          torch.from_numpy(primary_images.labels),
                           torch.from_numpy(primary_space(primary_images.features)).float())
     human_key = _key({"set": config.human_set, "limit": config.human_limit, "geometry": config.geometry_humans,
                       "validation": config.validation_limit, "seed": config.seed}, [])
@@ -178,11 +202,8 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     def train_rig(path: Path) -> dict:
         humans = _human_images(config.human_set, None, config.human_limit, config.seed)
         human_inputs = network_input(humans.images)
-        if config.human_limit is None:  # the whole set's face-mesh points are cached with the data set
-            features = geometric_features(face_set_points(config.human_set))
-        else:
-            features = _with_geometry(humans, runs_dir / "humans" / f"{config.human_set}-{config.human_limit}"
-                                      f"-{config.seed}.npz").features
+        features = (_from_whole_set(humans, config.human_set) if whole_set else _with_geometry(
+            humans, runs_dir / "humans" / f"{config.human_set}-{config.human_limit}-{config.seed}.npz")).features
         examples = _rig_examples(hcnn, fcnn, human_inputs, torch.from_numpy(features).float(), character_side,
                                  primary_images.rigs, mirror=permutation)
         validation_examples = _rig_examples(hcnn, fcnn, validation_inputs,
@@ -224,6 +245,7 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
         cmlps[name].load_state_dict(checkpoint["model"])
         cmlps[name].eval()
     return TrainedPipeline(hcnn.eval(), scnn, judge, fcnn, rigcnn, follow, cmlps, scnn_checkpoint["characters"],
+                           scnn_checkpoint["variants"], {name: images.rest for name, images in database.items()},
                            held_out, human_space, history)
 
 
@@ -251,6 +273,7 @@ class HumanImages:
     images: np.ndarray  # (N, 48, 48) uint8
     labels: np.ndarray  # (N,) true classes
     features: np.ndarray | None  # (N, F) geometric features, where measured
+    index: np.ndarray  # (N,) the images' indices in their data set
 
 
 def _human_images(name: str, mark: str | None, limit: int | None, seed: int) -> HumanImages:
@@ -261,7 +284,13 @@ def _human_images(name: str, mark: str | None, limit: int | None, seed: int) -> 
         index = np.flatnonzero(np.char.find(faces.files.astype(str), mark) >= 0)
     if limit is not None:
         index = np.sort(np.random.default_rng(seed).permutation(index)[:limit])
-    return HumanImages(faces.images[index], faces.labels[index], None)
+    return HumanImages(faces.images[index], faces.labels[index], None, index)
+
+
+def _from_whole_set(humans: HumanImages, name: str) -> HumanImages:
+    """`humans` (images of data set `name`) with their geometric features, from the whole set's face-mesh points
+    (exprgen.geometry.human.face_set_points: measured once, about 8 minutes for FER2013 train, then cached)."""
+    return replace(humans, features=geometric_features(face_set_points(name)[humans.index]))
 
 
 def _with_geometry(humans: HumanImages, cache: Path) -> HumanImages:
@@ -296,15 +325,9 @@ def _rig_examples(hcnn: Hcnn, fcnn: FusedSimilarity, inputs: torch.Tensor, geome
                        geometry.repeat(2, 1))
 
 
-def _readings(scnn: Hcnn, images: CharacterImages, space: GeometrySpace) -> Readings:
-    probabilities = torch.softmax(batched(scnn, network_input(images.images)), 1).numpy()
+def _readings(scnn: RestRelative, images: CharacterImages, space: GeometrySpace) -> Readings:
+    probabilities = torch.softmax(batched(scnn, reader_input(images, rest_relative=True)), 1).numpy()
     return Readings(images.rigs, probabilities, space(images.features))
-
-
-def _load_hcnn_like(checkpoint: dict) -> Hcnn:
-    model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
-    model.load_state_dict(checkpoint["model"])
-    return model.eval()
 
 
 def _key(config: dict | None, upstream: list | dict) -> str:

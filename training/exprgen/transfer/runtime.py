@@ -5,8 +5,10 @@
     result = networks.transfer(crops, geometry)  # (N, 48, 48) uint8 aligned faces, (N, F) their features
     result.expression                      # (N, 7) probabilities
     result.rigs["mira"]                    # (N, 29) in mira's parameter order
-    networks.perceive(character_crops)     # (N, 7) the SCNN's probabilities
+    networks.perceive(character_crops, "bolt")  # (N, 7) the SCNN's probabilities, against Bolt's rest pose
 """
+
+import base64
 
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +20,7 @@ from exprgen.geometry.features import FEATURES
 from exprgen.manifest import read_manifest
 from exprgen.networks.export import INPUT_NAME
 from exprgen.paths import MODELS_DIR
-from exprgen.transfer.data import network_input
+from exprgen.transfer.data import network_input, pair_input
 
 BATCH = 256
 
@@ -60,15 +62,19 @@ class TransferNetworks:
         self.rig_outputs = {o["character"]: o["name"] for o in outputs if "character" in o}
         self.parameters = {o["character"]: o["parameters"] for o in outputs if "character" in o}
         self.primary = self.entries["transfer"]["primary"]
+        size = self.entries["scnn"]["inputs"][0]["shape"][-1]
+        self.rest_crops = {name: np.frombuffer(base64.b64decode(data), dtype=np.uint8).reshape(size, size)
+                           for name, data in self.entries["scnn"].get("restCrops", {}).items()}
 
     @classmethod
     def load(cls, models_dir: Path = MODELS_DIR, threads: int = 1) -> "TransferNetworks":
         return cls(models_dir, threads)
 
-    def _run(self, name: str, crops: np.ndarray, outputs: list[str], **extra: np.ndarray) -> list[np.ndarray]:
-        inputs = {INPUT_NAME: network_input(crops).numpy(), **extra}
+    def _run(self, name: str, images: np.ndarray, outputs: list[str], **extra: np.ndarray) -> list[np.ndarray]:
+        """`name`'s outputs for (N, ...) float32 network `images` and extra inputs, BATCH at a time."""
+        inputs = {INPUT_NAME: images, **extra}
         parts = [self._sessions[name].run(outputs, {key: value[i:i + BATCH] for key, value in inputs.items()})
-                 for i in range(0, len(crops), BATCH)]
+                 for i in range(0, len(images), BATCH)]
         return [np.concatenate([part[k] for part in parts]) for k in range(len(outputs))]
 
     def transfer(self, crops: np.ndarray, geometry: np.ndarray) -> TransferResult:
@@ -80,13 +86,29 @@ class TransferNetworks:
             raise ValueError(f"TransferNetworks.transfer: geometry must be ({len(crops)}, {len(FEATURES)}), one "
                              f"row of features per crop, not {geometry.shape}")
         names = list(self.rig_outputs)
-        expression, *rigs = self._run("transfer", crops, ["expression", *(self.rig_outputs[n] for n in names)],
-                                      geometry=geometry)
+        expression, *rigs = self._run("transfer", network_input(crops).numpy(),
+                                      ["expression", *(self.rig_outputs[n] for n in names)], geometry=geometry)
         return TransferResult(expression, dict(zip(names, rigs)))
 
-    def perceive(self, crops: np.ndarray, reader: str = "scnn") -> np.ndarray:
-        """(N, 48, 48) uint8 aligned character crops -> (N, classes) probabilities of `reader` (scnn or judge)."""
-        (logits,) = self._run(reader, crops, ["logits"])
+    def perceive(self, crops: np.ndarray, rest: str | np.ndarray, reader: str = "scnn") -> np.ndarray:
+        """(N, 48, 48) uint8 aligned crops of one character -> (N, classes) probabilities of `reader`.
+
+        The SCNN reads them against the character's rest pose: `rest` names a shipped character (its crop
+        is in the manifest) or is a (48, 48) uint8 crop of the character at rest, aligned as the crops are.
+        The judge reads the crops alone."""
+        if reader == "judge":
+            (logits,) = self._run(reader, network_input(crops).numpy(), ["logits"])
+            return _softmax(logits)
+        if isinstance(rest, str):
+            if rest not in self.rest_crops:
+                raise UserError(f"the SCNN has no rest crop of {rest!r} (known: {', '.join(self.rest_crops)}); "
+                                "pass the character's own rest-pose crop, or run `exprgen train all`")
+            rest = self.rest_crops[rest]
+        rest = np.asarray(rest)
+        if rest.shape != crops.shape[1:] or rest.dtype != np.uint8:
+            raise ValueError(f"TransferNetworks.perceive: rest must be a {crops.shape[1:]} uint8 crop like the "
+                             f"crops, not {rest.shape} {rest.dtype}")
+        (logits,) = self._run(reader, pair_input(crops, rest).numpy(), ["logits"])
         return _softmax(logits)
 
     def rig_dict(self, character: str, rig: np.ndarray) -> dict[str, float]:

@@ -3,9 +3,11 @@
     scnn, checkpoint = train_scnn(ScnnTrainConfig(), hcnn, database, out_path, command)
 
 One character (`held_out`, Bolt by default) stays out of training, so the transfer has a character the SCNN
-has not seen, the paper's second C-MLP path. The same code trains the evaluation's judge: an SCNN from
-random weights on every character (`ScnnTrainConfig.judge()`), so that an agreement measured with it owes
-nothing to the HCNN's weights.
+has not seen, the paper's second C-MLP path. The SCNN reads every image against its character's rest pose
+(exprgen.networks.scnn.RestRelative); the pipeline adds the training variants (exprgen.characters.variants)
+to its database, more faces to learn that reading from. The same code trains the evaluation's judge: a
+plain reader from random weights on every shipped character and no variant (`ScnnTrainConfig.judge()`), so
+that an agreement measured with it owes nothing to the HCNN's weights or to the rest-pose reading.
 """
 
 from dataclasses import dataclass, field
@@ -18,10 +20,10 @@ import torch.nn.functional as F
 from exprgen.data.characters import CharacterImages
 from exprgen.networks.augment import AugmentConfig
 from exprgen.networks.fit import SgdRecipe, fit_epochs
-from exprgen.networks.hcnn import Hcnn
-from exprgen.networks.scnn import scnn_from_hcnn
+from exprgen.networks.hcnn import Hcnn, HcnnConfig
+from exprgen.networks.scnn import RestRelative, scnn_from_hcnn
 from exprgen.transfer.checkpoints import save_stage
-from exprgen.transfer.data import batched, network_input, split
+from exprgen.transfer.data import batched, network_input, pair_input, split
 
 STAGE = "scnn"
 
@@ -32,6 +34,8 @@ class ScnnTrainConfig(SgdRecipe):
     validation_fraction: float = 0.1
     from_scratch: bool = False
     """Random initial weights instead of the HCNN's (the judge)."""
+    rest_relative: bool = True
+    """Read each image against its character's rest pose (RestRelative); the judge reads images alone."""
     augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(max_rotation=10.0, max_zoom=1.15,
                                                                          max_shift=0.05))
     """Milder than the HCNN's: the renders are framed alike, so less is needed to look like one another."""
@@ -40,23 +44,43 @@ class ScnnTrainConfig(SgdRecipe):
     def judge(cls) -> "ScnnTrainConfig":
         """The evaluation's independent reader: every character, random weights, another seed; from scratch it
         needs the HCNN's learning rate and more epochs."""
-        return cls(epochs=14, lr=0.05, warmup_epochs=1.0, seed=1, held_out=None, from_scratch=True)
+        return cls(epochs=14, lr=0.05, warmup_epochs=1.0, seed=1, held_out=None, from_scratch=True,
+                   rest_relative=False)
+
+
+def reader_input(images: CharacterImages, rest_relative: bool) -> torch.Tensor:
+    """A character's images as a reader takes them: stacked with the rest pose's crop (RestRelative), or alone."""
+    return pair_input(images.images, images.rest) if rest_relative else network_input(images.images)
+
+
+def load_reader(checkpoint: dict) -> Hcnn | RestRelative:
+    """The trained reader (SCNN or judge) of a checkpoint train_scnn wrote, in evaluation mode."""
+    network = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
+    model = RestRelative(network) if checkpoint["train_config"]["rest_relative"] else network
+    model.load_state_dict(checkpoint["model"])
+    return model.eval()
 
 
 def train_scnn(config: ScnnTrainConfig, hcnn: Hcnn, database: dict[str, CharacterImages], out_path: Path,
-               command: str, stage: str = STAGE) -> tuple[Hcnn, dict]:
-    """Train on every character of `database` but `config.held_out`; returns the model and its checkpoint
-    (also written to `out_path`)."""
+               command: str, stage: str = STAGE, variants: dict[str, CharacterImages] | None = None,
+               ) -> tuple[Hcnn | RestRelative, dict]:
+    """Train on every character of `database` but `config.held_out`, validating on a share of each, and on
+    every image of `variants` (training variants: no validation of their own); returns the model and its
+    checkpoint (also written to `out_path`)."""
+    variants = variants or {}
     torch.manual_seed(config.seed)
-    model = Hcnn(hcnn.config) if config.from_scratch else scnn_from_hcnn(hcnn, config.seed)
+    network = Hcnn(hcnn.config) if config.from_scratch else scnn_from_hcnn(hcnn, config.seed)
+    model = RestRelative(network) if config.rest_relative else network
     trained = [name for name in database if name != config.held_out]
     parts = {name: split(len(database[name]), config.validation_fraction, config.seed) for name in trained}
-    images = np.concatenate([database[name].images[parts[name][0]] for name in trained])
-    labels = np.concatenate([database[name].labels[parts[name][0]] for name in trained])
+    training = [database[name].subset(parts[name][0]) for name in trained] + list(variants.values())
+    inputs = torch.cat([reader_input(images, config.rest_relative) for images in training])
+    labels = torch.from_numpy(np.concatenate([images.labels for images in training]))
     validation = {name: database[name].subset(parts[name][1]) for name in trained}
     if config.held_out is not None and config.held_out in database:
         validation[config.held_out] = database[config.held_out]
-    validation_inputs = {name: (network_input(v.images), torch.from_numpy(v.labels)) for name, v in validation.items()}
+    validation_inputs = {name: (reader_input(v, config.rest_relative), torch.from_numpy(v.labels))
+                         for name, v in validation.items()}
     optimizer = config.optimizer(model)
 
     def loss(logits: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, float]:
@@ -73,12 +97,13 @@ def train_scnn(config: ScnnTrainConfig, hcnn: Hcnn, database: dict[str, Characte
             "model_config": model.config.as_dict(),
             "train_config": config.as_dict(),
             "characters": trained,
+            "variants": list(variants),
             "model": model.state_dict(),
             "history": history,
             "command": command,
         })
         save_stage(out_path, stage, checkpoint)
 
-    fit_epochs(model, optimizer, config.plan(), network_input(images), torch.from_numpy(labels), loss, validate,
+    fit_epochs(model, optimizer, config.plan(), inputs, labels, loss, validate,
                [], save, score_name="train_accuracy")
     return model.eval(), checkpoint

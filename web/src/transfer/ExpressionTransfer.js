@@ -47,7 +47,8 @@ const RETRAIN = 'run `exprgen train all` to export the networks again';
  * TransferNetworks (training/exprgen/transfer/runtime.py). Both networks read what the manifest describes:
  * the 48x48 gray crop, histogram-equalized here as Pillow's ImageOps.equalize does, scaled to [0, 1], NCHW;
  * the transfer network also the face's geometric features (face/geometry.js) from the landmarks its entry
- * names, which the primary character's rig follows.
+ * names, which the primary character's rig follows; the SCNN also the same character's crop at rest, which
+ * it reads the crop against.
  *
  * ```js
  * const transfer = await ExpressionTransfer.create({ manifest });
@@ -140,16 +141,25 @@ export class ExpressionTransfer {
   }
 
   /**
-   * How the SCNN reads a crop: the expression a character's render shows (the crop as the manifest's scnn
-   * entry describes it).
+   * How the SCNN reads a crop: the expression a character's render shows. The SCNN reads it against the same
+   * character at rest (the manifest's scnn entry describes both crops).
    *
    * @param {import('../face/align.js').Crop} crop - 48x48 gray, not equalized.
+   * @param {string|import('../face/align.js').Crop} rest - A character the manifest's scnn entry has a rest
+   *   crop of (`"mira"`), or the character's own rest-pose crop, aligned as `crop` is.
    * @returns {Promise<Perception>}
-   * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, or after close().
+   * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, a character without a rest
+   *   crop, or after close().
    */
-  async perceive(crop) {
+  async perceive(crop, rest) {
     const { session, input } = this.#open(this.#scnn, 'perceive');
-    const { logits } = await session.run({ [input]: this.#tensor(crop, 'perceive') });
+    const image = this.#pixels(crop, 'perceive');
+    const reference = typeof rest === 'string' ? this.#restCrop(rest) : this.#pixels(rest, 'perceive');
+    const size = this.cropSize;
+    const pair = new Float32Array(2 * size * size);
+    pair.set(image);
+    pair.set(reference, size * size);
+    const { logits } = await session.run({ [input]: new ort.Tensor('float32', pair, [1, 2, size, size]) });
     const largest = Math.max(...logits.data);
     const exponentials = Array.from(logits.data, (logit) => Math.exp(logit - largest));
     const total = exponentials.reduce((sum, value) => sum + value, 0);
@@ -176,6 +186,26 @@ export class ExpressionTransfer {
   /** The network input of one crop: equalized, pixel / 255, (1, 1, size, size). */
   #tensor(crop, method) {
     const size = this.cropSize;
+    return new ort.Tensor('float32', this.#pixels(crop, method), [1, 1, size, size]);
+  }
+
+  /** A shipped character's rest crop from the scnn entry's `restCrops`, as network pixels. */
+  #restCrop(character) {
+    const size = this.cropSize;
+    const encoded = this.#scnn.rests[character];
+    if (encoded === undefined) {
+      throw new Error(
+        `ExpressionTransfer: perceive() has no rest crop of ${JSON.stringify(character)}; known: `
+        + `${Object.keys(this.#scnn.rests).join(', ')}. Pass that character's own rest-pose crop instead`,
+      );
+    }
+    const data = Uint8Array.from(atob(encoded), (char) => char.charCodeAt(0));
+    return this.#pixels({ data, width: size, height: size, channels: 1 }, 'perceive');
+  }
+
+  /** One crop's network pixels: checked, equalized, pixel / 255. */
+  #pixels(crop, method) {
+    const size = this.cropSize;
     const { data, width, height, channels } = crop ?? {};
     const fits = data instanceof Uint8Array && data.length === size * size;
     if (!fits || width !== size || height !== size || channels !== 1) {
@@ -185,8 +215,7 @@ export class ExpressionTransfer {
         + `cropSize and grayscale; got ${got}`,
       );
     }
-    const equalized = equalizeHistogram(crop).data;
-    return new ort.Tensor('float32', Float32Array.from(equalized, (level) => level / 255), [1, 1, size, size]);
+    return Float32Array.from(equalizeHistogram(crop).data, (level) => level / 255);
   }
 
   #probabilities(values) {
@@ -231,13 +260,13 @@ function describeTransfer(manifest) {
 }
 
 /**
- * The manifest's SCNN, checked to read the transfer network's crops.
+ * The manifest's SCNN, checked to read the transfer network's crops, each stacked with a rest crop.
  *
- * @returns {{entry: Object, input: string}}
+ * @returns {{entry: Object, input: string, rests: Object<string, string>}}
  */
 function describeScnn(manifest, size) {
   const entry = findNetwork(manifest, 'scnn');
-  const input = describeInput(entry, 1);
+  const input = describeInput(entry, 1, 2);
   if (input.size !== size) {
     throw new Error(
       `ExpressionTransfer: the scnn network reads ${input.size}x${input.size} crops, the transfer network `
@@ -245,7 +274,7 @@ function describeScnn(manifest, size) {
     );
   }
   expectClassOutput(manifest, entry, 'logits');
-  return { entry, input: input.input };
+  return { entry, input: input.input, rests: entry.restCrops ?? {} };
 }
 
 function findNetwork(manifest, name) {
@@ -265,15 +294,16 @@ function findNetwork(manifest, name) {
   return entry;
 }
 
-/** The first of `count` inputs: gray square crops, (batch, 1, size, size). */
-function describeInput(entry, count) {
+/** The first of `count` inputs: `channels` gray square crops stacked, (batch, channels, size, size). */
+function describeInput(entry, count, channels = 1) {
   const shape = entry.inputs[0].shape;
-  const square = entry.inputs.length === count && shape.length === 4 && shape[1] === 1
+  const square = entry.inputs.length === count && shape.length === 4 && shape[1] === channels
     && Number.isInteger(shape[2]) && shape[2] === shape[3];
   if (!square) {
     const what = count === 1 ? 'one input' : `${count} inputs, the first`;
     throw new Error(
-      `ExpressionTransfer: the ${entry.name} network must have ${what} of (batch, 1, size, size) gray crops, `
+      `ExpressionTransfer: the ${entry.name} network must have ${what} of (batch, ${channels}, size, size) `
+      + 'gray crops, '
       + `not ${JSON.stringify(entry.inputs.map((input) => input.shape))}; ${RETRAIN}`,
     );
   }
