@@ -21,7 +21,6 @@ independent reader of the crops alone (exprgen.transfer.scnn_stage).
 """
 
 import base64
-
 import hashlib
 from pathlib import Path
 

@@ -9,7 +9,6 @@
 """
 
 import base64
-
 from dataclasses import dataclass
 from pathlib import Path
 
