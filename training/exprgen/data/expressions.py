@@ -20,6 +20,7 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
+from exprgen.caches import save_npz
 from exprgen.errors import UserError
 from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH, SHARED_DATA_DIR
 
@@ -97,10 +98,7 @@ def load_faces(name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DA
             if str(cached["key"]) == key:
                 return Faces(cached["images"], cached["labels"], cached["files"])
     faces = _decode_tarball(tarball, classes)
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    partial = cache.with_suffix(".partial.npz")
-    np.savez(partial, key=key, images=faces.images, labels=faces.labels, files=faces.files)
-    partial.replace(cache)
+    save_npz(cache, key=key, images=faces.images, labels=faces.labels, files=faces.files)
     return faces
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from exprgen.caches import save_npz
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import CACHE_VERSION as FACES_CACHE_VERSION
 from exprgen.data.expressions import FACE_SETS, expression_classes, load_faces
@@ -130,8 +131,5 @@ def face_set_points(
             if str(cached["key"]) == key:
                 return cached["points"]
     points = crop_points(faces.images, models_dir)
-    cache_dir.mkdir(parents=True, exist_ok=True)
-    partial = cache.with_suffix(".partial.npz")
-    np.savez(partial, key=key, points=points)
-    partial.replace(cache)
+    save_npz(cache, key=key, points=points)
     return points

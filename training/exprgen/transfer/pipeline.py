@@ -22,6 +22,7 @@ from exprgen.characters.specs import character
 from exprgen.characters.variants import VariantConfig, variant_specs, write_variants
 from exprgen.data.characters import CharacterDatabaseConfig, CharacterImages, build_character_database
 from exprgen.data.expressions import Faces, expression_classes, load_faces
+from exprgen.caches import save_npz
 from exprgen.errors import UserError
 from exprgen.geometry.features import FEATURES, geometric_features
 from exprgen.geometry.human import crop_points, face_set_points
@@ -302,10 +303,7 @@ def _with_geometry(humans: HumanImages, cache: Path) -> HumanImages:
             if str(cached["key"]) == key:
                 return replace(humans, features=cached["features"])
     features = geometric_features(crop_points(humans.images))
-    cache.parent.mkdir(parents=True, exist_ok=True)
-    partial = cache.with_suffix(".partial.npz")
-    np.savez(partial, key=key, features=features)
-    partial.replace(cache)
+    save_npz(cache, key=key, features=features)
     return replace(humans, features=features)
 
 
