@@ -172,16 +172,19 @@ def test_face_set_points_are_cached_until_the_data_changes(tmp_path, monkeypatch
     tarball = tmp_path / "data" / FACE_SETS["ckplus"].tarball
     tarball.parent.mkdir(parents=True)
     images = data_images("fer2013/test.tar.gz", 6, every=101)
-    with tarfile.open(tarball, "w:gz") as tar:
-        for i, image in enumerate(images):
-            payload = io.BytesIO()
-            image.convert("L").save(payload, "PNG")
-            entry = tarfile.TarInfo(f"{classes[i % len(classes)]}/{i}.png")
-            entry.size = payload.tell()
-            payload.seek(0)
-            tar.addfile(entry, payload)
-    folders = {"data_dir": tmp_path / "data", "cache_dir": tmp_path / "cache"}
 
+    def write_tarball(images):
+        with tarfile.open(tarball, "w:gz") as tar:
+            for i, image in enumerate(images):
+                payload = io.BytesIO()
+                image.convert("L").save(payload, "PNG")
+                entry = tarfile.TarInfo(f"{classes[i % len(classes)]}/{i}.png")
+                entry.size = payload.tell()
+                payload.seek(0)
+                tar.addfile(entry, payload)
+
+    write_tarball(images)
+    folders = {"data_dir": tmp_path / "data", "cache_dir": tmp_path / "cache"}
     points = face_set_points("ckplus", **folders)
     assert points.shape == (6, len(LANDMARKS), 2)
     expected = crop_points(np.stack([np.asarray(image.convert("L")) for image in images]))
@@ -193,7 +196,9 @@ def test_face_set_points_are_cached_until_the_data_changes(tmp_path, monkeypatch
     monkeypatch.setattr(human, "crop_points", no_mesh)
     assert np.array_equal(face_set_points("ckplus", **folders), points)
     stat = tarball.stat()
-    os.utime(tarball, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))
+    os.utime(tarball, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))  # a copy: same bytes, new date
+    assert np.array_equal(face_set_points("ckplus", **folders), points)
+    write_tarball(images[:5])
     with pytest.raises(AssertionError, match="ran again"):
         face_set_points("ckplus", **folders)
 

@@ -20,7 +20,7 @@ import numpy as np
 from PIL import Image
 from tqdm import tqdm
 
-from exprgen.caches import save_npz
+from exprgen.caches import file_digest, save_npz
 from exprgen.errors import UserError
 from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH, SHARED_DATA_DIR
 
@@ -89,9 +89,8 @@ def load_faces(name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DA
     if not tarball.is_file():
         raise UserError(f"{tarball} is missing; the data sets live in {data_dir} (see its README.md)")
     classes = expression_classes()
-    stat = tarball.stat()
-    # The cache is valid for this exact tarball and class order only.
-    key = f"v{CACHE_VERSION} {stat.st_size} {stat.st_mtime_ns} {' '.join(classes)}"
+    # The cache is valid for this exact tarball (its content) and class order only.
+    key = f"v{CACHE_VERSION} {file_digest(tarball)} {' '.join(classes)}"
     cache = cache_dir / f"{name}.npz"
     if cache.is_file():
         with np.load(cache) as cached:

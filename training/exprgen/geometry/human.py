@@ -10,13 +10,12 @@ region of interest is 1.5 times the detector's box) follows from the crop's side
     points = face_set_points("fer2013-train")    # the same for a data set, cached under var/data
 """
 
-import hashlib
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
-from exprgen.caches import save_npz
+from exprgen.caches import file_digest, save_npz
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import CACHE_VERSION as FACES_CACHE_VERSION
 from exprgen.data.expressions import FACE_SETS, expression_classes, load_faces
@@ -119,11 +118,12 @@ def face_set_points(
     name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DATA_CACHE_DIR, models_dir: Path = MODELS_DIR
 ) -> np.ndarray:
     """(N, 24, 2) points of load_faces(name)'s images, in its order, in 48x48 crop pixels; cached as
-    DATA_CACHE_DIR/<name>.points.npz, rebuilt when the tarball, the class order or the landmark model changes."""
+    DATA_CACHE_DIR/<name>.points.npz, rebuilt when the tarball's content (not its date: copies keep the cache),
+    the class order or the landmark model changes."""
     faces = load_faces(name, data_dir, cache_dir)
-    stat = (data_dir / FACE_SETS[name].tarball).stat()
-    model = hashlib.sha256(LANDMARKER.path(models_dir).read_bytes()).hexdigest()
-    key = (f"points v{POINTS_CACHE_VERSION} faces v{FACES_CACHE_VERSION} {stat.st_size} {stat.st_mtime_ns} "
+    data = file_digest(data_dir / FACE_SETS[name].tarball)
+    model = file_digest(LANDMARKER.path(models_dir))
+    key = (f"points v{POINTS_CACHE_VERSION} faces v{FACES_CACHE_VERSION} {data} "
            f"{' '.join(expression_classes())} {model} box {BOX_CENTRE_ALONG} {BOX_SIDE} passes {PASSES}")
     cache = cache_dir / f"{name}.points.npz"
     if cache.is_file():
