@@ -1,7 +1,7 @@
 """Caches of decoded data and measured features under var/: written so a reader never sees half a file.
 
-    save_npz(path, key=key, images=images)   # numpy's .npz, replaced atomically
-    key = f"... {file_digest(tarball)} ..."  # what a cache of a file's content is keyed by
+    key = f"v1 {file_digest(tarball)}"        # a key that follows the tarball's content, not its date
+    save_npz(cache, key=key, images=images)   # numpy's .npz, replaced atomically
 
 Each writer stages its file under a name of its own (its process id) before the rename, so two commands
 that fill the same cache at once (a training run and the test suite, say) both succeed; the later rename
