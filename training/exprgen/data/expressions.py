@@ -81,22 +81,28 @@ def expression_classes(manifest_path: Path = MANIFEST_PATH) -> tuple[str, ...]:
         raise UserError(f"{manifest_path} has no `classes` list ({error}); run `exprgen characters build`") from None
 
 
-def load_faces(name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DATA_CACHE_DIR) -> Faces:
-    """The data set `name` (a key of FACE_SETS), decoded from its tarball or read from the cache."""
+def face_set_digest(name: str, data_dir: Path = SHARED_DATA_DIR) -> str:
+    """SHA-256 of the data set `name`'s tarball (a key of FACE_SETS): what caches of its content are keyed by."""
     if name not in FACE_SETS:
         raise UserError(f"unknown data set {name!r}; known: {', '.join(FACE_SETS)}")
     tarball = data_dir / FACE_SETS[name].tarball
     if not tarball.is_file():
         raise UserError(f"{tarball} is missing; the data sets live in {data_dir} (see its README.md)")
+    return file_digest(tarball)
+
+
+def load_faces(name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DATA_CACHE_DIR) -> Faces:
+    """The data set `name` (a key of FACE_SETS), decoded from its tarball or read from the cache."""
+    digest = face_set_digest(name, data_dir)
     classes = expression_classes()
     # The cache is valid for this exact tarball (its content) and class order only.
-    key = f"v{CACHE_VERSION} {file_digest(tarball)} {' '.join(classes)}"
+    key = f"v{CACHE_VERSION} {digest} {' '.join(classes)}"
     cache = cache_dir / f"{name}.npz"
     if cache.is_file():
         with np.load(cache) as cached:
             if str(cached["key"]) == key:
                 return Faces(cached["images"], cached["labels"], cached["files"])
-    faces = _decode_tarball(tarball, classes)
+    faces = _decode_tarball(data_dir / FACE_SETS[name].tarball, classes)
     save_npz(cache, key=key, images=faces.images, labels=faces.labels, files=faces.files)
     return faces
 

@@ -18,7 +18,7 @@ from tqdm import tqdm
 from exprgen.caches import file_digest, save_npz
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import CACHE_VERSION as FACES_CACHE_VERSION
-from exprgen.data.expressions import FACE_SETS, expression_classes, load_faces
+from exprgen.data.expressions import expression_classes, face_set_digest, load_faces
 from exprgen.errors import UserError
 from exprgen.face.align import TEMPLATE
 from exprgen.face.detector import Detection
@@ -120,16 +120,14 @@ def face_set_points(
     """(N, 24, 2) points of load_faces(name)'s images, in its order, in 48x48 crop pixels; cached as
     DATA_CACHE_DIR/<name>.points.npz, rebuilt when the tarball's content (not its date: copies keep the cache),
     the class order or the landmark model changes."""
-    faces = load_faces(name, data_dir, cache_dir)
-    data = file_digest(data_dir / FACE_SETS[name].tarball)
     model = file_digest(LANDMARKER.path(models_dir))
-    key = (f"points v{POINTS_CACHE_VERSION} faces v{FACES_CACHE_VERSION} {data} "
+    key = (f"points v{POINTS_CACHE_VERSION} faces v{FACES_CACHE_VERSION} {face_set_digest(name, data_dir)} "
            f"{' '.join(expression_classes())} {model} box {BOX_CENTRE_ALONG} {BOX_SIDE} passes {PASSES}")
     cache = cache_dir / f"{name}.points.npz"
     if cache.is_file():
         with np.load(cache) as cached:
             if str(cached["key"]) == key:
                 return cached["points"]
-    points = crop_points(faces.images, models_dir)
+    points = crop_points(load_faces(name, data_dir, cache_dir).images, models_dir)  # only now: 70 MB for FER2013
     save_npz(cache, key=key, points=points)
     return points
