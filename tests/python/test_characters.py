@@ -187,6 +187,10 @@ def test_key_poses_move_the_face_the_way_each_expression_reads(character):
     assert delta["anger-3"]["inner_brow"] < -0.03
     assert delta["fear-3"]["mouth_width"] > delta["surprise-3"]["mouth_width"] + 0.05
     assert delta["fear-3"]["inner_brow"] > 0.03
+    # Disgust leaves anger's cues to anger: its brows drop far less (only as the nose wrinkler draws them) and
+    # its eyes do not narrow into a glare.
+    assert delta["disgust-3"]["inner_brow"] > delta["anger-3"]["inner_brow"] / 3
+    assert abs(delta["disgust-3"]["eye_open"]) < 0.01 and delta["anger-3"]["eye_open"] < -0.015
     assert abs(delta["neutral-1"]["mouth_open"]) < 1e-9
     # Intensity is honest: the faint variant moves less than the full one.
     for expression in ("joy", "sadness", "surprise", "anger", "fear", "disgust"):

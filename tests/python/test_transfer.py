@@ -15,6 +15,7 @@ from exprgen.paths import MODELS_DIR
 from exprgen.transfer.checkpoints import load_stage
 from exprgen.transfer.cmlp_stage import Readings, pair_images
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, triplet_masks
+from exprgen.transfer.pipeline import PipelineConfig, balanced_draw
 
 
 @pytest.fixture(scope="module")
@@ -67,9 +68,15 @@ def test_rigcnn_and_cmlps_beat_answering_the_mean_rig(quick_pipeline):
     # experts alone do.
     assert last["validation_geometry_correlation"] > last["validation_expert_geometry_correlation"] + 0.1, last
     assert last["validation_geometry_correlation"] > 0.4, last
+    database = PipelineConfig.quick().database.images_per_character
+    per_class = database // 7
     for name in ("bruno", "finn", "bolt"):
         cmlp = history(quick_pipeline, f"cmlp-{name}")[-1]
         assert cmlp["validation_mae"] < 0.8 * cmlp["mean_rig_mae"], (name, cmlp)
+        # Each C-MLP learns from the primary's database and from the 3D-CNN's rigs for humans, as many of
+        # each class the HCNN gives as the database has of a class.
+        humans = cmlp["pairs"] - database
+        assert humans % per_class == 0 and humans >= 4 * per_class, (name, cmlp)
 
 
 @needs_data
@@ -94,6 +101,14 @@ def test_export_lists_every_network_with_its_outputs(quick_pipeline):
         assert rigs[character["name"]] == [p["name"] for p in character["parameters"]]
     for name in ("transfer", "scnn", "judge"):
         assert (quick_pipeline["models"] / networks[name]["file"]).stat().st_size == networks[name]["bytes"]
+
+
+def test_balanced_draw_takes_each_class_alike_repeating_rare_ones():
+    classes = np.array([0] * 50 + [1] * 3 + [4] * 20)
+    drawn = balanced_draw(classes, 10, seed=0)
+    assert np.bincount(classes[drawn]).tolist() == [10, 10, 0, 0, 10]
+    assert len(set(drawn[classes[drawn] == 0])) == 10  # drawn without repeats where the class has enough
+    assert set(drawn[classes[drawn] == 1]) == {50, 51, 52}
 
 
 def test_mirror_permutation_swaps_left_and_right():

@@ -4,6 +4,11 @@ From the FACS prototypes in ../shared/design/expressions.md: variant 1 is faint,
 that separate the confused pairs are exaggerated on purpose: fear stretches the lips and knits the brows
 where surprise stays relaxed; disgust wrinkles the nose and lifts the upper lip where anger works the brows
 and the glare; sadness keeps its inner brows up even when faint, so it does not read as neutral.
+
+Disgust lowers no brow of its own (no AU4) and does not glare (no AU7), as the design's prototype (9 + 15 + 16
+or 10): with them, the unseen Bolt's square brow bars made his disgust read as anger to an SCNN that had
+never seen him (72 of his 286 disgust images; without them, 38). AU9 still draws the inner brows down a
+little, as the nose wrinkler does on a human face.
 """
 
 CLASSES = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
@@ -33,8 +38,8 @@ PROTOTYPES: dict[str, list[dict]] = {
     ],
     "disgust": [
         pose(0.35, {**both(AU9=0.35, AU15=0.2), "AU10_L": 0.45, "AU10_R": 0.25}),
-        pose(0.65, {**both(AU4=0.3, AU15=0.4, AU17=0.35), "AU9_L": 0.8, "AU9_R": 0.55, "AU10_L": 0.75, "AU10_R": 0.4}),
-        pose(1.0, {**both(AU9=1.0, AU4=0.4, AU7=0.4, AU15=0.6, AU16=0.4, AU26=0.12), "AU10_L": 1.0, "AU10_R": 0.7}),
+        pose(0.65, {**both(AU15=0.4, AU17=0.35), "AU9_L": 0.8, "AU9_R": 0.55, "AU10_L": 0.75, "AU10_R": 0.4}),
+        pose(1.0, {**both(AU9=1.0, AU15=0.6, AU16=0.4, AU26=0.12), "AU10_L": 1.0, "AU10_R": 0.7}),
     ],
     "fear": [
         pose(0.35, both(AU1=0.5, AU2=0.2, AU4=0.3, AU5=0.45, AU20=0.45)),

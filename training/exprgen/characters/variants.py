@@ -38,7 +38,7 @@ PROPORTIONS = (
 
 @dataclass(frozen=True)
 class VariantConfig:
-    count: int = 12
+    count: int = 24
     """Variants drawn; each base character gets count / bases of them, in turn."""
     images_per_variant: int = 900
     """Database images of each (the shipped characters have 2,000)."""

@@ -31,7 +31,7 @@ class MirrorAveraged(nn.Module):
     """A network's outputs averaged over each face and its mirror image.
 
     Flips are training augmentation, so both views are faces the network knows; averaging them gained 0.6
-    points on FER2013 test (63.0% to 63.6%, the CPU recipe's model) for twice a sub-millisecond network. It
+    points on FER2013 test (64.5% to 65.1%, the CPU recipe's model) for twice a sub-millisecond network. It
     lives inside the exported graph, so every client gets it without code of its own. `permutation` reorders
     the mirror's outputs first where they have a left and a right (a rig's _L and _R controls).
     """

@@ -34,7 +34,7 @@ EVAL_BATCH = 500
 class TrainConfig:
     """How to train; the default is the CPU recipe (see models/MODEL_CARD.md), TrainConfig.paper() the paper's."""
 
-    epochs: int = 30
+    epochs: int = 50
     batch_size: int = 50
     lr: float = 0.05
     momentum: float = 0.9

@@ -14,6 +14,9 @@ geometrically nearest matches), and paired by geometry alone a faint primary pos
 one that reads as another class (Bruno's surprise as fear). Measured on 600 FER2013 PrivateTest faces'
 rigs, rendered and read by the SCNN (class mean): Bruno 80.4% -> 93.7%, Finn 84.7% -> 93.1%, Bolt 39.2% ->
 47.7%; the judge, which chose no pair, 90.7% -> 90.8%, 77.9% -> 88.8%, 66.3% -> 67.0%.
+
+The pipeline adds pairs for the rigs a C-MLP is given at run time, the 3D-CNN's (`human_pairs`): each
+human's rig with the secondary image paired to the primary image the f-CNN matched to that human.
 """
 
 from dataclasses import asdict, dataclass
@@ -39,6 +42,11 @@ class CmlpTrainConfig:
     validation_fraction: float = 0.1
     pairing_confidence: float = 0.98
     """The SCNN's least probability for its class in the secondary images that pairs may use."""
+    human_pairs: bool = True
+    """Learn from the 3D-CNN's primary rigs for training humans too, each paired as the primary image the f-CNN
+    matches to that human is (the pipeline's `_primary_rigs`): the rigs a C-MLP is given at run time are the
+    3D-CNN's, fainter than the database's, and trained on the database alone it passed the faintness on (the
+    unseen Bolt's anger rigs read as neutral to the SCNN, though the judge read them as anger)."""
     seed: int = 0
 
     def as_dict(self) -> dict:
@@ -94,7 +102,8 @@ def train_cmlp(config: CmlpTrainConfig, model_config: CmlpConfig, inputs: np.nda
     model.eval()
     with torch.no_grad():
         error = float((model(x[validation]) - y[validation]).abs().mean())
-    history = [{"epoch": config.epochs, "loss": round(loss.item(), 5), "validation_mae": round(error, 4),
+    history = [{"epoch": config.epochs, "pairs": len(inputs), "loss": round(loss.item(), 5),
+                "validation_mae": round(error, 4),
                 "mean_rig_mae": round(float((y[validation] - y[train].mean(0)).abs().mean()), 4)}]
     checkpoint = {"model_config": model_config.as_dict(), "train_config": config.as_dict(),
                   "model": model.state_dict(), "history": history, "command": command}

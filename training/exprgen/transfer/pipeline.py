@@ -9,6 +9,7 @@ stages whose key still matches and trains from the first that changed or never f
 epoch by epoch.
 """
 
+import functools
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field, replace
@@ -217,7 +218,7 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
                             path, command)[2]
 
     permutation = mirror_permutation(primary_images.parameters)
-    rig_checkpoint, _ = stage("rigcnn", config.rigcnn, [fcnn_key], keyed(train_rig))
+    rig_checkpoint, rig_key = stage("rigcnn", config.rigcnn, [fcnn_key], keyed(train_rig))
     rigcnn = RigCnn(RigCnnConfig.from_dict(rig_checkpoint["model_config"]))
     rigcnn.load_state_dict(rig_checkpoint["model"])
     rigcnn.eval()
@@ -227,6 +228,18 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
 
     held_out = config.scnn.held_out
     primary_readings = _readings(scnn, primary_images, primary_space)
+
+    @functools.cache
+    def human_examples() -> tuple[np.ndarray, np.ndarray]:
+        """The primary rigs a C-MLP is given at run time are the 3D-CNN's, fainter than the database's, so it
+        also learns from the f-CNN's humans: each human's followed 3D-CNN rig, paired as its best-matching
+        primary image is. As many humans per HCNN class as the database has images per class (with repeats
+        where a class has fewer: the HCNN rarely answers disgust), so no class's pairs outweigh another's."""
+        rigs, matches = _primary_rigs(rigcnn, follow, fcnn, geometry_side, character_side,
+                                      torch.from_numpy(geometry_humans.features).float())
+        drawn = balanced_draw(geometry_side.classes.numpy(), len(primary_images) // len(classes), config.seed)
+        return rigs[drawn], matches[drawn]
+
     cmlps = {}
     for name in database:
         if name == primary:
@@ -237,11 +250,15 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
             readings = _readings(scnn, database[name], secondary_space)
             paired = pair_images(primary_readings, readings, seen=name != held_out,
                                  confidence=config.cmlp.pairing_confidence)
+            inputs, targets = primary_images.rigs, database[name].rigs[paired]
+            if config.cmlp.human_pairs:
+                human_rigs, human_matches = human_examples()
+                inputs = np.concatenate([inputs, human_rigs])
+                targets = np.concatenate([targets, targets[human_matches]])
             model_config = CmlpConfig(primary, name, primary_images.parameters, database[name].parameters)
-            return train_cmlp(config.cmlp, model_config, primary_images.rigs, database[name].rigs[paired], path,
-                              command)[1]
+            return train_cmlp(config.cmlp, model_config, inputs, targets, path, command)[1]
 
-        checkpoint, _ = stage(f"cmlp-{name}", config.cmlp, [scnn_key, database_key], keyed(train_pair))
+        checkpoint, _ = stage(f"cmlp-{name}", config.cmlp, [scnn_key, database_key, rig_key], keyed(train_pair))
         cmlps[name] = Cmlp(CmlpConfig.from_dict(checkpoint["model_config"]))
         cmlps[name].load_state_dict(checkpoint["model"])
         cmlps[name].eval()
@@ -321,6 +338,24 @@ def _rig_examples(hcnn: Hcnn, fcnn: FusedSimilarity, inputs: torch.Tensor, geome
     mirrored = batched(hcnn, inputs.flip(-1), "forward_features")
     return RigExamples(torch.cat([features, mirrored]), classes.repeat(2), torch.cat([targets, targets[:, mirror]]),
                        geometry.repeat(2, 1))
+
+
+@torch.no_grad()
+def _primary_rigs(rigcnn: RigCnn, follow: GeometricFollow, fcnn: FusedSimilarity, humans: Side, characters: Side,
+                  geometry: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """The (N, P) primary rigs the 3D-CNN gives `humans` (their class's expert, followed by their (N, F) raw
+    `geometry`) and the (N,) index of the primary image the f-CNN matches best to each within its class (the
+    expert's training target)."""
+    rigs = follow(RigCnn.select(rigcnn.forward_head(humans.features), humans.classes), humans.classes, geometry)
+    matches = best_matches(fcnn, humans.features, characters.features, (humans.classes, characters.classes))
+    return rigs.numpy(), matches.numpy()
+
+
+def balanced_draw(classes: np.ndarray, per_class: int, seed: int) -> np.ndarray:
+    """Indices drawing `per_class` of each class present in (N,) `classes`, with repeats where it has fewer."""
+    rng = np.random.default_rng(seed)
+    members = [np.flatnonzero(classes == c) for c in np.unique(classes)]
+    return np.concatenate([rng.choice(m, per_class, replace=len(m) < per_class) for m in members])
 
 
 def _readings(scnn: RestRelative, images: CharacterImages, space: GeometrySpace) -> Readings:
