@@ -14,6 +14,7 @@ from exprgen.errors import UserError
 from exprgen.face.align import equalize_histogram
 from exprgen.networks.augment import AugmentConfig, augment
 from exprgen.networks.export import MirrorAveraged, export_onnx, publish
+from exprgen.networks.fit import EpochPlan, fit_epochs, training_dtype
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
 from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict
@@ -176,6 +177,24 @@ def test_bad_configurations_are_refused():
         HcnnConfig(downsample_kernel=3)
     with pytest.raises(UserError, match="schedule"):
         TrainConfig(schedule="exponential")
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_training_uses_bfloat16_only_where_the_cpu_has_it(monkeypatch, tmp_path, native):
+    """Emulated bfloat16 is ten times slower than float32 (an AVX2-only CPU), so it is asked for, not forced."""
+    for probe in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"):
+        monkeypatch.setattr(torch.cpu, probe, lambda: native)
+    model = Hcnn(HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8))
+    dtypes = set()
+    model.stages.register_forward_hook(lambda module, inputs, output: dtypes.add(output.dtype))
+    plan = EpochPlan(1, 10, 0, True, AugmentConfig(), lambda epoch: 0.01)
+    images, labels = torch.rand(20, 1, 16, 16), torch.randint(0, 7, (20,))
+    history = fit_epochs(model, torch.optim.SGD(model.parameters(), lr=0.01), plan, images, labels,
+                         lambda logits, y: (torch.nn.functional.cross_entropy(logits, y), 0.0), dict, [],
+                         lambda history: None)
+    assert len(history) == 1
+    assert dtypes == {torch.bfloat16 if native else torch.float32}
+    assert training_dtype(False) == torch.float32  # not asked for: float32 whatever the CPU
 
 
 @pytest.mark.parametrize(("arguments", "message"), [

@@ -1,5 +1,5 @@
 """The SGD loop every image network trains with (HCNN, SCNN, 3D-CNN): repeatable epochs, a learning rate
-set per step, bfloat16 autocast, progress bars, a checkpoint after every epoch.
+set per step, bfloat16 autocast where the CPU has it, progress bars, a checkpoint after every epoch.
 
     history = fit_epochs(model, optimizer, plan, images, targets, loss, validate, history, save)
 
@@ -19,6 +19,22 @@ from exprgen.errors import UserError
 from exprgen.networks.augment import AugmentConfig, augment_with_flips
 
 
+def native_bf16() -> bool:
+    """Whether this CPU computes bfloat16 in hardware (Intel AMX or AVX512-BF16).
+
+    Elsewhere torch emulates bfloat16, and autocast makes training slower, not faster: on an AMD EPYC with
+    AVX2 only, one HCNN training step (batch 50, two threads) took 2.1 s in bfloat16 against 0.18 s in float32
+    (benchmarks/training_step.py).
+    """
+    probes = ("_is_amx_tile_supported", "_is_avx512_bf16_supported")  # torch.cpu's own capability checks
+    return any(getattr(torch.cpu, probe, lambda: False)() for probe in probes)
+
+
+def training_dtype(bf16: bool) -> torch.dtype:
+    """The dtype the forward and backward passes run in: bfloat16 if asked for and native here, else float32."""
+    return torch.bfloat16 if bf16 and native_bf16() else torch.float32
+
+
 def cosine_rate(lr: float, epoch: float, epochs: int, warmup_epochs: float) -> float:
     """A linear warm-up over `warmup_epochs`, then a cosine decay to 0 at `epochs` (epoch may be fractional)."""
     if epoch < warmup_epochs:
@@ -35,6 +51,7 @@ class EpochPlan:
     batch_size: int
     seed: int
     bf16: bool
+    """bfloat16 autocast where the CPU has it natively (training_dtype)."""
     augment: AugmentConfig
     learning_rate: Callable[[float], float]
     """Learning rate at a fractional epoch."""
@@ -100,6 +117,10 @@ def fit_epochs(
     if steps == 0:
         raise UserError(f"{len(images)} training images are fewer than one batch of {plan.batch_size}")
     seconds = history[-1]["seconds"] if history else 0.0
+    dtype = training_dtype(plan.bf16)
+    if plan.bf16 and dtype != torch.bfloat16:
+        tqdm.write("training in float32: this CPU has no native bfloat16 (AMX or AVX512-BF16), and emulated "
+                   "bfloat16 would be ten times slower")
     for epoch in range(len(history), plan.epochs):
         began = time.perf_counter()
         generator = torch.Generator().manual_seed(plan.seed * 100_003 + epoch)
@@ -116,7 +137,7 @@ def fit_epochs(
                 y = torch.where(mirrored.view(-1, *[1] * (y.ndim - 1)), mirror_targets(y), y)
             for group in optimizer.param_groups:
                 group["lr"] = plan.learning_rate(epoch + step / steps)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=plan.bf16):
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
                 outputs = model(x.contiguous(memory_format=torch.channels_last))
             value, score = loss(outputs.float(), y)
             optimizer.zero_grad(set_to_none=True)

@@ -46,8 +46,9 @@ class TrainConfig:
     warmup_epochs: float = 1.0
     label_smoothing: float = 0.0
     bf16: bool = True
-    """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32):
-    on CPUs with AMX or AVX512-BF16 it trains about 1.5x faster."""
+    """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32) where
+    the CPU has it natively (AMX or AVX512-BF16: about 1.5x faster there); elsewhere in float32, since
+    emulated bfloat16 is ten times slower (exprgen.networks.fit.training_dtype)."""
     train_sets: tuple[str, ...] = ("fer2013-train",)
     train_limit: int | None = None
     """Train on this many images only, drawn at random: the quick mode."""
