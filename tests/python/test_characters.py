@@ -8,7 +8,7 @@ from scipy.spatial import cKDTree
 
 from exprgen.characters.build import MAX_GLB_BYTES, build_character, write_characters
 from exprgen.characters.face import Region
-from exprgen.characters.glb import read_face_mesh, read_glb
+from exprgen.characters.glb import FLOAT, NOISE_FLOOR, read_accessor, read_face_mesh, read_glb
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.characters.poses import CLASSES
 from exprgen.characters.specs import CHARACTERS, MIRA
@@ -57,6 +57,19 @@ def test_committed_characters_are_what_the_generator_writes(rebuilt, manifest):
     fresh = json.loads((rebuilt / "manifest.json").read_text())
     assert fresh["characters"] == manifest["characters"]
     assert fresh["classes"] == manifest["classes"] == list(CLASSES)
+
+
+def test_no_written_value_is_rounding_noise():
+    """Values that cancel to zero are written as +0, not as CPU-dependent noise, so builds on different CPUs
+    (AVX2 or AVX512) write the same bytes."""
+    for name in NAMES:
+        document, blob = read_glb((MODELS_DIR / "characters" / f"{name}.glb").read_bytes())
+        for index, accessor in enumerate(document["accessors"]):
+            if accessor["componentType"] != FLOAT or "bufferView" not in accessor and "sparse" not in accessor:
+                continue
+            values = read_accessor(document, blob, index)
+            noise = (np.abs(values) < NOISE_FLOOR) & ((values != 0) | np.signbit(values))
+            assert not noise.any(), f"{name}.glb accessor {index}: {values[noise][:3]}"
 
 
 def test_manifest_describes_every_character_file(manifest):

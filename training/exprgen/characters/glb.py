@@ -11,6 +11,18 @@ import pygltflib as gl
 
 FLOAT, UINT16, UINT32 = gl.FLOAT, gl.UNSIGNED_SHORT, gl.UNSIGNED_INT
 MOVE_EPSILON = 1e-5  # below this a vertex counts as not moved by a target
+NOISE_FLOOR = 1e-12
+"""Written values smaller than this become 0. They are rounding noise where a value cancels to zero (a
+vertex on the mirror plane, a delta along an axis it does not move on), and that noise depends on the CPU's
+vector instructions: an AVX2-only CPU left 1e-16 where an AVX512 one left 0, so the GLBs differed in a few
+hundred bytes. Flushed, a build writes the same bytes on either (a character is metres wide; float32 resolves
+about 1e-7 of that)."""
+
+
+def _without_noise(array: np.ndarray) -> np.ndarray:
+    """`array` as contiguous float32 with |values| under NOISE_FLOOR set to 0."""
+    array = np.ascontiguousarray(array, dtype=np.float32)
+    return np.where(np.abs(array) < NOISE_FLOOR, np.float32(0), array)
 
 
 @dataclass
@@ -51,7 +63,7 @@ class GlbWriter:
         return len(self.gltf.bufferViews) - 1
 
     def _accessor(self, array: np.ndarray, kind: str, with_bounds: bool = False, target=gl.ARRAY_BUFFER) -> int:
-        array = np.ascontiguousarray(array, dtype=np.float32)
+        array = _without_noise(array)
         view = self._view(array.tobytes(), target)
         accessor = gl.Accessor(bufferView=view, componentType=FLOAT, count=len(array), type=kind)
         if with_bounds:
@@ -70,7 +82,7 @@ class GlbWriter:
 
     def _sparse(self, dense: np.ndarray, moved: np.ndarray, with_bounds: bool) -> int:
         """A VEC3 accessor that is zero except at `moved` vertices."""
-        dense = dense.astype(np.float32)
+        dense = _without_noise(dense)
         index = np.nonzero(moved)[0]
         index_type, component = (np.uint16, UINT16) if len(dense) < 65535 else (np.uint32, UINT32)
         accessor = gl.Accessor(byteOffset=None, componentType=FLOAT, count=len(dense), type=gl.VEC3)
