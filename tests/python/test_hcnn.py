@@ -13,11 +13,13 @@ from exprgen.data.expressions import expression_classes, load_faces
 from exprgen.errors import UserError
 from exprgen.face.align import equalize_histogram
 from exprgen.networks.augment import AugmentConfig, augment
-from exprgen.networks.export import MirrorAveraged, export_onnx, publish
+from exprgen.networks.export import export_checked, export_onnx, publish
 from exprgen.networks.fit import EpochPlan, fit_epochs, training_dtype
+from exprgen.networks.float16 import with_float16_weights
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
 from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict
+from exprgen.networks.views import ViewAveraged, zoom_matrix
 from exprgen.paths import MANIFEST_PATH
 
 @pytest.fixture(scope="module")
@@ -85,29 +87,97 @@ def test_resume_refuses_a_file_that_is_no_checkpoint(tmp_path, exprgen_command):
     assert "is not a readable checkpoint" in result.stderr
 
 
-@pytest.mark.parametrize("mirror", [False, True])
-def test_onnx_export_agrees_with_torch(tmp_path, mirror):
-    import onnxruntime
-
+def trained_looking_hcnn(config: HcnnConfig = HcnnConfig()) -> Hcnn:
+    """Random weights, and batch norm statistics that are not the identity (a few batches in training mode)."""
     torch.manual_seed(0)
-    model = Hcnn(HcnnConfig())
-    with torch.no_grad():  # a few training batches so batch norm's running statistics are not the identity
+    model = Hcnn(config)
+    with torch.no_grad():
         for _ in range(3):
             model(torch.rand(50, 1, 48, 48))
-    model.eval()
-    onnx_bytes = export_onnx(model, tmp_path / "hcnn.onnx", mirror=mirror)
+    return model.eval()
+
+
+@pytest.mark.parametrize("zooms", [None, (1.0,), (1.15,), (1.0, 1.2)])
+def test_onnx_export_agrees_with_torch(tmp_path, zooms):
+    import onnxruntime
+
+    model = trained_looking_hcnn()
+    onnx_bytes = export_onnx(model, tmp_path / "hcnn.onnx", zooms=zooms)
     assert (tmp_path / "hcnn.onnx").read_bytes() == onnx_bytes
     assert len(onnx_bytes) <= 3_000_000  # the browser's budget
 
     session = onnxruntime.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     images = torch.rand(7, 1, 48, 48, generator=torch.Generator().manual_seed(5))
     (actual,) = session.run(["logits"], {"input": images.numpy()})
-    reference = MirrorAveraged(model) if mirror else model
+    rounded = with_float16_weights(model)  # what the file stores
+    reference = rounded if zooms is None else ViewAveraged(rounded, zooms)
     with torch.no_grad():
         expected = reference(images).numpy()
+        unrounded = (model if zooms is None else ViewAveraged(model, zooms))(images).numpy()
     assert np.abs(actual - expected).max() < 1e-4
+    assert 0 < np.abs(actual - unrounded).max() < 2e-2  # float16 weights move the logits a little
     (of_mirrors,) = session.run(["logits"], {"input": images.flip(-1).numpy()})
-    assert np.allclose(of_mirrors, actual, atol=1e-5) == mirror  # averaging makes a face and its mirror agree
+    # Averaging over the mirror images makes a face and its mirror agree.
+    assert np.allclose(of_mirrors, actual, atol=1e-5) == (zooms is not None)
+
+
+def test_float16_storage_halves_the_file_and_keeps_float32_arithmetic(tmp_path):
+    import onnx
+    from onnx import numpy_helper
+
+    model = trained_looking_hcnn()
+    stored = onnx.load_from_string(export_onnx(model, tmp_path / "half.onnx"))
+    full = export_checked(ViewAveraged(model), tmp_path / "full.onnx", (1, 48, 48), ["logits"],
+                          float16_weights=False)
+    assert len(stored.SerializeToString()) < 0.55 * len(full)
+    halves = [i for i in stored.graph.initializer if i.data_type == onnx.TensorProto.FLOAT16]
+    weights = sum(p.numel() for p in model.parameters())
+    assert sum(numpy_helper.to_array(i).size for i in halves) > 0.99 * weights
+    casts = [n for n in stored.graph.node if n.op_type == "Cast"]
+    assert len(casts) == len(halves)
+    # Inputs and outputs stay float32: clients see the same tensors.
+    assert {v.type.tensor_type.elem_type for v in [*stored.graph.input, *stored.graph.output]} == {
+        onnx.TensorProto.FLOAT}
+
+
+def test_float16_weights_fold_batch_norm_and_keep_the_function():
+    model = trained_looking_hcnn()
+    rounded = with_float16_weights(model)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in rounded.modules())
+    assert any(isinstance(m, torch.nn.BatchNorm2d) for m in model.modules())  # the original is left alone
+    for module in rounded.modules():
+        if isinstance(module, (torch.nn.Conv2d, torch.nn.Linear)):
+            assert torch.equal(module.weight, module.weight.half().float())
+    images = torch.rand(5, 1, 48, 48, generator=torch.Generator().manual_seed(1))
+    with torch.no_grad():
+        assert torch.allclose(rounded(images), model(images), atol=2e-2)
+        assert torch.equal(rounded(images).argmax(1), model(images).argmax(1))
+
+
+@pytest.mark.parametrize("zoom", [1.0, 1.1, 1.15, 1.3])
+def test_zoom_matrix_resamples_as_grid_sample_does(zoom):
+    images = torch.rand(3, 2, 48, 48, generator=torch.Generator().manual_seed(2))
+    theta = torch.tensor([[1 / zoom, 0, 0], [0, 1 / zoom, 0]]).expand(3, 2, 3)
+    grid = torch.nn.functional.affine_grid(theta, list(images.shape), align_corners=False)
+    expected = torch.nn.functional.grid_sample(images, grid, mode="bilinear", padding_mode="border",
+                                               align_corners=False)
+    matrix = zoom_matrix(48, zoom)
+    assert torch.allclose(matrix @ images @ matrix.T, expected, atol=1e-5)
+    with pytest.raises(ValueError, match="at least 1"):
+        zoom_matrix(48, 0.9)
+
+
+def test_view_averaging_means_each_zoom_and_its_mirror():
+    model = trained_looking_hcnn()
+    images = torch.rand(4, 1, 48, 48, generator=torch.Generator().manual_seed(3))
+    zoom = zoom_matrix(48, 1.2)
+    with torch.no_grad():
+        views = [images, images.flip(-1), zoom @ images @ zoom.T, (zoom @ images @ zoom.T).flip(-1)]
+        expected = torch.stack([model(v) for v in views]).mean(0)
+        assert torch.allclose(ViewAveraged(model, (1.0, 1.2))(images), expected, atol=1e-5)
+        assert torch.allclose(ViewAveraged(model)(images), (model(images) + model(images.flip(-1))) / 2, atol=1e-6)
+    with pytest.raises(ValueError, match="at least one zoom"):
+        ViewAveraged(model, ())
 
 
 @needs_data

@@ -12,9 +12,9 @@ from exprgen.characters.specs import BOLT, BRUNO, FINN, MIRA
 from exprgen.characters.variants import PROPORTIONS, VariantConfig, variant_specs, write_variants
 from exprgen.data.characters import CharacterImages
 from exprgen.manifest import read_manifest
-from exprgen.networks.export import MirrorAveraged
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.scnn import RestRelative
+from exprgen.networks.views import ViewAveraged
 from exprgen.paths import MODELS_DIR
 from exprgen.transfer.data import pair_input
 from exprgen.transfer.runtime import TransferNetworks
@@ -54,8 +54,8 @@ def test_mirroring_flips_the_image_and_its_rest_together():
     reader = small_reader()
     pairs = pair_input(crops(2, 3), crops(1, 4)[0])
     with torch.no_grad():
-        mirrored = MirrorAveraged(reader)(pairs.flip(-1))
-        assert torch.allclose(MirrorAveraged(reader)(pairs), mirrored, atol=1e-5)
+        mirrored = ViewAveraged(reader)(pairs.flip(-1))
+        assert torch.allclose(ViewAveraged(reader)(pairs), mirrored, atol=1e-5)
 
 
 def test_a_checkpoint_loads_as_the_reader_it_was_trained_as():

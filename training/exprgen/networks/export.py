@@ -12,8 +12,10 @@ from torch import nn
 
 from exprgen.data.expressions import expression_classes
 from exprgen.manifest import update_manifest
+from exprgen.networks.float16 import store_float16, with_float16_weights
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
+from exprgen.networks.views import FACE_AND_MIRROR, ViewAveraged
 
 NETWORK_NAME = "hcnn"
 FILE_NAME = "hcnn.onnx"
@@ -21,45 +23,32 @@ INPUT_NAME = "input"
 OUTPUT_NAME = "logits"
 OPSET = 17
 TOLERANCE = 1e-4
+HCNN_VIEW_ZOOMS = FACE_AND_MIRROR
+"""The views the HCNN's graphs (hcnn.onnx, transfer.onnx's face pass) average: the face and its mirror.
+The shipped network read faces zoomed 1.1x into their centre better (FER2013 test 66.2% against 65.1%),
+but in the transfer graph they took the unseen Bolt's agreement under issue 4's 85% (84.2%); see
+models/MODEL_CARD.md."""
 
 
 class ExportError(RuntimeError):
     """The exported graph does not compute what the torch model computes."""
 
 
-class MirrorAveraged(nn.Module):
-    """A network's outputs averaged over each face and its mirror image.
-
-    Flips are training augmentation, so both views are faces the network knows; averaging them gained 0.6
-    points on FER2013 test (64.5% to 65.1%, the CPU recipe's model) for twice a sub-millisecond network. It
-    lives inside the exported graph, so every client gets it without code of its own. `permutation` reorders
-    the mirror's outputs first where they have a left and a right (a rig's _L and _R controls).
-    """
-
-    def __init__(self, model: nn.Module, permutation: list[int] | None = None) -> None:
-        super().__init__()
-        self.model = model
-        self.permutation = permutation
-
-    def forward(self, images: torch.Tensor) -> torch.Tensor:
-        n = images.shape[0]
-        outputs = self.model(torch.cat([images, images.flip(-1)]))  # (2N, outputs): faces, then mirrors
-        mirrored = outputs[n:] if self.permutation is None else outputs[n:, self.permutation]
-        return (outputs[:n] + mirrored) / 2  # (N, outputs)
-
-
-def export_onnx(model: Hcnn, path: Path, mirror: bool = True, tolerance: float = TOLERANCE,
-                check_batches: int = 4) -> bytes:
-    """Write the HCNN `model` to `path` as ONNX (see export_checked) and return the file's bytes; with
-    `mirror`, the graph averages each face's logits with its mirror image's (MirrorAveraged)."""
+def export_onnx(model: Hcnn, path: Path, zooms: tuple[float, ...] | None = HCNN_VIEW_ZOOMS,
+                tolerance: float = TOLERANCE, check_batches: int = 4) -> bytes:
+    """Write the HCNN `model` to `path` as ONNX (see export_checked) and return the file's bytes; the graph
+    averages each face's logits over its views at `zooms` and their mirror images (ViewAveraged), or
+    gives the network's own logits with `zooms` None."""
     c = model.config
-    return export_checked(MirrorAveraged(model) if mirror else model, path, (c.in_channels, c.image_size, c.image_size),
-                          [OUTPUT_NAME], tolerance, check_batches)
+    graph = model if zooms is None else ViewAveraged(model, zooms, image_size=c.image_size)
+    return export_checked(graph, path, (c.in_channels, c.image_size, c.image_size), [OUTPUT_NAME], tolerance,
+                          check_batches)
 
 
 def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, int], output_names: list[str],
                    tolerance: float = TOLERANCE, check_batches: int = 4,
-                   extra_inputs: dict[str, Callable[[int, torch.Generator], torch.Tensor]] | None = None) -> bytes:
+                   extra_inputs: dict[str, Callable[[int, torch.Generator], torch.Tensor]] | None = None,
+                   float16_weights: bool = True) -> bytes:
     """Write `model` (images (N, *image_shape) in, a tensor or a tuple of them out) to `path` as ONNX, batch
     dimension dynamic, input named INPUT_NAME, and return the file's bytes. `extra_inputs` names the model's
     further inputs, in order, each with a function (batch size, generator) -> a plausible batch of it.
@@ -67,14 +56,16 @@ def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, in
     Before anything is written, onnxruntime runs the graph on `check_batches` random batches (sizes 1 to 50,
     pixels uniform in [0, 1], extra inputs drawn by their functions, a fixed seed) and every output must
     match torch's within `tolerance` (absolute), else ExportError. The model is exported in evaluation mode
-    (dropout off, batch norm on its running statistics) and in float32, whatever precision it was trained in.
+    (dropout off, batch norm on its running statistics) and in float32, whatever precision it was trained in;
+    with `float16_weights` its weights are rounded to float16 and stored so, half the file
+    (exprgen.networks.float16), and torch's side of the check runs the rounded weights.
 
     The TorchScript-based exporter is used (`dynamo=False`): these plain convolution stacks need nothing the
     torch.export-based one adds, and that one needs the extra `onnxscript` package.
     """
     import onnxruntime
 
-    model = model.eval().float()
+    model = with_float16_weights(model) if float16_weights else model.eval().float()
     extra_inputs = extra_inputs or {}
     input_names = [INPUT_NAME, *extra_inputs]
 
@@ -91,7 +82,7 @@ def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, in
             input_names=input_names, output_names=output_names,
             dynamic_axes={name: {0: "batch"} for name in [*input_names, *output_names]},
         )
-    onnx_bytes = buffer.getvalue()
+    onnx_bytes = store_float16(buffer.getvalue()) if float16_weights else buffer.getvalue()
 
     session = onnxruntime.InferenceSession(onnx_bytes, providers=["CPUExecutionProvider"])
     generator = torch.Generator().manual_seed(0)

@@ -33,11 +33,12 @@ from exprgen.data.expressions import expression_classes
 from exprgen.geometry.features import FEATURES, HUMAN_LANDMARKS
 from exprgen.manifest import update_manifest
 from exprgen.networks.cmlp import Cmlp
-from exprgen.networks.export import INPUT_NAME, OUTPUT_NAME, MirrorAveraged, export_checked
+from exprgen.networks.export import HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked
 from exprgen.networks.follow import GeometricFollow
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
 from exprgen.networks.rigcnn import RigCnn, mirror_permutation
+from exprgen.networks.views import ViewAveraged
 from exprgen.transfer.pipeline import TrainedPipeline
 
 TRANSFER_FILE = "transfer.onnx"
@@ -54,7 +55,7 @@ def rig_output(character: str) -> str:
 class FacePass(nn.Module):
     """The HCNN's convolutions once, then both heads on their features: (N, 1, 48, 48) images ->
     (N, classes + classes * parameters), the HCNN's logits then every class's 3D-CNN expert rig, flattened
-    (one tensor, so MirrorAveraged can average it over each face and its mirror image)."""
+    (one tensor, so ViewAveraged can average it over each face's views and their mirror images)."""
 
     def __init__(self, hcnn: Hcnn, rigcnn: RigCnn) -> None:
         super().__init__()
@@ -81,7 +82,7 @@ class TransferGraph(nn.Module):
     def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, follow: GeometricFollow, cmlps: dict[str, Cmlp]) -> None:
         super().__init__()
         face_pass = FacePass(hcnn, rigcnn)
-        self.faces = MirrorAveraged(face_pass, face_pass.mirror_permutation())
+        self.faces = ViewAveraged(face_pass, HCNN_VIEW_ZOOMS, face_pass.mirror_permutation(), hcnn.config.image_size)
         self.classes = rigcnn.config.classes
         self.parameters = len(rigcnn.config.parameters)
         self.follow = follow
@@ -89,7 +90,7 @@ class TransferGraph(nn.Module):
         self.cmlps = nn.ModuleList(cmlps.values())
 
     def forward(self, images: torch.Tensor, geometry: torch.Tensor) -> tuple[torch.Tensor, ...]:
-        both = self.faces(images)  # (N, classes + classes * parameters), mirror-averaged
+        both = self.faces(images)  # (N, classes + classes * parameters), averaged over the views
         logits = both[:, :self.classes]
         experts = both[:, self.classes:].reshape(-1, self.classes, self.parameters)  # (N, classes, parameters)
         classes = logits.argmax(1)
@@ -115,8 +116,8 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
     transfer_bytes = export_checked(graph, models_dir / TRANSFER_FILE, shape, outputs,
                                     extra_inputs={GEOMETRY_INPUT: plausible_geometry})
     pair_shape = (2, c.image_size, c.image_size)
-    scnn_bytes = export_checked(MirrorAveraged(trained.scnn), models_dir / SCNN_FILE, pair_shape, [OUTPUT_NAME])
-    judge_bytes = export_checked(MirrorAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
+    scnn_bytes = export_checked(ViewAveraged(trained.scnn), models_dir / SCNN_FILE, pair_shape, [OUTPUT_NAME])
+    judge_bytes = export_checked(ViewAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
     classes = list(expression_classes())
     parameters = {primary: list(trained.rigcnn.config.parameters),
                   **{name: list(cmlp.config.outputs) for name, cmlp in trained.cmlps.items()}}
