@@ -4,9 +4,10 @@
     onnx_bytes = store_float16(onnx_bytes)       # float16-exact initializers stored as float16 + Cast
 
 The browser downloads every network before it can read a face, and the weights are nearly all of each
-file. Rounding them to float16 moves the HCNN's logits by about 1e-3 (its accuracy not at all, measured on
-the deeper network of models/MODEL_CARD.md); storing them as float16 with a Cast to float32 keeps every
-computation in float32, so onnxruntime's kernels, speed and agreement with torch stay as they were.
+file. Rounding a weight to float16 changes it by at most 1/2048 of itself (the deeper network of
+models/MODEL_CARD.md reached its 69.0% on FER2013 test through float16 weights); storing them as float16
+with a Cast to float32 keeps every computation in float32, so onnxruntime's kernels, speed and agreement
+with torch stay as they were.
 export_checked rounds the torch model first, so its check (onnxruntime against torch within 1e-4) compares
 the graph with the very weights it stores.
 """
