@@ -26,7 +26,9 @@ from exprgen.paths import MANIFEST_PATH
 def quick_run(tmp_path_factory, exprgen_command):
     """One `exprgen train hcnn --quick` run, shared by the tests that need a trained model."""
     out = tmp_path_factory.mktemp("hcnn-quick")
-    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--out", str(out)],
+    # Two threads: this 2-core machine runs nothing else meanwhile, and on a CPU without native bfloat16 one
+    # thread takes 2.8 minutes (1.8 on two).
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "2", "--out", str(out)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     return out / "last.pt"
@@ -50,7 +52,7 @@ def test_checkpoint_carries_its_configuration(quick_run):
     assert HcnnConfig.from_dict(checkpoint["model_config"]) == HcnnConfig()
     assert TrainConfig.from_dict(checkpoint["train_config"]) == TrainConfig.quick()
     assert [e["epoch"] for e in checkpoint["history"]] == list(range(1, TrainConfig.quick().epochs + 1))
-    assert checkpoint["command"] == "exprgen train hcnn --quick --threads 1"  # the recipe, without --out
+    assert checkpoint["command"] == "exprgen train hcnn --quick --threads 2"  # the recipe, without --out
 
 
 @needs_data

@@ -35,7 +35,9 @@ def add_network_commands(commands: argparse._SubParsersAction) -> None:
     hcnn.add_argument("--resume", type=Path, metavar="CKPT", help="continue the run of this checkpoint")
     hcnn.add_argument("--threads", type=int, default=1,
                       help="CPU threads for torch (default 1: with other work on a 2-core machine a second thread "
-                      "mostly waits; --quick took 4.3 minutes on two against 70 to 90 seconds on one)")
+                      "mostly waits, and --quick took 4.3 minutes on two against 70 to 90 seconds on one; with "
+                      "nothing else running two are faster: --quick 1.8 minutes against 2.8 on a CPU without "
+                      "native bfloat16)")
     hcnn.set_defaults(run=_train_hcnn)
     add_train_all(train)
 

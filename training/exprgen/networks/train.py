@@ -71,7 +71,8 @@ class TrainConfig:
     @classmethod
     def quick(cls) -> "TrainConfig":
         """A small subset for the test suite: well above chance (about 38% on FER2013) in 70 to 90 seconds on
-        one core of this machine."""
+        one core of an Intel host with AMX; in float32 on an AMD EPYC without native bfloat16, 1.8 minutes on
+        two threads (2.8 on one)."""
         return cls(epochs=6, lr=0.05, train_limit=4000, validation_limit=1000)
 
     def learning_rate(self, epoch: float) -> float:
