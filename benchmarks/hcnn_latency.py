@@ -6,12 +6,16 @@ path (detection, alignment, equalization, classifier) on test photos of a few si
 (benchmarks/face_pipeline.py's photos and timing). Issue 3's budget: at most 5 ms per face for the
 detector plus the expression network.
 
-    .venv/bin/python benchmarks/hcnn_latency.py [--runs 200]
+    .venv/bin/python benchmarks/hcnn_latency.py [--runs 200] [--model PATH]
+
+`--model` times another classifier graph (a candidate exported with exprgen.networks.export.export_onnx:
+input `input`, output `logits`) in place of the manifest's.
 """
 
 import argparse
 import json
 import sys
+from pathlib import Path
 
 import numpy as np
 import onnxruntime
@@ -25,23 +29,28 @@ from exprgen.networks.preprocess import equalize, to_tensor
 from face_pipeline import SIZES, test_photo, timing
 
 
-def classifier_session() -> onnxruntime.InferenceSession:
-    manifest = json.loads(paths.MANIFEST_PATH.read_text())
-    entries = [n for n in manifest.get("networks", []) if n["name"] == NETWORK_NAME]
-    if not entries:
-        sys.exit("hcnn_latency.py: models/manifest.json has no hcnn network; run `exprgen export hcnn`")
+def classifier_session(model: Path | None) -> onnxruntime.InferenceSession:
+    if model is None:
+        manifest = json.loads(paths.MANIFEST_PATH.read_text())
+        entries = [n for n in manifest.get("networks", []) if n["name"] == NETWORK_NAME]
+        if not entries:
+            sys.exit("hcnn_latency.py: models/manifest.json has no hcnn network; run `exprgen export hcnn`")
+        model = paths.MODELS_DIR / entries[0]["file"]
+    if not model.is_file():
+        sys.exit(f"hcnn_latency.py: {model} does not exist")
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = 1
     options.inter_op_num_threads = 1
-    return onnxruntime.InferenceSession(str(paths.MODELS_DIR / entries[0]["file"]), options,
-                                        providers=["CPUExecutionProvider"])
+    return onnxruntime.InferenceSession(str(model), options, providers=["CPUExecutionProvider"])
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=200, help="timed runs per figure (default %(default)s)")
-    runs = parser.parse_args().runs
-    session = classifier_session()
+    parser.add_argument("--model", type=Path, help="a classifier graph to time instead of models/hcnn.onnx")
+    args = parser.parse_args()
+    runs = args.runs
+    session = classifier_session(args.model)
 
     def classify(crop: np.ndarray) -> np.ndarray:
         return session.run([OUTPUT_NAME], {INPUT_NAME: to_tensor(equalize(crop[None])).numpy()})[0]
