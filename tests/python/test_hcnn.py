@@ -12,13 +12,13 @@ from face_photos import needs_data
 from exprgen.data.expressions import expression_classes, load_faces
 from exprgen.errors import UserError
 from exprgen.face.align import equalize_histogram
-from exprgen.networks.augment import AugmentConfig, augment
+from exprgen.networks.augment import AugmentConfig, augment, augment_with_flips
 from exprgen.networks.export import export_checked, export_onnx, publish
 from exprgen.networks.fit import EpochPlan, fit_epochs, training_dtype
 from exprgen.networks.float16 import with_float16_weights
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
-from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict
+from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict, train_hcnn
 from exprgen.networks.views import ViewAveraged, zoom_matrix
 from exprgen.paths import MANIFEST_PATH
 
@@ -233,6 +233,35 @@ def test_augment_without_randomness_is_the_identity_and_flips_mirror():
     assert varied.shape == images.shape and not torch.allclose(varied, images, atol=1e-2)
 
 
+def test_augment_to_a_smaller_size_scales_the_same_crop():
+    """Progressive resizing's small epochs: the crop a full-size epoch would see, in fewer pixels."""
+    resize = torch.nn.functional.interpolate
+    images = resize(torch.rand(3, 1, 6, 6), size=(48, 48), mode="bilinear", align_corners=False)  # smooth faces
+    still = AugmentConfig(flip=False, max_rotation=0.0, max_zoom=1.0, max_shift=0.0)
+    small, _ = augment_with_flips(images, still, torch.Generator().manual_seed(0), size=32)
+    assert small.shape == (3, 1, 32, 32)
+    assert torch.allclose(small, resize(images, size=(32, 32), mode="bilinear", align_corners=False), atol=1e-5)
+
+    def crop(seed: int, size: int | None) -> torch.Tensor:
+        return augment_with_flips(images, AugmentConfig(), torch.Generator().manual_seed(seed), size)[0]
+
+    full_scaled = resize(crop(1, None), size=(32, 32), mode="bilinear", align_corners=False)
+    same = (crop(1, 32) - full_scaled).abs().mean()
+    other = (crop(2, 32) - full_scaled).abs().mean()
+    assert same < 0.01 < other  # the same random crop (resampled once instead of twice), not another one
+
+
+def test_progressive_resizing_trains_the_first_epochs_small():
+    model = Hcnn(HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8))
+    sizes = []
+    model.stages.register_forward_pre_hook(lambda module, inputs: sizes.append(inputs[0].shape[-1]))
+    plan = EpochPlan(3, 10, 0, False, AugmentConfig(), lambda epoch: 0.01, small_size=8, small_epochs=2)
+    images, labels = torch.rand(20, 1, 16, 16), torch.randint(0, 7, (20,))
+    fit_epochs(model, torch.optim.SGD(model.parameters(), lr=0.01), plan, images, labels,
+               lambda logits, y: (torch.nn.functional.cross_entropy(logits, y), 0.0), dict, [], lambda history: None)
+    assert sizes == [8, 8, 8, 8, 16, 16]  # two steps an epoch
+
+
 def test_features_and_head_compose_to_the_forward_pass():
     model = Hcnn(HcnnConfig()).eval()
     images = torch.rand(2, 1, 48, 48)
@@ -249,6 +278,14 @@ def test_bad_configurations_are_refused():
         HcnnConfig(downsample_kernel=3)
     with pytest.raises(UserError, match="schedule"):
         TrainConfig(schedule="exponential")
+    with pytest.raises(UserError, match="needs a small_size"):
+        TrainConfig(small_epochs=5)
+
+
+def test_a_small_size_the_stages_cannot_halve_is_refused(tmp_path):
+    with pytest.raises(UserError, match="multiple of 8"):
+        train_hcnn(TrainConfig(epochs=1, small_size=36, small_epochs=1), HcnnConfig(), tmp_path)
+    assert not (tmp_path / "last.pt").exists()
 
 
 @pytest.mark.parametrize("native", [True, False])

@@ -31,11 +31,13 @@ def augment(images: torch.Tensor, config: AugmentConfig, generator: torch.Genera
 
 
 def augment_with_flips(
-    images: torch.Tensor, config: AugmentConfig, generator: torch.Generator
+    images: torch.Tensor, config: AugmentConfig, generator: torch.Generator, size: int | None = None
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Like `augment`, and which images were mirrored ((N,) bool): a target with a left and a right side
-    (a rig's _L and _R controls) has to be mirrored with its image."""
-    n = images.shape[0]
+    (a rig's _L and _R controls) has to be mirrored with its image. With `size`, the crops are scaled to
+    (size, size) instead of back to (H, W): the same faces, fewer pixels (progressive resizing trains its
+    first epochs so)."""
+    n, channels, height, width = images.shape
 
     def uniform(low: float, high: float) -> torch.Tensor:
         return low + (high - low) * torch.rand(n, generator=generator)
@@ -52,6 +54,7 @@ def augment_with_flips(
         torch.stack([cos * mirror, -sin, shift[:, 0]], dim=1),
         torch.stack([sin * mirror, cos, shift[:, 1]], dim=1),
     ], dim=1)  # (N, 2, 3)
-    grid = F.affine_grid(theta, list(images.shape), align_corners=False)  # (N, H, W, 2)
+    out_height, out_width = (size, size) if size else (height, width)
+    grid = F.affine_grid(theta, [n, channels, out_height, out_width], align_corners=False)  # (N, H', W', 2)
     warped = F.grid_sample(images, grid, mode="bilinear", padding_mode="border", align_corners=False)
     return warped, mirror < 0

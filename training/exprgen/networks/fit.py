@@ -55,6 +55,14 @@ class EpochPlan:
     augment: AugmentConfig
     learning_rate: Callable[[float], float]
     """Learning rate at a fractional epoch."""
+    small_size: int | None = None
+    small_epochs: int = 0
+    """Progressive resizing: the first `small_epochs` epochs train on crops scaled to small_size x small_size
+    (augment_with_flips' `size`), the rest at the images' own size."""
+
+    def image_size(self, epoch: int) -> int | None:
+        """The side epoch `epoch` (from 0) trains at; None: the images' own."""
+        return self.small_size if epoch < self.small_epochs else None
 
 
 @dataclass(frozen=True)
@@ -131,7 +139,7 @@ def fit_epochs(
         bar = tqdm(range(steps), desc=f"epoch {epoch + 1}/{plan.epochs}", unit=" batch", leave=False)
         for step in bar:
             batch = order[step * plan.batch_size:(step + 1) * plan.batch_size]
-            x, mirrored = augment_with_flips(images[batch], plan.augment, generator)
+            x, mirrored = augment_with_flips(images[batch], plan.augment, generator, plan.image_size(epoch))
             y = targets[batch]
             if mirror_targets is not None:
                 y = torch.where(mirrored.view(-1, *[1] * (y.ndim - 1)), mirror_targets(y), y)

@@ -45,6 +45,11 @@ class TrainConfig:
     step_epochs: int = 10
     warmup_epochs: float = 1.0
     label_smoothing: float = 0.0
+    small_size: int | None = None
+    small_epochs: int = 0
+    """Progressive resizing: the first `small_epochs` epochs train on crops scaled to small_size x small_size,
+    the rest at the model's 48x48. The network is convolutional up to its global average pool, so the same
+    weights read either size, and a step costs about (small_size / 48)^2 of a full one."""
     bf16: bool = True
     """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32) where
     the CPU has it natively (AMX or AVX512-BF16: about 1.5x faster there); elsewhere in float32, since
@@ -62,6 +67,8 @@ class TrainConfig:
         if self.epochs < 1 or self.batch_size < 1 or self.lr <= 0:
             raise UserError(f"epochs, batch size and learning rate must be positive: {self.epochs}, "
                             f"{self.batch_size}, {self.lr}")
+        if self.small_epochs and not self.small_size:
+            raise UserError(f"small_epochs {self.small_epochs} needs a small_size to train those epochs at")
 
     @classmethod
     def paper(cls) -> "TrainConfig":
@@ -135,13 +142,16 @@ def _optimizer(model: Hcnn, config: TrainConfig) -> torch.optim.SGD:
 def _train(model: Hcnn, optimizer: torch.optim.SGD, config: TrainConfig, history: list[dict], out_dir: Path,
            command: str) -> TrainResult:
     """The epochs from len(history) to config.epochs."""
+    if config.small_size and config.small_size % 2 ** (len(model.config.widths) - 1):
+        raise UserError(f"small_size {config.small_size} must halve {len(model.config.widths) - 1} times, as the "
+                        f"model's stages do (a multiple of {2 ** (len(model.config.widths) - 1)})")
     train, validation = training_data(config)
     images, labels = to_tensor(train.images), torch.from_numpy(train.labels)
     validation_images, validation_labels = to_tensor(validation.images), torch.from_numpy(validation.labels)
     out_dir.mkdir(parents=True, exist_ok=True)
     checkpoint_path = out_dir / "last.pt"
     plan = EpochPlan(config.epochs, config.batch_size, config.seed, config.bf16, config.augment,
-                     config.learning_rate)
+                     config.learning_rate, config.small_size, config.small_epochs)
 
     def loss(logits: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, float]:
         value = F.cross_entropy(logits, y, label_smoothing=config.label_smoothing)
