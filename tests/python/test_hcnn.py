@@ -99,12 +99,13 @@ def trained_looking_hcnn(config: HcnnConfig = HcnnConfig()) -> Hcnn:
     return model.eval()
 
 
-@pytest.mark.parametrize("zooms", [None, (1.0,), (1.15,), (1.0, 1.2)])
-def test_onnx_export_agrees_with_torch(tmp_path, zooms):
+@pytest.mark.parametrize("zooms, mirror", [(None, True), ((1.0,), True), ((1.15,), True), ((1.0, 1.2), True),
+                                           ((1.15,), False)])
+def test_onnx_export_agrees_with_torch(tmp_path, zooms, mirror):
     import onnxruntime
 
     model = trained_looking_hcnn()
-    onnx_bytes = export_onnx(model, tmp_path / "hcnn.onnx", zooms=zooms)
+    onnx_bytes = export_onnx(model, tmp_path / "hcnn.onnx", zooms=zooms, mirror=mirror)
     assert (tmp_path / "hcnn.onnx").read_bytes() == onnx_bytes
     assert len(onnx_bytes) <= 3_000_000  # the browser's budget
 
@@ -112,15 +113,15 @@ def test_onnx_export_agrees_with_torch(tmp_path, zooms):
     images = torch.rand(7, 1, 48, 48, generator=torch.Generator().manual_seed(5))
     (actual,) = session.run(["logits"], {"input": images.numpy()})
     rounded = with_float16_weights(model)  # what the file stores
-    reference = rounded if zooms is None else ViewAveraged(rounded, zooms)
+    reference = rounded if zooms is None else ViewAveraged(rounded, zooms, mirror=mirror)
     with torch.no_grad():
         expected = reference(images).numpy()
-        unrounded = (model if zooms is None else ViewAveraged(model, zooms))(images).numpy()
+        unrounded = (model if zooms is None else ViewAveraged(model, zooms, mirror=mirror))(images).numpy()
     assert np.abs(actual - expected).max() < 1e-4
     assert 0 < np.abs(actual - unrounded).max() < 2e-2  # float16 weights move the logits a little
     (of_mirrors,) = session.run(["logits"], {"input": images.flip(-1).numpy()})
     # Averaging over the mirror images makes a face and its mirror agree.
-    assert np.allclose(of_mirrors, actual, atol=1e-5) == (zooms is not None)
+    assert np.allclose(of_mirrors, actual, atol=1e-5) == (zooms is not None and mirror)
 
 
 def test_float16_storage_halves_the_file_and_keeps_float32_arithmetic(tmp_path):
@@ -169,7 +170,7 @@ def test_zoom_matrix_resamples_as_grid_sample_does(zoom):
         zoom_matrix(48, 0.9)
 
 
-def test_view_averaging_means_each_zoom_and_its_mirror():
+def test_view_averaging_means_each_zoom_and_its_mirror_or_the_zooms_alone():
     model = trained_looking_hcnn()
     images = torch.rand(4, 1, 48, 48, generator=torch.Generator().manual_seed(3))
     zoom = zoom_matrix(48, 1.2)
@@ -178,6 +179,10 @@ def test_view_averaging_means_each_zoom_and_its_mirror():
         expected = torch.stack([model(v) for v in views]).mean(0)
         assert torch.allclose(ViewAveraged(model, (1.0, 1.2))(images), expected, atol=1e-5)
         assert torch.allclose(ViewAveraged(model)(images), (model(images) + model(images.flip(-1))) / 2, atol=1e-6)
+        alone = ViewAveraged(model, (1.0, 1.2), mirror=False)
+        assert torch.allclose(alone(images), (model(views[0]) + model(views[2])) / 2, atol=1e-5)
+        # A permutation reorders mirrors only: without them the outputs stay in order.
+        assert torch.equal(ViewAveraged(model, (1.2,), [6, 5, 4, 3, 2, 1, 0], mirror=False)(images), model(views[2]))
     with pytest.raises(ValueError, match="at least one zoom"):
         ViewAveraged(model, ())
 

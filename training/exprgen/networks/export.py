@@ -28,6 +28,8 @@ HCNN_VIEW_ZOOMS = FACE_AND_MIRROR
 The shipped network read faces zoomed 1.1x into their centre better (FER2013 test 66.2% against 65.1%),
 but in the transfer graph they took the unseen Bolt's agreement under issue 4's 85% (84.2%); see
 models/MODEL_CARD.md."""
+HCNN_VIEW_MIRROR = True
+"""Whether those graphs average each view with its mirror image (ViewAveraged's `mirror`)."""
 
 
 class ExportError(RuntimeError):
@@ -35,12 +37,12 @@ class ExportError(RuntimeError):
 
 
 def export_onnx(model: Hcnn, path: Path, zooms: tuple[float, ...] | None = HCNN_VIEW_ZOOMS,
-                tolerance: float = TOLERANCE, check_batches: int = 4) -> bytes:
+                tolerance: float = TOLERANCE, check_batches: int = 4, mirror: bool = HCNN_VIEW_MIRROR) -> bytes:
     """Write the HCNN `model` to `path` as ONNX (see export_checked) and return the file's bytes; the graph
-    averages each face's logits over its views at `zooms` and their mirror images (ViewAveraged), or
-    gives the network's own logits with `zooms` None."""
+    averages each face's logits over its views at `zooms` and, with `mirror`, their mirror images
+    (ViewAveraged), or gives the network's own logits with `zooms` None."""
     c = model.config
-    graph = model if zooms is None else ViewAveraged(model, zooms, image_size=c.image_size)
+    graph = model if zooms is None else ViewAveraged(model, zooms, image_size=c.image_size, mirror=mirror)
     return export_checked(graph, path, (c.in_channels, c.image_size, c.image_size), [OUTPUT_NAME], tolerance,
                           check_batches)
 

@@ -33,7 +33,7 @@ from exprgen.data.expressions import expression_classes
 from exprgen.geometry.features import FEATURES, HUMAN_LANDMARKS
 from exprgen.manifest import update_manifest
 from exprgen.networks.cmlp import Cmlp
-from exprgen.networks.export import HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked
+from exprgen.networks.export import HCNN_VIEW_MIRROR, HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked
 from exprgen.networks.follow import GeometricFollow
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
@@ -82,7 +82,8 @@ class TransferGraph(nn.Module):
     def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, follow: GeometricFollow, cmlps: dict[str, Cmlp]) -> None:
         super().__init__()
         face_pass = FacePass(hcnn, rigcnn)
-        self.faces = ViewAveraged(face_pass, HCNN_VIEW_ZOOMS, face_pass.mirror_permutation(), hcnn.config.image_size)
+        self.faces = ViewAveraged(face_pass, HCNN_VIEW_ZOOMS, face_pass.mirror_permutation(), hcnn.config.image_size,
+                                  HCNN_VIEW_MIRROR)
         self.classes = rigcnn.config.classes
         self.parameters = len(rigcnn.config.parameters)
         self.follow = follow
