@@ -41,10 +41,11 @@ class ViewAveraged(nn.Module):
     image of each.
 
     `permutation` reorders a mirror's outputs first where they have a left and a right (a rig's _L and _R
-    controls; without mirrors it has nothing to reorder). Face and mirror (zooms (1.0,)) gained the CPU recipe's HCNN 0.6 points on FER2013 test (64.5%
-    to 65.1%) for twice a sub-millisecond network. Without the mirror a graph runs the network once a zoom:
-    where the latency budget is tight (a deeper network on a CPU without AVX-512), a zoomed view alone kept
-    most of what the zoom and its mirror gave (models/MODEL_CARD.md, "Tried").
+    controls; without mirrors it has nothing to reorder). Face and mirror (zooms (1.0,)) gained the CPU
+    recipe's HCNN 0.6 points on FER2013 test (64.5% to 65.1%) for twice a sub-millisecond network. Without
+    the mirror a graph runs the network once a zoom, for a tight latency budget (a deeper network on a CPU
+    without AVX-512): a zoomed view alone kept most of what the zoom and its mirror gave (models/MODEL_CARD.md,
+    "Tried").
     """
 
     def __init__(self, model: nn.Module, zooms: tuple[float, ...] = FACE_AND_MIRROR,
