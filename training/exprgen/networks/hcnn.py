@@ -61,8 +61,13 @@ class HcnnConfig:
         if self.downsample_kernel not in (1, 2):
             raise ValueError(f"HcnnConfig: downsample_kernel must be 1 or 2 (to halve exactly), "
                              f"not {self.downsample_kernel}")
-        if self.image_size % 2 ** (len(self.widths) - 1):
+        if self.image_size % self.size_multiple:
             raise ValueError(f"HcnnConfig: image_size {self.image_size} must halve {len(self.widths) - 1} times")
+
+    @property
+    def size_multiple(self) -> int:
+        """What an input's side must be a multiple of: each stage after the stem halves it exactly."""
+        return 2 ** (len(self.widths) - 1)
 
     @classmethod
     def paper(cls) -> "HcnnConfig":
@@ -126,6 +131,33 @@ class Hcnn(nn.Module):
     def feature_size(self) -> int:
         """Length of forward_features' vector (what the f-CNN concatenates)."""
         return self.config.widths[-1]
+
+    @torch.no_grad()
+    def multiply_adds(self, size: int | None = None) -> int:
+        """Multiply-adds of one forward pass of one image of side `size` (default: the config's), over the
+        convolutions and FC layers (batch norm and ReLU are elementwise): what a CPU's time follows once the
+        layers are large enough to keep its vector units busy."""
+        side = size or self.config.image_size
+        total = 0
+
+        def count(layer: nn.Module, _inputs: tuple, output: torch.Tensor) -> None:
+            nonlocal total
+            if isinstance(layer, nn.Conv2d):
+                kernel_h, kernel_w = layer.kernel_size
+                total += output.numel() * layer.in_channels // layer.groups * kernel_h * kernel_w
+            else:
+                total += output.numel() * layer.in_features
+
+        layers = [layer for layer in self.modules() if isinstance(layer, (nn.Conv2d, nn.Linear))]
+        hooks = [layer.register_forward_hook(count) for layer in layers]
+        training = self.training
+        try:
+            self.eval()(torch.zeros(1, self.config.in_channels, side, side))
+        finally:
+            for hook in hooks:
+                hook.remove()
+            self.train(training)
+        return total
 
     def forward_features(self, images: torch.Tensor) -> torch.Tensor:
         """(N, C, H, W) images -> (N, widths[-1]) average-pooled features."""

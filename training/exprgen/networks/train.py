@@ -142,9 +142,9 @@ def _optimizer(model: Hcnn, config: TrainConfig) -> torch.optim.SGD:
 def _train(model: Hcnn, optimizer: torch.optim.SGD, config: TrainConfig, history: list[dict], out_dir: Path,
            command: str) -> TrainResult:
     """The epochs from len(history) to config.epochs."""
-    if config.small_size and config.small_size % 2 ** (len(model.config.widths) - 1):
+    if config.small_size and config.small_size % model.config.size_multiple:
         raise UserError(f"small_size {config.small_size} must halve {len(model.config.widths) - 1} times, as the "
-                        f"model's stages do (a multiple of {2 ** (len(model.config.widths) - 1)})")
+                        f"model's stages do (a multiple of {model.config.size_multiple})")
     train, validation = training_data(config)
     images, labels = to_tensor(train.images), torch.from_numpy(train.labels)
     validation_images, validation_labels = to_tensor(validation.images), torch.from_numpy(validation.labels)
