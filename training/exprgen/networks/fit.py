@@ -97,6 +97,19 @@ Loss = Callable[[torch.Tensor, torch.Tensor], tuple[torch.Tensor, float]]
 """(outputs, targets) -> (the loss to minimise, a score summed over the batch: correct answers, say)."""
 
 
+def train_step(model: torch.nn.Module, optimizer: torch.optim.Optimizer, x: torch.Tensor, y: torch.Tensor,
+               loss: Loss, dtype: torch.dtype) -> tuple[float, float]:
+    """One SGD step on the batch (x, y), the forward pass in `dtype` (training_dtype); the model is taken to be
+    in channels_last (fit_epochs puts it there). Returns the loss and the loss's score for the batch."""
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
+        outputs = model(x.contiguous(memory_format=torch.channels_last))
+    value, score = loss(outputs.float(), y)
+    optimizer.zero_grad(set_to_none=True)
+    value.backward()
+    optimizer.step()
+    return value.item(), score
+
+
 def fit_epochs(
     model: torch.nn.Module,
     optimizer: torch.optim.Optimizer,
@@ -145,13 +158,8 @@ def fit_epochs(
                 y = torch.where(mirrored.view(-1, *[1] * (y.ndim - 1)), mirror_targets(y), y)
             for group in optimizer.param_groups:
                 group["lr"] = plan.learning_rate(epoch + step / steps)
-            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=dtype == torch.bfloat16):
-                outputs = model(x.contiguous(memory_format=torch.channels_last))
-            value, score = loss(outputs.float(), y)
-            optimizer.zero_grad(set_to_none=True)
-            value.backward()
-            optimizer.step()
-            total_loss += value.item()
+            value, score = train_step(model, optimizer, x, y, loss, dtype)
+            total_loss += value
             total_score += score
             if step % 20 == 0:
                 bar.set_postfix(loss=f"{total_loss / (step + 1):.3f}", lr=f"{optimizer.param_groups[0]['lr']:.4f}")
