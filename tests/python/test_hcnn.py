@@ -170,6 +170,40 @@ def test_zoom_matrix_resamples_as_grid_sample_does(zoom):
         zoom_matrix(48, 0.9)
 
 
+@pytest.mark.parametrize("out_size", [32, 40, 56])
+def test_zoom_matrix_to_another_side_resizes_as_interpolate_does(out_size):
+    images = torch.rand(3, 2, 48, 48, generator=torch.Generator().manual_seed(2))
+    expected = torch.nn.functional.interpolate(images, size=(out_size, out_size), mode="bilinear",
+                                               align_corners=False)
+    matrix = zoom_matrix(48, 1.0, out_size)
+    assert matrix.shape == (out_size, 48)
+    assert torch.allclose(matrix @ images @ matrix.T, expected, atol=1e-5)
+
+
+def test_a_network_that_reads_smaller_resizes_its_crops_inside_every_graph(tmp_path):
+    import onnxruntime
+
+    model = trained_looking_hcnn(HcnnConfig(read_size=36))
+    plain = Hcnn(HcnnConfig()).eval()
+    plain.load_state_dict(model.state_dict())  # the resize is no weight: the same checkpoint reads either way
+    images = torch.rand(3, 1, 48, 48, generator=torch.Generator().manual_seed(4))
+    resized = torch.nn.functional.interpolate(images, size=(36, 36), mode="bilinear", align_corners=False)
+    with torch.no_grad():
+        read_resized = (model(images) - plain(resized)).abs().max()
+        assert read_resized < 1e-5
+        assert (model(images) - plain(images)).abs().max() > 100 * read_resized  # it does not read 48x48
+        assert torch.equal(model(resized), plain(resized))  # training's crops come at their side already
+    assert model.multiply_adds() == plain.multiply_adds(36)  # what a face costs
+
+    session = onnxruntime.InferenceSession(export_onnx(model, tmp_path / "hcnn.onnx"),
+                                           providers=["CPUExecutionProvider"])
+    assert session.get_inputs()[0].shape[2:] == [48, 48]  # clients keep handing over the pipeline's crops
+    (actual,) = session.run(["logits"], {"input": images.numpy()})
+    with torch.no_grad():
+        expected = ViewAveraged(with_float16_weights(model))(images).numpy()
+    assert np.abs(actual - expected).max() < 1e-4
+
+
 def test_view_averaging_means_each_zoom_and_its_mirror_or_the_zooms_alone():
     model = trained_looking_hcnn()
     images = torch.rand(4, 1, 48, 48, generator=torch.Generator().manual_seed(3))
@@ -296,6 +330,8 @@ def test_bad_configurations_are_refused():
         HcnnConfig(widths=(8, 16), kernels=(3,), depths=(1, 1))
     with pytest.raises(ValueError, match="downsample_kernel"):
         HcnnConfig(downsample_kernel=3)
+    with pytest.raises(ValueError, match="read_size 4 leaves the last stage no pixel"):
+        HcnnConfig(read_size=4)
     with pytest.raises(UserError, match="schedule"):
         TrainConfig(schedule="exponential")
     with pytest.raises(UserError, match="needs a small_size"):

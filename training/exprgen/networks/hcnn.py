@@ -30,12 +30,23 @@ from dataclasses import asdict, dataclass
 import torch
 from torch import nn
 
+from exprgen.networks.views import zoom_matrix
+
 
 @dataclass(frozen=True)
 class HcnnConfig:
     """Everything that fixes the HCNN's architecture; checkpoints carry it."""
 
     image_size: int = 48
+    """Side of the face crops the network is given (the face pipeline's, FER2013's)."""
+    read_size: int | None = None
+    """Side the convolutions read a crop at: an image_size crop is resized to read_size x read_size (bilinear)
+    inside the network, so every graph exported from it resizes too and its clients keep handing over
+    image_size crops. None: image_size, as is. A network trained on smaller crops (TrainConfig.small_size)
+    reads best a little above their side, since training crops zoom in 1 to 1.25x: trained at 32, it read
+    FER2013 test best at 36 (models/MODEL_CARD.md). A side that does not halve exactly loses its last row and
+    column where a stride-2 convolution meets an odd side (36: 18, 9, 4), 4 of 36 pixels at the bottom and
+    right edges; the mirror image, averaged with the face in the exported graphs, puts that column back."""
     in_channels: int = 1
     widths: tuple[int, ...] = (32, 64, 128, 192)
     """Channels of the stem (first stage) and of each following stage; each stage after the stem halves the
@@ -63,6 +74,9 @@ class HcnnConfig:
                              f"not {self.downsample_kernel}")
         if self.image_size % self.size_multiple:
             raise ValueError(f"HcnnConfig: image_size {self.image_size} must halve {len(self.widths) - 1} times")
+        if self.read_size is not None and self.read_size < self.size_multiple:
+            raise ValueError(f"HcnnConfig: read_size {self.read_size} leaves the last stage no pixel (at least "
+                             f"{self.size_multiple})")
 
     @property
     def size_multiple(self) -> int:
@@ -118,6 +132,9 @@ class Hcnn(nn.Module):
             Stage(previous, width, kernel, depth, c.downsample_kernel)
             for previous, width, kernel, depth in zip(c.widths, c.widths[1:], c.kernels[1:], c.depths[1:])
         ))
+        # Not a parameter and not saved: a fixed function of the config, so checkpoints stay as they were.
+        self.register_buffer("resize", zoom_matrix(c.image_size, 1.0, c.read_size)
+                             if c.read_size not in (None, c.image_size) else None, persistent=False)
         self.pool = nn.AdaptiveAvgPool2d(1)
         self.head = nn.Sequential(
             nn.Dropout(c.dropout),
@@ -159,9 +176,21 @@ class Hcnn(nn.Module):
             self.train(training)
         return total
 
+    def read(self, images: torch.Tensor) -> torch.Tensor:
+        """(N, C, image_size, image_size) crops -> (N, C, read_size, read_size), two matrix products (exported
+        as MatMuls). Other sides pass as they are: training hands over crops already scaled to the side it
+        trains at (augment_with_flips' `size`)."""
+        if self.resize is None:
+            return images
+        # An exported graph takes image_size crops (exprgen.networks.export); its trace would only warn that a
+        # comparison of shapes becomes a constant.
+        if not torch.jit.is_tracing() and images.shape[-2:] != (self.config.image_size, self.config.image_size):
+            return images
+        return self.resize @ images @ self.resize.T
+
     def forward_features(self, images: torch.Tensor) -> torch.Tensor:
         """(N, C, H, W) images -> (N, widths[-1]) average-pooled features."""
-        x = self.stages(images)  # (N, widths[-1], H / 2^(stages-1), W / 2^(stages-1))
+        x = self.stages(self.read(images))  # (N, widths[-1], side / 2^(stages-1), side / 2^(stages-1))
         return self.pool(x).flatten(1)  # (N, widths[-1], 1, 1) -> (N, widths[-1])
 
     def forward_head(self, features: torch.Tensor) -> torch.Tensor:

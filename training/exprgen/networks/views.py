@@ -19,18 +19,20 @@ from torch import nn
 FACE_AND_MIRROR = (1.0,)
 
 
-def zoom_matrix(size: int, zoom: float) -> torch.Tensor:
-    """(size, size) matrix A such that A @ image @ A.T is the (size, size) image zoomed `zoom` times into its
-    centre, sampled as F.grid_sample samples it (bilinear, align_corners=False, border padding)."""
+def zoom_matrix(size: int, zoom: float, out_size: int | None = None) -> torch.Tensor:
+    """(out_size, size) matrix A such that A @ image @ A.T is the (size, size) image zoomed `zoom` times into its
+    centre and sampled at (out_size, out_size) (default: size) as F.grid_sample samples it (bilinear,
+    align_corners=False, border padding); with zoom 1, as F.interpolate resizes (bilinear, align_corners=False)."""
     if zoom < 1:
         raise ValueError(f"zoom_matrix: zoom must be at least 1 (zooming out would need padding), not {zoom}")
-    centres = (2 * torch.arange(size, dtype=torch.float64) + 1) / size - 1  # output pixels, in [-1, 1]
+    out_size = out_size or size
+    centres = (2 * torch.arange(out_size, dtype=torch.float64) + 1) / out_size - 1  # output pixels, in [-1, 1]
     source = ((centres / zoom + 1) * size - 1) / 2  # where each output pixel reads the input, in pixels
     source = source.clamp(0, size - 1)
     low = source.floor().long().clamp(max=size - 2)
     weight = source - low  # of the pixel after `low`
-    matrix = torch.zeros(size, size, dtype=torch.float64)
-    rows = torch.arange(size)
+    matrix = torch.zeros(out_size, size, dtype=torch.float64)
+    rows = torch.arange(out_size)
     matrix[rows, low] = 1 - weight
     matrix[rows, low + 1] += weight
     return matrix.float()
