@@ -1,11 +1,12 @@
 """Seconds per HCNN training step (batch 50: augmentation, forward, backward, SGD step) on this CPU, in
-float32 and in bfloat16 autocast, what a 50-epoch run of FER2013's train split would take at that rate, the
-multiply-adds a second that rate means, and how many epochs fit in issue 3's 45-minute budget.
+float32 and in bfloat16 autocast, at each side the recipe (TrainConfig) trains at; what its run of FER2013's
+train split would take at those rates, the multiply-adds a second they mean, and how many epochs at each side
+fit in issue 3's 45-minute budget.
 
 Training runs in bfloat16 only where the CPU computes it natively (exprgen.networks.fit.training_dtype);
 this shows why, and what the HCNN's 45-minute budget (issue 3) means on the machine at hand.
 
-    .venv/bin/python benchmarks/training_step.py [--threads 2] [--steps 30] [--depths 1,1,1,1] [--size 32]
+    .venv/bin/python benchmarks/training_step.py [--threads 2] [--steps 30] [--depths 1,1,1,1] [--size 48]
 """
 
 import argparse
@@ -56,27 +57,34 @@ def main() -> None:
     parser.add_argument("--depths", default=None,
                         help="stride-1 convolutions per stage, comma-separated (default: HcnnConfig's)")
     parser.add_argument("--size", type=int, default=None,
-                        help="train on crops scaled to this side (TrainConfig.small_size; default: 48, the model's)")
+                        help="time every epoch at this side instead of the recipe's (TrainConfig.small_size)")
     parser.add_argument("--float32-only", action="store_true", help="skip the bfloat16 figure")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     model_config = HcnnConfig(depths=tuple(int(d) for d in args.depths.split(","))) if args.depths else HcnnConfig()
     recipe = TrainConfig()
     steps_per_epoch = FER2013_TRAIN_IMAGES // recipe.batch_size
+    # (side, epochs): the recipe's small epochs at small_size, the rest at the model's image_size.
+    small_epochs = min(recipe.small_epochs, recipe.epochs) if recipe.small_size else 0
+    sides = [(args.size, recipe.epochs)] if args.size else [
+        (side, epochs) for side, epochs in ((recipe.small_size, small_epochs),
+                                            (model_config.image_size, recipe.epochs - small_epochs)) if epochs]
     print(f"CPU capability {torch.backends.cpu.get_cpu_capability()}, native bfloat16: {native_bf16()}; "
-          f"{args.threads} threads, depths {model_config.depths}, crops {args.size or model_config.image_size}px, "
-          f"batch {recipe.batch_size}, median of {args.steps}")
-    # A training step is about three forward passes: the forward, and the backward's input and weight gradients.
-    step_multiply_adds = 3 * recipe.batch_size * Hcnn(model_config).multiply_adds(args.size)
+          f"{args.threads} threads, depths {model_config.depths}, batch {recipe.batch_size}, median of "
+          f"{args.steps}; {recipe.epochs} epochs: " + ", ".join(f"{epochs} at {side}x{side}" for side, epochs in sides))
     for dtype in (torch.float32,) if args.float32_only else (torch.float32, torch.bfloat16):
-        seconds = step_seconds(model_config, dtype, args.steps, recipe.batch_size, args.size)
-        run = seconds * steps_per_epoch * recipe.epochs / 60
-        budget_epochs = BUDGET_SECONDS / seconds / steps_per_epoch
-        print(f"{str(dtype).removeprefix('torch.'):>9}: {seconds:.3f} s a step, {steps_per_epoch * seconds:.0f} s "
-              f"an epoch, {run:.0f} min for {recipe.epochs} epochs (without validation); "
-              f"{step_multiply_adds / seconds / 1e9:.0f} billion multiply-adds a second; "
-              f"{budget_epochs:.1f} epochs fit in {BUDGET_SECONDS // 60} minutes")
-
+        run_seconds = 0.0
+        for side, epochs in sides:
+            seconds = step_seconds(model_config, dtype, args.steps, recipe.batch_size, side)
+            run_seconds += seconds * steps_per_epoch * epochs
+            # A training step is about three forward passes: the forward, and the input and weight gradients.
+            step_multiply_adds = 3 * recipe.batch_size * Hcnn(model_config).multiply_adds(side)
+            print(f"{str(dtype).removeprefix('torch.'):>9} at {side}x{side}: {seconds:.3f} s a step, "
+                  f"{steps_per_epoch * seconds:.0f} s an epoch; {step_multiply_adds / seconds / 1e9:.0f} billion "
+                  f"multiply-adds a second; {BUDGET_SECONDS / seconds / steps_per_epoch:.1f} epochs fit in "
+                  f"{BUDGET_SECONDS // 60} minutes")
+        print(f"{str(dtype).removeprefix('torch.'):>9}: {run_seconds / 60:.0f} min for the {recipe.epochs} epochs "
+              "(without validation)")
 
 if __name__ == "__main__":
     main()
