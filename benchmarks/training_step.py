@@ -86,5 +86,6 @@ def main() -> None:
         print(f"{str(dtype).removeprefix('torch.'):>9}: {run_seconds / 60:.0f} min for the {recipe.epochs} epochs "
               "(without validation)")
 
+
 if __name__ == "__main__":
     main()
