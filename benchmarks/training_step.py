@@ -12,6 +12,7 @@ this shows why, and what the HCNN's 45-minute budget (issue 3) means on the mach
 import argparse
 import statistics
 import time
+from collections import Counter
 
 import torch
 import torch.nn.functional as F
@@ -64,17 +65,16 @@ def main() -> None:
     model_config = HcnnConfig(depths=tuple(int(d) for d in args.depths.split(","))) if args.depths else HcnnConfig()
     recipe = TrainConfig()
     steps_per_epoch = FER2013_TRAIN_IMAGES // recipe.batch_size
-    # (side, epochs): the recipe's small epochs at small_size, the rest at the model's image_size.
-    small_epochs = min(recipe.small_epochs, recipe.epochs) if recipe.small_size else 0
-    sides = [(args.size, recipe.epochs)] if args.size else [
-        (side, epochs) for side, epochs in ((recipe.small_size, small_epochs),
-                                            (model_config.image_size, recipe.epochs - small_epochs)) if epochs]
+    plan = recipe.plan()
+    # {side: epochs}: what each epoch of the recipe trains at (its small epochs' side, else the model's).
+    sides = Counter(args.size or plan.image_size(epoch) or model_config.image_size for epoch in range(plan.epochs))
     print(f"CPU capability {torch.backends.cpu.get_cpu_capability()}, native bfloat16: {native_bf16()}; "
           f"{args.threads} threads, depths {model_config.depths}, batch {recipe.batch_size}, median of "
-          f"{args.steps}; {recipe.epochs} epochs: " + ", ".join(f"{epochs} at {side}x{side}" for side, epochs in sides))
+          f"{args.steps}; {recipe.epochs} epochs: "
+          + ", ".join(f"{epochs} at {side}x{side}" for side, epochs in sides.items()))
     for dtype in (torch.float32,) if args.float32_only else (torch.float32, torch.bfloat16):
         run_seconds = 0.0
-        for side, epochs in sides:
+        for side, epochs in sides.items():
             seconds = step_seconds(model_config, dtype, args.steps, recipe.batch_size, side)
             run_seconds += seconds * steps_per_epoch * epochs
             # A training step is about three forward passes: the forward, and the input and weight gradients.

@@ -88,6 +88,11 @@ class TrainConfig:
             return self.lr * 0.1 ** math.floor(epoch / self.step_epochs)
         return cosine_rate(self.lr, epoch, self.epochs, self.warmup_epochs)
 
+    def plan(self) -> EpochPlan:
+        """What fit_epochs needs of this recipe (as SgdRecipe.plan for the later networks)."""
+        return EpochPlan(self.epochs, self.batch_size, self.seed, self.bf16, self.augment, self.learning_rate,
+                         self.small_size, self.small_epochs)
+
     def as_dict(self) -> dict:
         return asdict(self)
 
@@ -150,8 +155,7 @@ def _train(model: Hcnn, optimizer: torch.optim.SGD, config: TrainConfig, history
     validation_images, validation_labels = to_tensor(validation.images), torch.from_numpy(validation.labels)
     out_dir.mkdir(parents=True, exist_ok=True)
     checkpoint_path = out_dir / "last.pt"
-    plan = EpochPlan(config.epochs, config.batch_size, config.seed, config.bf16, config.augment,
-                     config.learning_rate, config.small_size, config.small_epochs)
+    plan = config.plan()
 
     def loss(logits: torch.Tensor, y: torch.Tensor) -> tuple[torch.Tensor, float]:
         value = F.cross_entropy(logits, y, label_smoothing=config.label_smoothing)
