@@ -22,6 +22,9 @@ from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_chec
 from exprgen.networks.views import ViewAveraged, zoom_matrix
 from exprgen.paths import MANIFEST_PATH
 
+# A network small enough for whole training loops in milliseconds; it reads its 16x16 crops as they are.
+TINY = HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8, read_size=None)
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory, exprgen_command):
     """One `exprgen train hcnn --quick` run, shared by the tests that need a trained model."""
@@ -184,7 +187,7 @@ def test_a_network_that_reads_smaller_resizes_its_crops_inside_every_graph(tmp_p
     import onnxruntime
 
     model = trained_looking_hcnn(HcnnConfig(read_size=36))
-    plain = Hcnn(HcnnConfig()).eval()
+    plain = Hcnn(HcnnConfig(read_size=None)).eval()
     plain.load_state_dict(model.state_dict())  # the resize is no weight: the same checkpoint reads either way
     images = torch.rand(3, 1, 48, 48, generator=torch.Generator().manual_seed(4))
     resized = torch.nn.functional.interpolate(images, size=(36, 36), mode="bilinear", align_corners=False)
@@ -291,7 +294,7 @@ def test_augment_to_a_smaller_size_scales_the_same_crop():
 
 
 def test_progressive_resizing_trains_the_first_epochs_small():
-    model = Hcnn(HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8))
+    model = Hcnn(TINY)
     sizes = []
     model.stages.register_forward_pre_hook(lambda module, inputs: sizes.append(inputs[0].shape[-1]))
     plan = EpochPlan(3, 10, 0, False, AugmentConfig(), lambda epoch: 0.01, small_size=8, small_epochs=2)
@@ -310,6 +313,13 @@ def test_features_and_head_compose_to_the_forward_pass():
     assert Hcnn(HcnnConfig.paper())(images).shape == (2, 7)
 
 
+def test_configs_saved_before_read_size_read_their_crops_as_they_are():
+    saved = HcnnConfig().as_dict()
+    assert HcnnConfig.from_dict(saved) == HcnnConfig() and HcnnConfig().read_size == 36
+    del saved["read_size"]  # a checkpoint or manifest from before the field: its network read 48x48
+    assert HcnnConfig.from_dict(saved) == HcnnConfig(read_size=None)
+
+
 def test_multiply_adds_count_every_convolution_and_fc_layer():
     # Per 48x48 image: the stem 48*48*1*32*9, then at 24, 12 and 6 pixels a 2x2 stride-2 convolution
     # (side^2 * in * out * 4) and a 3x3 one (side^2 * width^2 * 9), then FC 192*128 and 128*7.
@@ -317,11 +327,11 @@ def test_multiply_adds_count_every_convolution_and_fc_layer():
     stages = sum(side * side * (previous * width * 4 + width * width * 9)
                  for side, previous, width in [(24, 32, 64), (12, 64, 128), (6, 128, 192)])
     fc = 192 * 128 + 128 * 7
-    model = Hcnn(HcnnConfig())
+    model = Hcnn(HcnnConfig(read_size=None))
     assert model.multiply_adds() == stem + stages + fc == 68_076_416
     assert model.training  # counting leaves the mode as it was
     assert model.multiply_adds(24) == (stem + stages) // 4 + fc  # the convolutions follow the pixels
-    deeper = Hcnn(HcnnConfig(depths=(1, 1, 2, 2))).multiply_adds()
+    deeper = Hcnn(HcnnConfig(depths=(1, 1, 2, 2), read_size=None)).multiply_adds()
     assert deeper - model.multiply_adds() == 12 * 12 * 128 * 128 * 9 + 6 * 6 * 192 * 192 * 9
 
 
@@ -335,7 +345,7 @@ def test_bad_configurations_are_refused():
     with pytest.raises(UserError, match="schedule"):
         TrainConfig(schedule="exponential")
     with pytest.raises(UserError, match="needs a small_size"):
-        TrainConfig(small_epochs=5)
+        TrainConfig(small_size=None, small_epochs=5)
 
 
 def test_a_small_size_the_stages_cannot_halve_is_refused(tmp_path):
@@ -349,7 +359,7 @@ def test_training_uses_bfloat16_only_where_the_cpu_has_it(monkeypatch, tmp_path,
     """Emulated bfloat16 is ten times slower than float32 (an AVX2-only CPU), so it is asked for, not forced."""
     for probe in ("_is_amx_tile_supported", "_is_avx512_bf16_supported"):
         monkeypatch.setattr(torch.cpu, probe, lambda: native)
-    model = Hcnn(HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8))
+    model = Hcnn(TINY)
     dtypes = set()
     model.stages.register_forward_hook(lambda module, inputs, output: dtypes.add(output.dtype))
     plan = EpochPlan(1, 10, 0, True, AugmentConfig(), lambda epoch: 0.01)

@@ -15,7 +15,7 @@ from exprgen.paths import MODELS_DIR
 from exprgen.transfer.checkpoints import load_stage
 from exprgen.transfer.cmlp_stage import Readings, pair_images
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, triplet_masks
-from exprgen.transfer.pipeline import PipelineConfig, balanced_draw
+from exprgen.transfer.pipeline import PipelineConfig, balanced_draw, sure_classes
 
 
 @pytest.fixture(scope="module")
@@ -109,6 +109,19 @@ def test_balanced_draw_takes_each_class_alike_repeating_rare_ones():
     assert np.bincount(classes[drawn]).tolist() == [10, 10, 0, 0, 10]
     assert len(set(drawn[classes[drawn] == 0])) == 10  # drawn without repeats where the class has enough
     assert set(drawn[classes[drawn] == 1]) == {50, 51, 52}
+
+
+def test_sure_classes_drop_images_read_as_another_class_unless_their_class_has_no_sure_one():
+    labels = np.array([0, 0, 1, 1, 2])
+    probabilities = np.array([
+        [0.99, 0.01, 0.0],  # sure of its class
+        [0.30, 0.70, 0.0],  # a class-0 image read as class 1: not a target for class 0
+        [0.00, 0.99, 0.01],
+        [0.00, 0.985, 0.015],
+        [0.60, 0.00, 0.40],  # class 2's only image, unsure: kept, or class 2 would have no target at all
+    ])
+    assert sure_classes(labels, probabilities, 0.98).tolist() == [0, -1, 1, 1, 2]
+    assert sure_classes(labels, probabilities, 0.99).tolist() == [0, -1, 1, -1, 2]
 
 
 def test_mirror_permutation_swaps_left_and_right():

@@ -35,7 +35,7 @@ an expression: it is clipped so that no face pulls a rig to the edge of its rang
 
 @dataclass(frozen=True)
 class FollowConfig:
-    follow: float = 0.3
+    follow: float = 0.4
     """Character spreads per human spread of departure from the class's mean geometry."""
     stiffness: float = 1.0
     """Weight of staying at the expert's rig against reaching the target geometry."""

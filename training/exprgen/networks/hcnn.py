@@ -39,7 +39,7 @@ class HcnnConfig:
 
     image_size: int = 48
     """Side of the face crops the network is given (the face pipeline's, FER2013's)."""
-    read_size: int | None = None
+    read_size: int | None = 36
     """Side the convolutions read a crop at: an image_size crop is resized to read_size x read_size (bilinear)
     inside the network, so every graph exported from it resizes too and its clients keep handing over
     image_size crops. None: image_size, as is. A network trained on smaller crops (TrainConfig.small_size)
@@ -87,7 +87,8 @@ class HcnnConfig:
     def paper(cls) -> "HcnnConfig":
         """Table 1 on a 48x48 input: its kernels, 64 channels throughout, 1x1 stride-2 downsampling, a 7-wide
         FC-13; five resolutions (48 to 3) instead of six."""
-        return cls(widths=(64,) * 5, kernels=(11, 5, 5, 3, 3), depths=(1,) * 5, downsample_kernel=1, hidden=7)
+        return cls(widths=(64,) * 5, kernels=(11, 5, 5, 3, 3), depths=(1,) * 5, downsample_kernel=1, hidden=7,
+                   read_size=None)
 
     def as_dict(self) -> dict:
         """JSON-ready (lists, not tuples): what checkpoints and the manifest hold."""
@@ -95,6 +96,8 @@ class HcnnConfig:
 
     @classmethod
     def from_dict(cls, values: dict) -> "HcnnConfig":
+        """The inverse of as_dict. A config saved before read_size existed read its crops as they were."""
+        values = {"read_size": None, **values}
         return cls(**{key: tuple(value) if isinstance(value, list) else value for key, value in values.items()})
 
 
@@ -151,9 +154,10 @@ class Hcnn(nn.Module):
 
     @torch.no_grad()
     def multiply_adds(self, size: int | None = None) -> int:
-        """Multiply-adds of one forward pass of one image of side `size` (default: the config's), over the
-        convolutions and FC layers (batch norm and ReLU are elementwise): what a CPU's time follows once the
-        layers are large enough to keep its vector units busy."""
+        """Multiply-adds of one forward pass of one image of side `size` (default: image_size, which the network
+        reads at read_size and so counts at read_size), over the convolutions and FC layers (batch norm and
+        ReLU are elementwise): what a CPU's time follows once the layers are large enough to keep its vector
+        units busy."""
         side = size or self.config.image_size
         total = 0
 

@@ -13,6 +13,8 @@ character's neutral face for fear (264 of 286 of Bolt's neutral images) because 
 any trained character's; reading against his rest pose it read them as neutral (docs/transfer.md).
 """
 
+from dataclasses import replace
+
 import torch
 from torch import nn
 
@@ -22,11 +24,12 @@ from exprgen.networks.hcnn import Hcnn
 IMAGE_CHANNEL, REST_CHANNEL = 0, 1
 
 
-def scnn_from_hcnn(hcnn: Hcnn, seed: int) -> Hcnn:
-    """A new network of the HCNN's configuration with its convolution (and batch-norm) weights copied and its
-    fully connected layers freshly initialised from `seed`."""
+def scnn_from_hcnn(hcnn: Hcnn, seed: int, read_size: int | None) -> Hcnn:
+    """A new network of the HCNN's configuration, reading its crops at `read_size` (HcnnConfig.read_size), with
+    the HCNN's convolution (and batch-norm) weights copied and its fully connected layers freshly initialised
+    from `seed`."""
     torch.manual_seed(seed)
-    scnn = Hcnn(hcnn.config)
+    scnn = Hcnn(replace(hcnn.config, read_size=read_size))
     scnn.stages.load_state_dict(hcnn.stages.state_dict())
     return scnn
 

@@ -34,7 +34,7 @@ EVAL_BATCH = 500
 class TrainConfig:
     """How to train; the default is the CPU recipe (see models/MODEL_CARD.md), TrainConfig.paper() the paper's."""
 
-    epochs: int = 50
+    epochs: int = 38
     batch_size: int = 50
     lr: float = 0.05
     momentum: float = 0.9
@@ -45,11 +45,13 @@ class TrainConfig:
     step_epochs: int = 10
     warmup_epochs: float = 1.0
     label_smoothing: float = 0.0
-    small_size: int | None = None
-    small_epochs: int = 0
+    small_size: int | None = 32
+    small_epochs: int = 38
     """Progressive resizing: the first `small_epochs` epochs train on crops scaled to small_size x small_size,
     the rest at the model's 48x48. The network is convolutional up to its global average pool, so the same
-    weights read either size, and a step costs about (small_size / 48)^2 of a full one."""
+    weights read either size, and a step costs about (small_size / 48)^2 of a full one. The recipe trains
+    every epoch at 32x32 and the network reads at 36 (HcnnConfig.read_size): on a 2-core CPU more epochs at
+    32 beat fewer at 48 by 2.6 points, and a 48x48 finish set the network back (models/MODEL_CARD.md)."""
     bf16: bool = True
     """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32) where
     the CPU has it natively (AMX or AVX512-BF16: about 1.5x faster there); elsewhere in float32, since
@@ -73,14 +75,14 @@ class TrainConfig:
     @classmethod
     def paper(cls) -> "TrainConfig":
         """Section 4.1: lr 0.001, divided by 10 every 10 epochs (SGD, momentum 0.9, wd 5e-4, batch 50)."""
-        return cls(lr=0.001, schedule="step", step_epochs=10)
+        return cls(epochs=50, lr=0.001, schedule="step", step_epochs=10, small_size=None, small_epochs=0)
 
     @classmethod
     def quick(cls) -> "TrainConfig":
         """A small subset for the test suite: well above chance (about 38% on FER2013) in 70 to 90 seconds on
         one core of an Intel host with AMX; in float32 on an AMD EPYC without native bfloat16, 1.8 minutes on
         two threads (2.8 on one)."""
-        return cls(epochs=6, lr=0.05, train_limit=4000, validation_limit=1000)
+        return cls(epochs=6, small_epochs=6, lr=0.05, train_limit=4000, validation_limit=1000)
 
     def learning_rate(self, epoch: float) -> float:
         """The learning rate at a fractional epoch (epoch 2.5 = halfway through the third epoch)."""

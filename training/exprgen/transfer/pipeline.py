@@ -200,16 +200,23 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     fcnn = FusedSimilarity(FcnnConfig(**fcnn_checkpoint["model_config"]))
     fcnn.load_state_dict(fcnn_checkpoint["model"])
     fcnn.eval()
+    primary_readings = _readings(scnn, primary_images, primary_space)
+    # The 3D-CNN's targets (and the C-MLPs' human pairs, which reuse them) are matched among the primary images
+    # that read as their class: the database blends a quarter of another class into some images, and the
+    # f-CNN matched FER2013's disgust faces, brows lowered, to disgust images blended with anger that the SCNN
+    # reads as anger.
+    target_side = replace(character_side, classes=torch.from_numpy(sure_classes(
+        primary_images.labels, primary_readings.probabilities, config.rigcnn.target_confidence)))
 
     def train_rig(path: Path) -> dict:
         humans = _human_images(config.human_set, None, config.human_limit, config.seed)
         human_inputs = network_input(humans.images)
         features = (_from_whole_set(humans, config.human_set) if whole_set else _with_geometry(
             humans, runs_dir / "humans" / f"{config.human_set}-{config.human_limit}-{config.seed}.npz")).features
-        examples = _rig_examples(hcnn, fcnn, human_inputs, torch.from_numpy(features).float(), character_side,
+        examples = _rig_examples(hcnn, fcnn, human_inputs, torch.from_numpy(features).float(), target_side,
                                  primary_images.rigs, mirror=permutation)
         validation_examples = _rig_examples(hcnn, fcnn, validation_inputs,
-                                            torch.from_numpy(validation.features).float(), character_side,
+                                            torch.from_numpy(validation.features).float(), target_side,
                                             primary_images.rigs)
         class_rigs = torch.stack([torch.from_numpy(primary_images.rigs[primary_images.labels == c].mean(0))
                                   for c in range(len(classes))]).float()
@@ -227,7 +234,6 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     follow.load_state_dict(rig_checkpoint["follow"])
 
     held_out = config.scnn.held_out
-    primary_readings = _readings(scnn, primary_images, primary_space)
 
     @functools.cache
     def human_examples() -> tuple[np.ndarray, np.ndarray]:
@@ -235,7 +241,7 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
         also learns from the f-CNN's humans: each human's followed 3D-CNN rig, paired as its best-matching
         primary image is. As many humans per HCNN class as the database has images per class (with repeats
         where a class has fewer: the HCNN rarely answers disgust), so no class's pairs outweigh another's."""
-        rigs, matches = _primary_rigs(rigcnn, follow, fcnn, geometry_side, character_side,
+        rigs, matches = _primary_rigs(rigcnn, follow, fcnn, geometry_side, target_side,
                                       torch.from_numpy(geometry_humans.features).float())
         drawn = balanced_draw(geometry_side.classes.numpy(), len(primary_images) // len(classes), config.seed)
         return rigs[drawn], matches[drawn]
@@ -356,6 +362,18 @@ def balanced_draw(classes: np.ndarray, per_class: int, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     members = [np.flatnonzero(classes == c) for c in np.unique(classes)]
     return np.concatenate([rng.choice(m, per_class, replace=len(m) < per_class) for m in members])
+
+
+def sure_classes(labels: np.ndarray, probabilities: np.ndarray, confidence: float) -> np.ndarray:
+    """(N,) classes of a character's images, -1 for each image the SCNN's (N, classes) `probabilities` do not
+    give its class with at least `confidence`; every image of a class none of whose images is read so surely
+    keeps its class."""
+    sure = probabilities[np.arange(len(labels)), labels] >= confidence
+    for c in np.unique(labels):
+        members = labels == c
+        if not sure[members].any():
+            sure[members] = True
+    return np.where(sure, labels, -1)
 
 
 def _readings(scnn: RestRelative, images: CharacterImages, space: GeometrySpace) -> Readings:

@@ -1,5 +1,6 @@
 """Training the 3D-CNN (paper section 4.2.1): human faces in, the rig of the primary character image the
-f-CNN matches best out (targets made by exprgen.transfer.fcnn_stage.best_matches, within the HCNN's class),
+f-CNN matches best out (targets made by exprgen.transfer.fcnn_stage.best_matches, within the HCNN's class and
+among the primary images the SCNN reads as their class: `target_confidence`),
 and fitting the geometric following that moves its rigs with the face's measured shape
 (exprgen.networks.follow).
 
@@ -33,6 +34,9 @@ class RigTrainConfig:
     lr: float = 1e-3
     """Adam's: the head learns from fixed features."""
     weight_decay: float = 1e-5
+    target_confidence: float = 0.98
+    """The SCNN's least probability for its class in the primary images the f-CNN's matches (the targets) are
+    drawn from (all of a class's images where none is read so surely)."""
     seed: int = 0
     follow: FollowConfig = field(default_factory=FollowConfig)
 

@@ -10,7 +10,7 @@ plain reader from random weights on every shipped character and no variant (`Scn
 that an agreement measured with it owes nothing to the HCNN's weights or to the rest-pose reading.
 """
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -39,6 +39,10 @@ class ScnnTrainConfig(SgdRecipe):
     augment: AugmentConfig = field(default_factory=lambda: AugmentConfig(max_rotation=10.0, max_zoom=1.15,
                                                                          max_shift=0.05))
     """Milder than the HCNN's: the renders are framed alike, so less is needed to look like one another."""
+    read_size: int | None = None
+    """Side the reader's convolutions read the 48x48 character crops at (HcnnConfig.read_size); None: as they
+    are, whatever side the HCNN reads faces at. A character's cues are a few pixels of a brow bar or a mouth
+    corner: read at the HCNN's 36, the SCNN took the unseen Bolt's sadness rigs for neutral (docs/transfer.md)."""
 
     @classmethod
     def judge(cls) -> "ScnnTrainConfig":
@@ -69,7 +73,8 @@ def train_scnn(config: ScnnTrainConfig, hcnn: Hcnn, database: dict[str, Characte
     checkpoint (also written to `out_path`)."""
     variants = variants or {}
     torch.manual_seed(config.seed)
-    network = Hcnn(hcnn.config) if config.from_scratch else scnn_from_hcnn(hcnn, config.seed)
+    network = (Hcnn(replace(hcnn.config, read_size=config.read_size)) if config.from_scratch
+               else scnn_from_hcnn(hcnn, config.seed, config.read_size))
     model = RestRelative(network) if config.rest_relative else network
     trained = [name for name in database if name != config.held_out]
     parts = {name: split(len(database[name]), config.validation_fraction, config.seed) for name in trained}
