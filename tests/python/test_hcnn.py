@@ -25,12 +25,13 @@ from exprgen.paths import MANIFEST_PATH
 # A network small enough for whole training loops in milliseconds; it reads its 16x16 crops as they are.
 TINY = HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8, read_size=None)
 
+
 @pytest.fixture(scope="module")
 def quick_run(tmp_path_factory, exprgen_command):
     """One `exprgen train hcnn --quick` run, shared by the tests that need a trained model."""
     out = tmp_path_factory.mktemp("hcnn-quick")
-    # Two threads: this 2-core machine runs nothing else meanwhile, and on a CPU without native bfloat16 one
-    # thread takes 2.8 minutes (1.8 on two).
+    # Two threads: this 2-core machine runs nothing else meanwhile (one thread takes 1.5 minutes on a CPU
+    # without native bfloat16).
     result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "2", "--out", str(out)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]

@@ -79,9 +79,9 @@ class TrainConfig:
 
     @classmethod
     def quick(cls) -> "TrainConfig":
-        """A small subset for the test suite: well above chance (about 38% on FER2013) in 70 to 90 seconds on
-        one core of an Intel host with AMX; in float32 on an AMD EPYC without native bfloat16, 1.8 minutes on
-        two threads (2.8 on one)."""
+        """A small subset for the test suite, at the recipe's 32x32: well above chance (34% on PublicTest,
+        where the commonest class is 25%) in 90 seconds on one thread of an AMD EPYC without native bfloat16
+        (`exprgen train hcnn --quick`, the whole command; at 48x48 it took 2.8 minutes there)."""
         return cls(epochs=6, small_epochs=6, lr=0.05, train_limit=4000, validation_limit=1000)
 
     def learning_rate(self, epoch: float) -> float:
