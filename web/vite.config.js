@@ -39,6 +39,11 @@ export default defineConfig({
   // renderer's fake origin).
   base: './',
   plugins: [serveModels()],
+  resolve: {
+    // The pages run every network on onnxruntime-web's WASM backend: its wasm-only build fetches a 14 MB
+    // binary, the default build (WebGPU and WebNN as well) a 28 MB one. Node (vitest) resolves its own build.
+    alias: [{ find: /^onnxruntime-web$/, replacement: 'onnxruntime-web/wasm' }],
+  },
   build: {
     outDir: resolve(webDir, 'dist'),
     emptyOutDir: true,

@@ -1,15 +1,18 @@
 // The viewer page in Chromium against the real server (`exprgen serve`): every character renders, sliders
 // and key poses move the rig and the pixels, and every way loading can fail ends in a message.
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { existsSync, readFileSync } from 'node:fs';
+import { spawn, spawnSync } from 'node:child_process';
+import { existsSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { createServer } from 'node:net';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
 import { after, before, describe, test } from 'node:test';
 import { fileURLToPath } from 'node:url';
 import { chromium } from 'playwright-core';
 
 const ROOT = fileURLToPath(new URL('../../', import.meta.url));
 const EXPRGEN = `${ROOT}.venv/bin/exprgen`;
+const PYTHON = `${ROOT}.venv/bin/python`;
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
 const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
 const CHROMIUM_ARGS = [
@@ -268,7 +271,7 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
 
   test('a .glb opened from disk shows its own controls: RobotExpressive, no key poses', async () => {
     const page = await openViewer('?characters=finn');
-    await page.locator('input[type=file]').setInputFiles(ROBOT);
+    await page.locator('.model-file-picker input').setInputFiles(ROBOT);
     await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
     const robot = panel(page, 'file');
     assert.equal(await robot.locator('h2').textContent(), 'RobotExpressive.glb');
@@ -282,7 +285,7 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
     assert.equal(await morphWeight(page, 'file', 'Surprised'), 1);
 
     // A file that is not glTF is refused with a message, not thrown away silently.
-    await page.locator('input[type=file]').setInputFiles({ name: 'notes.txt', mimeType: 'text/plain', buffer: Buffer.from('hi') });
+    await page.locator('.model-file-picker input').setInputFiles({ name: 'notes.txt', mimeType: 'text/plain', buffer: Buffer.from('hi') });
     assert.equal(await panel(page, 'file').getAttribute('data-state'), 'error');
     assert.match(await panel(page, 'file').locator('.message').textContent(), /"notes\.txt" is not a glTF file/);
 
@@ -299,5 +302,90 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
     assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 1, 'a new file replaces the last one');
     assert.deepEqual(page.errors, []);
     await page.close();
+  });
+
+  test('a photo gives every character the rig `exprgen transfer` gives it; a bad photo leaves them as they were', async () => {
+    // Photos with faces of the research test set (never committed), and Python's answers for the same files.
+    const photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-photos-'));
+    try {
+      const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
+      assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
+      const files = ['two-faces.png', 'one-face.png'].map((name) => join(photos, name));
+      const transfer = spawnSync(EXPRGEN, ['transfer', '--json', ...files], { encoding: 'utf8' });
+      assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+      const [twoFaces, oneFace] = transfer.stdout.trim().split('\n').map((line) => JSON.parse(line));
+
+      const page = await openViewer();
+      const rigs = () => page.evaluate(() => Object.fromEntries(
+        [...window.exprgenViewer.panels].map(([name, viewerPanel]) => [name, viewerPanel.model.getRig()]),
+      ));
+      const settled = () => page.waitForFunction(
+        () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+        null,
+        { timeout: LOAD_TIMEOUT_MS },
+      );
+      const photoState = (state) => page.waitForFunction(
+        (wanted) => window.exprgenViewer.photos.state === wanted,
+        state,
+        { timeout: LOAD_TIMEOUT_MS },
+      );
+
+      await page.locator('.photo-picker input').setInputFiles(files[0]);
+      await photoState('ready');
+      await settled();
+      const shown = await rigs();
+      assert.deepEqual(Object.keys(twoFaces.rigs).sort(), MANIFEST.characters.map((entry) => entry.name).sort());
+      for (const [character, rig] of Object.entries(twoFaces.rigs)) {
+        assert.deepEqual(Object.keys(shown[character]).sort(), Object.keys(rig).sort(), character);
+        for (const [name, value] of Object.entries(rig)) {
+          // Python prints 4 decimals; the browser's pipeline matches Python's within 1e-3 (tests/web).
+          assert.ok(Math.abs(shown[character][name] - value) < 2e-3, `${character}.${name}: ${shown[character][name]} in the page, ${value} from exprgen transfer`);
+        }
+      }
+      const bars = await page.locator('.expression-bars dd').evaluateAll((values) => Object.fromEntries(
+        values.map((value) => [value.dataset.expression, Number(value.dataset.probability)]),
+      ));
+      for (const [name, probability] of Object.entries(twoFaces.expression)) {
+        assert.ok(Math.abs(bars[name] - probability) < 2e-3, `${name}: ${bars[name]} in the page, ${probability} from exprgen transfer`);
+      }
+      const top = Object.entries(twoFaces.expression).sort((a, b) => b[1] - a[1])[0][0];
+      assert.equal(await page.locator('.photo-caption').textContent(), `two-faces.png: ${top}. 2 faces found; the largest is used.`);
+      assert.equal(await page.locator('.expression-bars dd.top').getAttribute('data-expression'), top);
+      // What the GPU draws with: the morph target of Mira's strongest control has the rig's weight.
+      const [strongest, weight] = Object.entries(shown.mira).sort((a, b) => b[1] - a[1])[0];
+      assert.ok(weight > 0.1, `the photo left Mira near rest (strongest control ${strongest} ${weight})`);
+      assert.ok(Math.abs(await morphWeight(page, 'mira', strongest) - weight) < 1e-6, strongest);
+
+      // No face, then a file that is no image: a message each, and the characters keep the last photo's rigs.
+      await page.locator('.photo-picker input').setInputFiles(join(photos, 'no-face.png'));
+      await photoState('error');
+      assert.match(await page.locator('.photo-message').textContent(), /^No face found in no-face\.png\. .*The characters keep their expression\.$/);
+      assert.deepEqual(await rigs(), shown);
+      assert.match(await page.locator('.photo-caption').textContent(), /^two-faces\.png: /);
+      await page.locator('.photo-picker input').setInputFiles({ name: 'notes.jpg', mimeType: 'image/jpeg', buffer: Buffer.from('not a photo') });
+      await photoState('error');
+      assert.match(await page.locator('.photo-message').textContent(), /^Could not read notes\.jpg: pixels: the browser cannot decode this file as an image/);
+      assert.deepEqual(await rigs(), shown);
+
+      // A photo dropped on the page goes to the photo panel, not to the glTF panel.
+      await page.evaluate((base64) => {
+        const bytes = Uint8Array.from(atob(base64), (char) => char.charCodeAt(0));
+        const dropped = new DataTransfer();
+        dropped.items.add(new File([bytes], 'one-face.png', { type: 'image/png' }));
+        document.body.dispatchEvent(new DragEvent('drop', { dataTransfer: dropped, bubbles: true, cancelable: true }));
+      }, readFileSync(files[1]).toString('base64'));
+      await photoState('ready');
+      await settled();
+      assert.match(await page.locator('.photo-caption').textContent(), /^one-face\.png: [a-z]+\.$/);
+      const mira = (await rigs()).mira;
+      for (const [name, value] of Object.entries(oneFace.rigs.mira)) {
+        assert.ok(Math.abs(mira[name] - value) < 2e-3, `mira.${name}: ${mira[name]} in the page, ${value} from exprgen transfer`);
+      }
+      assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 0);
+      assert.deepEqual(page.errors, []);
+      await page.close();
+    } finally {
+      rmSync(photos, { recursive: true, force: true });
+    }
   });
 });

@@ -2,12 +2,13 @@
 const ACCEPTED = ['.glb', '.gltf'];
 
 /**
- * Lets the user open a glTF file of their own, with a file input or by dropping it on the page.
+ * Lets the user open a glTF file of their own with a file input; files dropped on the page come through
+ * {@link ModelFilePicker#offer} (the viewer's FileDrop).
  */
 export class ModelFilePicker {
   /**
    * @param {function(File): void} onFile - Called with each file the user picks or drops.
-   * @param {function(string): void} onRefused - Called with a message when a dropped file is not glTF.
+   * @param {function(string): void} onRefused - Called with a message when a file is not glTF.
    */
   constructor(onFile, onRefused) {
     /**
@@ -36,58 +37,26 @@ export class ModelFilePicker {
 
   #onFile;
   #onRefused;
-  #dropTarget = null;
 
   #handleChange = () => {
     const [file] = this.input.files;
-    if (file) this.#offer(file);
+    if (file) this.offer(file);
     // Picking the same file again should load it again.
     this.input.value = '';
   };
 
-  #handleDragOver = (event) => {
-    if (!event.dataTransfer?.types.includes('Files')) return;
-    event.preventDefault();
-    event.dataTransfer.dropEffect = 'copy';
-    this.#dropTarget.classList.add('dragging-file');
-  };
-
-  #handleDragLeave = (event) => {
-    if (event.relatedTarget === null) this.#dropTarget.classList.remove('dragging-file');
-  };
-
-  #handleDrop = (event) => {
-    if (!event.dataTransfer?.files.length) return;
-    event.preventDefault();
-    this.#dropTarget.classList.remove('dragging-file');
-    this.#offer(event.dataTransfer.files[0]);
-  };
-
   /**
-   * Starts listening to the input and to files dropped on `dropTarget`.
-   *
-   * @param {HTMLElement} dropTarget - Where files may be dropped (usually `document.body`).
+   * Starts listening to the input.
    */
-  connect(dropTarget) {
-    if (this.#dropTarget) this.disconnect();
-    this.#dropTarget = dropTarget;
+  connect() {
     this.input.addEventListener('change', this.#handleChange);
-    dropTarget.addEventListener('dragover', this.#handleDragOver);
-    dropTarget.addEventListener('dragleave', this.#handleDragLeave);
-    dropTarget.addEventListener('drop', this.#handleDrop);
   }
 
   /**
    * Stops listening.
    */
   disconnect() {
-    if (!this.#dropTarget) return;
     this.input.removeEventListener('change', this.#handleChange);
-    this.#dropTarget.removeEventListener('dragover', this.#handleDragOver);
-    this.#dropTarget.removeEventListener('dragleave', this.#handleDragLeave);
-    this.#dropTarget.removeEventListener('drop', this.#handleDrop);
-    this.#dropTarget.classList.remove('dragging-file');
-    this.#dropTarget = null;
   }
 
   /**
@@ -98,7 +67,12 @@ export class ModelFilePicker {
     this.element.remove();
   }
 
-  #offer(file) {
+  /**
+   * Opens a glTF file; anything else is refused with a message.
+   *
+   * @param {File} file - A file the user picked or dropped.
+   */
+  offer(file) {
     const name = file.name.toLowerCase();
     if (ACCEPTED.some((ending) => name.endsWith(ending))) this.#onFile(file);
     else this.#onRefused(`"${file.name}" is not a glTF file; open a ${ACCEPTED.join(' or ')} file`);

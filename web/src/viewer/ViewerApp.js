@@ -1,13 +1,16 @@
 import { Manifest } from '../Manifest.js';
 import { CharacterPanel } from './CharacterPanel.js';
+import { FileDrop } from './FileDrop.js';
 import { ModelFilePicker } from './ModelFilePicker.js';
+import { PhotoPanel } from './PhotoPanel.js';
 
 /** Key of the panel that shows the user's own file. */
 const FILE_PANEL_KEY = 'file';
 
 /**
- * The viewer page: the characters of the manifest side by side (or those named by `?characters=a,b`),
- * plus a panel for a glTF file the user opens.
+ * The viewer page: the characters of the manifest side by side (or those named by `?characters=a,b`), a
+ * photo panel whose face every character takes the expression of, and a panel for a glTF file the user
+ * opens. A file dropped on the page goes to the photo panel if it is an image, else to the glTF panel.
  */
 export class ViewerApp {
   /**
@@ -36,6 +39,13 @@ export class ViewerApp {
      */
     this.ready = Promise.resolve();
 
+    /**
+     * The photo panel, once the manifest is loaded (it describes the networks).
+     *
+     * @type {?PhotoPanel}
+     */
+    this.photos = null;
+
     this.#manifestUrl = manifestUrl;
     this.#requested = new URLSearchParams(search)
       .get('characters')
@@ -47,11 +57,14 @@ export class ViewerApp {
       (file) => this.openFile(file),
       (message) => this.#filePanel('Your file').showError(message),
     );
+    this.#drop = new FileDrop((file) => (PhotoPanel.accepts(file) ? this.openPhoto(file) : this.#picker.offer(file)));
   }
 
   #manifestUrl;
   #requested;
   #picker;
+  #drop;
+  #photoArea = null;
   #grid = null;
 
   /**
@@ -63,10 +76,13 @@ export class ViewerApp {
     const toolbar = document.createElement('div');
     toolbar.className = 'viewer-toolbar';
     toolbar.append(this.#picker.element);
+    this.#photoArea = document.createElement('div');
+    this.#photoArea.className = 'photo-area';
     this.#grid = document.createElement('div');
     this.#grid.className = 'panels';
-    root.append(toolbar, this.#grid);
-    this.#picker.connect(root.ownerDocument.body);
+    root.append(this.#photoArea, toolbar, this.#grid);
+    this.#picker.connect();
+    this.#drop.connect(root.ownerDocument.body);
     this.ready = this.#loadCharacters();
   }
 
@@ -99,22 +115,48 @@ export class ViewerApp {
   }
 
   /**
+   * Gives every character the expression of the largest face in a photo (the photo panel shows what it
+   * found, or why nothing).
+   *
+   * @param {File} file - A JPEG, PNG or WebP photo.
+   * @returns {Promise<import('./PhotoPanel.js').PhotoTransferDetail|null>} What the photo gave; null when it
+   *   has no face, cannot be read, or the manifest did not load (its panel says so).
+   */
+  async openPhoto(file) {
+    await this.ready;
+    return this.photos ? this.photos.open(file) : null;
+  }
+
+  /**
    * Stops listening and removes the panels (their WebGL contexts are freed).
    */
   disconnect() {
     this.#picker.disconnect();
+    this.#drop.disconnect();
+    this.photos?.removeEventListener('transfer', this.#handleTransfer);
+    this.photos?.disconnect();
     for (const panel of this.panels.values()) panel.dispose();
     this.panels.clear();
   }
 
   /**
-   * Like {@link ViewerApp#disconnect}, and removes the page's elements.
+   * Like {@link ViewerApp#disconnect}, and removes the page's elements and releases the photo's networks.
    */
   dispose() {
     this.disconnect();
     this.#picker.dispose();
+    this.#drop.dispose();
+    this.photos?.dispose();
+    this.photos = null;
     this.#grid?.parentElement?.remove();
   }
+
+  #handleTransfer = ({ detail }) => {
+    for (const [character, rig] of Object.entries(detail.rigs)) {
+      const panel = this.panels.get(character);
+      if (panel?.state === 'ready') panel.animateTo(rig);
+    }
+  };
 
   async #loadCharacters() {
     try {
@@ -125,6 +167,9 @@ export class ViewerApp {
       );
       return;
     }
+    this.photos = new PhotoPanel({ manifest: this.manifest });
+    this.photos.addEventListener('transfer', this.#handleTransfer);
+    this.photos.connect(this.#photoArea);
     const names = this.#requested ?? this.manifest.names;
     const loads = names.map((name) => {
       let entry;

@@ -1,0 +1,33 @@
+"""Photos for the viewer's browser test (tests/e2e/viewer.test.mjs), which runs this and then `exprgen transfer`.
+
+    .venv/bin/python tests/python/viewer_photos.py OUT_DIR
+
+Writes OUT_DIR/two-faces.png (two faces of the in-the-wild test set, the larger on the right, turned a
+little), OUT_DIR/one-face.png and OUT_DIR/no-face.png (the backdrop alone), as PNG so that the browser and
+Pillow decode the same pixels. Exits 3 with the reason on stderr when ../shared/data is missing.
+"""
+
+import sys
+from pathlib import Path
+
+from PIL import Image
+
+sys.path.insert(0, str(Path(__file__).parent))
+
+from face_photos import BACKGROUND, MissingDataError, faces, photo  # noqa: E402
+
+
+def main(out_dir: Path) -> None:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    first, second, third = faces(3)
+    photo([(first, 60, 140, 180, 0.0), (second, 330, 70, 270, -6.0)]).save(out_dir / "two-faces.png")
+    photo([(third, 190, 100, 250, 5.0)]).save(out_dir / "one-face.png")
+    Image.new("RGB", (320, 240), BACKGROUND).save(out_dir / "no-face.png")
+
+
+if __name__ == "__main__":
+    try:
+        main(Path(sys.argv[1]))
+    except MissingDataError as error:
+        print(error, file=sys.stderr)
+        sys.exit(3)
