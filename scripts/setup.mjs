@@ -25,6 +25,8 @@ const NODE_MODULES = join(ROOT, 'node_modules');
 const WEB = join(ROOT, 'web');
 const WEB_DIST = join(WEB, 'dist');
 const VITE_CONFIG = join(WEB, 'vite.config.js');
+// The embeddable widget: its own self-contained bundle in web/dist/embed, built after the app.
+const VITE_WIDGET_CONFIG = join(WEB, 'vite.widget.config.js');
 const CHROMIUM = '/usr/bin/chromium';
 const POSTGRESQL = '/usr/lib/postgresql';
 const STAMP = '.exprgen-stamp';
@@ -136,10 +138,12 @@ function ensureWebBuild() {
   }
   const hash = hashFiles([...filesUnder(WEB, [WEB_DIST, join(WEB, 'node_modules')]), join(ROOT, 'package-lock.json')]);
   if (existsSync(join(WEB_DIST, 'index.html')) && stampMatches(WEB_DIST, hash)) return;
-  log('building the web app into web/dist (vite build)...');
-  must(join(NODE_MODULES, '.bin', 'vite'), ['build', '--config', VITE_CONFIG], {
-    fix: 'Fix the build error above (web/ sources or web/vite.config.js); delete node_modules if vite is broken.',
-  });
+  log('building the web app and the widget into web/dist (vite build)...');
+  for (const config of [VITE_CONFIG, VITE_WIDGET_CONFIG]) {
+    must(join(NODE_MODULES, '.bin', 'vite'), ['build', '--config', config], {
+      fix: `Fix the build error above (web/ sources or ${relative(ROOT, config)}); delete node_modules if vite is broken.`,
+    });
+  }
   if (!existsSync(WEB_DIST)) {
     throw new SetupError('vite build wrote no web/dist: web/vite.config.js must set build.outDir to web/dist.');
   }

@@ -73,6 +73,13 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
         cors=True,
         missing_message=f"No models folder at {settings.models_dir}.",
     )
+    # The widget (<exprgen-character>) is loaded by other origins' pages, isolated ones included.
+    embed = StaticFolder(
+        settings.web_dist_dir / "embed",
+        headers={"Cross-Origin-Resource-Policy": "cross-origin"},
+        cors=True,
+        missing_message=NOT_BUILT.format(dist=settings.web_dist_dir),
+    )
     web = StaticFolder(
         settings.web_dist_dir,
         headers=CROSS_ORIGIN_ISOLATION,
@@ -81,6 +88,7 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
         missing_message=NOT_BUILT.format(dist=settings.web_dist_dir),
     )
     app.mount("/models", models, name="models")
+    app.mount("/embed", embed, name="embed")
     app.mount("/", web, name="web")
     return app
 

@@ -3,6 +3,7 @@
 import assert from 'node:assert/strict';
 import { spawn, spawnSync } from 'node:child_process';
 import { existsSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { createServer as createHttpServer } from 'node:http';
 import { createServer } from 'node:net';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -387,5 +388,175 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
     } finally {
       rmSync(photos, { recursive: true, force: true });
     }
+  });
+});
+
+describe('embeddable widget, <exprgen-character>, on another origin', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  // Another origin on this machine, as a blog would be: a server of its own (a page that Playwright fulfils
+  // counts as a public site, which Chromium does not let reach a loopback server at all).
+  let embedder;
+  let embedderOrigin;
+  let embedderBody = '';
+
+  before(async () => {
+    embedder = createHttpServer((request, response) => {
+      if (request.url === '/robot.glb') {
+        response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(readFileSync(ROBOT));
+        return;
+      }
+      response.writeHead(200, { 'Content-Type': 'text/html; charset=utf-8' }).end(`<!doctype html><html><body>${embedderBody}
+        <script>
+          window.widgetEvents = [];
+          for (const element of document.querySelectorAll('exprgen-character')) {
+            for (const type of ['load', 'error']) {
+              element.addEventListener(type, (event) => window.widgetEvents.push({ id: element.id, type, detail: event.detail }));
+            }
+          }
+        </script>
+        <script type="module" src="${origin}/embed/exprgen-character.js"></script>
+      </body></html>`);
+    });
+    const port = await freePort();
+    await new Promise((resolve) => embedder.listen(port, '127.0.0.1', resolve));
+    // localhost, not 127.0.0.1: another origin than the ExprGen server's, on the same loopback.
+    embedderOrigin = `http://localhost:${port}`;
+  });
+
+  after(() => embedder?.close());
+
+  /** A page of the other origin with `body`, loading the widget from the ExprGen server; its events logged. */
+  async function openEmbedder(body) {
+    embedderBody = body;
+    const page = await browser.newPage({ viewport: { width: 1000, height: 800 } });
+    const errors = [];
+    page.on('pageerror', (error) => errors.push(error.message));
+    page.errors = errors;
+    await page.goto(`${embedderOrigin}/post.html`);
+    return page;
+  }
+
+  const settledWidget = (page, id) => page.waitForFunction(
+    (elementId) => {
+      const element = document.getElementById(elementId);
+      return ['ready', 'error'].includes(element?.state) && !element.animator?.isAnimating;
+    },
+    id,
+    { timeout: LOAD_TIMEOUT_MS },
+  );
+  const rigOf = (page, id) => page.evaluate((elementId) => document.getElementById(elementId).getRig(), id);
+  const eventsOf = (page, id) => page.evaluate((elementId) => window.widgetEvents.filter((event) => event.id === elementId), id);
+  const mira = MANIFEST.characters.find((entry) => entry.name === 'mira');
+  const poseRig = (name) => mira.keyPoses.find((pose) => pose.name === name).rig;
+  const fullRig = (rig) => Object.fromEntries(mira.parameters.map(({ name }) => [name, rig[name] ?? 0]));
+
+  test('shows a character at an expression, animates to new attributes, and says what is wrong with bad ones', async () => {
+    const page = await openEmbedder(`
+      <exprgen-character id="joy" character="mira" expression="joy" camera-controls style="width: 280px; height: 280px"></exprgen-character>
+      <exprgen-character id="nobody" character="nobody"></exprgen-character>`);
+    await settledWidget(page, 'joy');
+    const strongestJoy = mira.keyPoses.filter((pose) => pose.class === 'joy').sort((a, b) => b.intensity - a.intensity)[0];
+    assert.deepEqual(await rigOf(page, 'joy'), fullRig(strongestJoy.rig));
+    assert.deepEqual(await eventsOf(page, 'joy'), [
+      { id: 'joy', type: 'load', detail: { character: 'mira', parameters: mira.parameters.map(({ name }) => name) } },
+    ]);
+    const shot = await page.locator('#joy').screenshot();
+    const drawn = await page.evaluate(async (base64) => {
+      const bitmap = await createImageBitmap(await (await fetch(`data:image/png;base64,${base64}`)).blob());
+      const context = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
+      context.drawImage(bitmap, 0, 0);
+      return Array.from(context.getImageData(0, 0, bitmap.width, bitmap.height).data);
+    }, shot.toString('base64'));
+    const variance = luminanceVariance(drawn);
+    assert.ok(variance > 100, `the widget looks blank (variance ${variance.toFixed(1)})`);
+
+    // A key pose by name, then a rig as JSON: each animates there.
+    await page.evaluate(() => document.getElementById('joy').setAttribute('pose', 'surprise-2'));
+    assert.equal(await page.evaluate(() => document.getElementById('joy').animator.isAnimating), true);
+    await settledWidget(page, 'joy');
+    assert.deepEqual(await rigOf(page, 'joy'), fullRig(poseRig('surprise-2')));
+    await page.evaluate(() => {
+      document.getElementById('joy').rig = { jawOpen: 0.5, eyeWide_L: 0.25 };
+    });
+    await settledWidget(page, 'joy');
+    assert.deepEqual(await rigOf(page, 'joy'), fullRig({ jawOpen: 0.5, eyeWide_L: 0.25 }));
+
+    // Without the rig, the pose shows again.
+    await page.evaluate(() => document.getElementById('joy').removeAttribute('rig'));
+    await settledWidget(page, 'joy');
+    assert.deepEqual(await rigOf(page, 'joy'), fullRig(poseRig('surprise-2')));
+
+    // Bad values: a notice and an error event each; the character keeps what it showed.
+    const before = await rigOf(page, 'joy');
+    const notice = page.locator('#joy').locator('.notice');
+    await page.evaluate(() => document.getElementById('joy').setAttribute('rig', '{"jawOpen": 7}'));
+    assert.match(await notice.textContent(), /^CharacterModel: .*jawOpen/);
+    await page.evaluate(() => {
+      const element = document.getElementById('joy');
+      element.pose = 'surprise-9';
+      element.removeAttribute('rig');
+    });
+    assert.match(await notice.textContent(), /^exprgen-character: mira has no key pose "surprise-9"; its key poses: anger-1, /);
+    assert.equal(await notice.isVisible(), true);
+    assert.deepEqual(await rigOf(page, 'joy'), before);
+    const errors = (await eventsOf(page, 'joy')).filter((event) => event.type === 'error');
+    // The bad rig, again when the pose changed under it (the rig wins), then the bad pose once the rig went.
+    assert.deepEqual(errors.map((event) => /jawOpen/.test(event.detail.message)), [true, true, false]);
+    assert.match(errors[2].detail.message, /no key pose "surprise-9"/);
+    await page.evaluate(() => document.getElementById('joy').setAttribute('pose', 'anger-1'));
+    await settledWidget(page, 'joy');
+    assert.equal(await notice.isVisible(), false);
+    assert.deepEqual(await rigOf(page, 'joy'), fullRig(poseRig('anger-1')));
+
+    // An unknown character: the message names the known ones, and `error` says the same.
+    await settledWidget(page, 'nobody');
+    assert.equal(await page.locator('#nobody').getAttribute('data-state'), 'error');
+    const message = await page.locator('#nobody').locator('.message').textContent();
+    assert.match(message, /nobody/);
+    for (const { name } of MANIFEST.characters) assert.ok(message.includes(name), `${name} missing from: ${message}`);
+    assert.deepEqual(await eventsOf(page, 'nobody'), [{ id: 'nobody', type: 'error', detail: { message } }]);
+
+    // camera-controls: a drag orbits; removing the attribute puts the camera back.
+    const camera = () => page.evaluate(() => document.getElementById('joy').stage.camera.position.toArray());
+    const home = await camera();
+    const box = await page.locator('#joy').boundingBox();
+    await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+    await page.mouse.down();
+    await page.mouse.move(box.x + box.width / 2 + 80, box.y + box.height / 2, { steps: 5 });
+    await page.mouse.up();
+    assert.notDeepEqual(await camera(), home, 'dragging did not orbit');
+    await page.evaluate(() => { document.getElementById('joy').cameraControls = false; });
+    (await camera()).forEach((value, axis) => assert.ok(Math.abs(value - home[axis]) < 1e-9, `camera axis ${axis}`));
+
+    // Taken off the page, the widget frees its character and WebGL context; put back, it loads again.
+    const removed = await page.evaluate(() => {
+      window.removedWidget = document.getElementById('joy');
+      window.removedWidget.remove();
+      const { state, model, stage } = window.removedWidget;
+      return { state, model, stage, canvases: window.removedWidget.shadowRoot.querySelectorAll('canvas').length };
+    });
+    assert.deepEqual(removed, { state: 'empty', model: null, stage: null, canvases: 0 });
+    await page.evaluate(() => document.body.append(window.removedWidget));
+    await settledWidget(page, 'joy');
+    assert.deepEqual(await rigOf(page, 'joy'), fullRig(poseRig('anger-1')));
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('shows a glTF of the page\'s own by `src`: a rig it has never seen', async () => {
+    const page = await openEmbedder(`<exprgen-character id="robot" src="/robot.glb" rig='{"Surprised": 1}'></exprgen-character>`);
+    await settledWidget(page, 'robot');
+    assert.equal(await page.locator('#robot').getAttribute('data-state'), 'ready');
+    const [loaded] = await eventsOf(page, 'robot');
+    assert.deepEqual(loaded.detail.parameters, ['Angry', 'Surprised', 'Sad']);
+    assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 1, Sad: 0 });
+    // It has no key poses, so an expression is refused with the reason.
+    await page.evaluate(() => {
+      const element = document.getElementById('robot');
+      element.removeAttribute('rig');
+      element.expression = 'joy';
+    });
+    assert.match(await page.locator('#robot').locator('.notice').textContent(), /has no key pose of the expression "joy"; its expressions: none/);
+    assert.deepEqual(page.errors, []);
+    await page.close();
   });
 });

@@ -41,6 +41,8 @@ def site(tmp_path: Path) -> SimpleNamespace:
     (dist / "assets" / "worker-def456.mjs").write_text("export const worker = 1;\n")
     (dist / "assets" / "ort-wasm-simd-threaded-0a1b2c.wasm").write_bytes(b"\0asm\x01\0\0\0")
     (dist / "assets" / "style-9f8e7d.css").write_text("body{}")
+    (dist / "embed").mkdir()
+    (dist / "embed" / "exprgen-character.js").write_text("customElements.define('exprgen-character', class {});\n")
     (dist / ".stamp").write_text("hidden")
     (dist / "escape.html").symlink_to(tmp_path / "secret.txt")
 
@@ -193,6 +195,26 @@ def test_models_preflight(client):
     assert "HEAD" in response.headers["access-control-allow-methods"]
     assert response.headers["access-control-allow-headers"] == "range, if-none-match"
     assert int(response.headers["access-control-max-age"]) > 0
+
+
+# ---- embed/
+
+def test_the_widget_is_loadable_from_other_origins_and_revalidated(client, site):
+    response = client.get("/embed/exprgen-character.js", headers={"Origin": "https://blog.example"})
+    assert response.status_code == 200
+    assert response.content == (site.dist / "embed" / "exprgen-character.js").read_bytes()
+    assert response.headers["content-type"] == "text/javascript; charset=utf-8"
+    # A stable URL other pages link to: revalidated, never cached as immutable.
+    assert response.headers["cache-control"] == "no-cache"
+    assert response.headers["access-control-allow-origin"] == "*"
+    assert response.headers["cross-origin-resource-policy"] == "cross-origin"
+    assert "cross-origin-embedder-policy" not in response.headers
+
+
+def test_the_app_pages_stay_same_origin(client):
+    response = client.get("/", headers={"Origin": "https://blog.example"})
+    assert "access-control-allow-origin" not in response.headers
+    assert response.headers["cross-origin-opener-policy"] == "same-origin"
 
 
 def test_models_404_still_carries_cors(client):

@@ -1,0 +1,328 @@
+import { Manifest } from '../Manifest.js';
+import { CharacterModel } from '../stage/CharacterModel.js';
+import { CharacterStage } from '../stage/CharacterStage.js';
+import { RigAnimator } from '../stage/RigAnimator.js';
+
+/** Device pixels per CSS pixel at most: software WebGL pays for every pixel. */
+const MAX_PIXEL_RATIO = 2;
+
+/** The models folder of the server that serves this script: the widget lives at /embed/, models at /models/. */
+const DEFAULT_MANIFEST_URL = new URL('../models/manifest.json', import.meta.url).href;
+
+const STYLE = `
+:host { display: inline-block; position: relative; width: 300px; height: 300px; overflow: hidden;
+  background: #7b8591; contain: strict; }
+:host([hidden]) { display: none; }
+canvas { display: block; width: 100%; height: 100%; }
+.message { position: absolute; inset: 0; margin: 0; display: flex; align-items: center; justify-content: center;
+  padding: 1rem; text-align: center; font: 500 0.9rem/1.4 system-ui, sans-serif; color: #fff;
+  overflow-wrap: anywhere; }
+:host([data-state='error']) .message { background: #fdecea; color: #b3261e; }
+.notice { position: absolute; left: 0; right: 0; bottom: 0; margin: 0; padding: 0.3rem 0.5rem;
+  font: 0.8rem/1.3 system-ui, sans-serif; background: rgb(0 0 0 / 0.6); color: #fff; }
+[hidden] { display: none; }
+`;
+
+/**
+ * `<exprgen-character>`'s base: one character from an ExprGen server's manifest (or any glTF with morph
+ * targets), drawn on the same stage as the viewer's, in a shadow root. Features (ExpressionFeature.js,
+ * CameraControlsFeature.js) add attributes on top through {@link CharacterElement#onModelLoad} and
+ * {@link CharacterElement#onModelUnload}.
+ *
+ * Attributes (each mirrored by a property of the camelCase name):
+ * - `character`: a character's name in the manifest (`mira`).
+ * - `manifest`: the manifest's URL; default the models of the server this script came from.
+ * - `src`: a .glb's URL, shown instead of a manifest character.
+ *
+ * Events (CustomEvents, not bubbling):
+ * - `load`: `{character, parameters}` once a character is on screen.
+ * - `error`: `{message}` when a character cannot be shown, or an attribute is invalid.
+ *
+ * The element carries `data-state`: `empty`, `loading`, `ready` or `error`.
+ */
+export class CharacterElement extends HTMLElement {
+  /** @returns {string[]} */
+  static get observedAttributes() {
+    return ['character', 'manifest', 'src'];
+  }
+
+  constructor() {
+    super();
+    const root = this.attachShadow({ mode: 'open' });
+    const style = document.createElement('style');
+    style.textContent = STYLE;
+    this.#message = document.createElement('p');
+    this.#message.className = 'message';
+    this.#message.setAttribute('part', 'message');
+    this.#notice = document.createElement('p');
+    this.#notice.className = 'notice';
+    this.#notice.setAttribute('role', 'status');
+    this.#notice.hidden = true;
+    root.append(style, this.#message, this.#notice);
+
+    /**
+     * The character on screen, or null.
+     *
+     * @type {?CharacterModel}
+     */
+    this.model = null;
+
+    /**
+     * The stage drawing the character, or null before one loads.
+     *
+     * @type {?CharacterStage}
+     */
+    this.stage = null;
+
+    /**
+     * Animates the character's rig, or null before one loads.
+     *
+     * @type {?RigAnimator}
+     */
+    this.animator = null;
+
+    /**
+     * Settles when the current load has ended, on screen or with an error.
+     *
+     * @type {Promise<boolean>}
+     */
+    this.loaded = Promise.resolve(false);
+  }
+
+  #message;
+  #notice;
+  #loadToken = 0;
+  #resizeObserver = null;
+  #frameRequest = 0;
+  #lastFrameTime = null;
+  #reloadQueued = false;
+
+  /** @type {string} */
+  get character() {
+    return this.getAttribute('character') ?? '';
+  }
+
+  set character(value) {
+    this.setAttribute('character', value);
+  }
+
+  /** @type {string} */
+  get manifest() {
+    return this.getAttribute('manifest') ?? DEFAULT_MANIFEST_URL;
+  }
+
+  set manifest(value) {
+    this.setAttribute('manifest', value);
+  }
+
+  /** @type {string} */
+  get src() {
+    return this.getAttribute('src') ?? '';
+  }
+
+  set src(value) {
+    this.setAttribute('src', value);
+  }
+
+  /**
+   * What the element shows: `empty`, `loading`, `ready` or `error`.
+   *
+   * @type {string}
+   */
+  get state() {
+    return this.dataset.state;
+  }
+
+  /** Starts loading and watching the element's size. */
+  connectedCallback() {
+    // Not in the constructor: an element made by document.createElement may not gain attributes there.
+    this.#setState('empty', '');
+    this.#resizeObserver = new ResizeObserver(this.#handleResize);
+    this.#resizeObserver.observe(this);
+    this.#queueReload();
+  }
+
+  /** Frees the character and its WebGL context: a page may hold only about 16 contexts at once. */
+  disconnectedCallback() {
+    this.#resizeObserver?.disconnect();
+    this.#resizeObserver = null;
+    this.#loadToken += 1;
+    this.#release();
+    this.#setState('empty', '');
+  }
+
+  /**
+   * @param {string} name
+   * @param {?string} previous
+   * @param {?string} value
+   */
+  attributeChangedCallback(name, previous, value) {
+    if (previous !== value && this.isConnected) this.#queueReload();
+  }
+
+  /**
+   * Animates to a rig.
+   *
+   * @param {Object<string, number>} rig - Parameter name to value in [0, 1]; missing parameters are 0.
+   * @returns {Promise<boolean>} Resolves `true` when reached, `false` when interrupted.
+   * @throws {Error} `exprgen-character: ...` before a character has loaded; `CharacterModel: ...` for an
+   *   unknown parameter or a value outside [0, 1].
+   */
+  animateTo(rig) {
+    if (!this.animator) throw new Error('exprgen-character: no character has loaded yet; await element.loaded');
+    this.model.schema.normalize(rig, 'CharacterModel');
+    const finished = this.animator.animateTo(rig);
+    this.requestRender();
+    return finished;
+  }
+
+  /**
+   * The rig on screen, every parameter, or null before a character has loaded.
+   *
+   * @returns {?Object<string, number>}
+   */
+  getRig() {
+    return this.model?.getRig() ?? null;
+  }
+
+  /** Draws a frame soon (once per animation frame however often it is asked). */
+  requestRender() {
+    if (this.#frameRequest === 0 && this.stage) this.#frameRequest = requestAnimationFrame(this.#frame);
+  }
+
+  /**
+   * For features: called once a character is on stage (before `load` is dispatched).
+   *
+   * @param {CharacterModel} _model
+   */
+  onModelLoad(_model) {}
+
+  /** For features: called before the character is taken off the stage. */
+  onModelUnload() {}
+
+  /**
+   * For features: a message over the character that does not take it away (an invalid attribute, say);
+   * dispatched as `error` too. An empty message hides it.
+   *
+   * @param {string} message
+   */
+  showNotice(message) {
+    this.#notice.textContent = message;
+    this.#notice.hidden = message === '';
+    if (message) this.#dispatch('error', { message });
+  }
+
+  /** Attribute changes arrive one by one; reload once for all of those in the same task. */
+  #queueReload() {
+    if (this.#reloadQueued) return;
+    this.#reloadQueued = true;
+    queueMicrotask(() => {
+      this.#reloadQueued = false;
+      if (this.isConnected) this.loaded = this.#load();
+    });
+  }
+
+  async #load() {
+    const token = ++this.#loadToken;
+    const { src, character } = this;
+    if (!src && !character) {
+      this.#release();
+      this.#fail('exprgen-character: set the `character` attribute to a character\'s name (or `src` to a .glb URL)');
+      return false;
+    }
+    this.#setState('loading', `Loading ${character || src}…`);
+    let model;
+    try {
+      const url = src ? new URL(src, document.baseURI).href : await this.#characterUrl(character);
+      if (token !== this.#loadToken) return false;
+      model = await CharacterModel.load(url);
+    } catch (error) {
+      if (token === this.#loadToken) {
+        this.#release();
+        this.#fail(error.message);
+      }
+      return false;
+    }
+    if (token !== this.#loadToken) {
+      model.dispose();
+      return false;
+    }
+    try {
+      this.#show(model);
+    } catch (error) {
+      model.dispose();
+      this.#release();
+      this.#fail(error.message);
+      return false;
+    }
+    this.onModelLoad(model);
+    this.#dispatch('load', { character: model.name, parameters: model.schema.parameterNames });
+    return true;
+  }
+
+  async #characterUrl(name) {
+    const manifest = await Manifest.load(this.manifest);
+    return manifest.fileUrl(manifest.character(name));
+  }
+
+  #show(model) {
+    this.#release();
+    const canvas = document.createElement('canvas');
+    canvas.setAttribute('part', 'canvas');
+    const stage = new CharacterStage(canvas);
+    stage.setModel(model);
+    this.model = model;
+    this.stage = stage;
+    this.animator = new RigAnimator(model);
+    this.shadowRoot.prepend(canvas);
+    this.#setState('ready', '');
+    this.#handleResize();
+  }
+
+  #release() {
+    cancelAnimationFrame(this.#frameRequest);
+    this.#frameRequest = 0;
+    this.#lastFrameTime = null;
+    this.showNotice('');
+    if (!this.stage) return;
+    this.onModelUnload();
+    this.animator.dispose();
+    this.stage.renderer.domElement.remove();
+    this.stage.dispose();
+    this.model.dispose();
+    this.model = this.stage = this.animator = null;
+  }
+
+  #frame = (time) => {
+    this.#frameRequest = 0;
+    const dt = this.#lastFrameTime === null ? 0 : (time - this.#lastFrameTime) / 1000;
+    const animating = this.animator.update(dt);
+    this.stage.render();
+    this.#lastFrameTime = animating ? time : null;
+    if (animating) this.requestRender();
+  };
+
+  #handleResize = () => {
+    if (!this.stage) return;
+    const { clientWidth, clientHeight } = this;
+    if (clientWidth === 0 || clientHeight === 0) return;
+    this.stage.setSize(clientWidth, clientHeight, Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO));
+    this.requestRender();
+  };
+
+  #fail(message) {
+    this.#setState('error', message);
+    this.#dispatch('error', { message });
+  }
+
+  #setState(state, message) {
+    this.dataset.state = state;
+    this.#message.textContent = message;
+    this.#message.hidden = message === '';
+    this.#message.setAttribute('role', state === 'error' ? 'alert' : 'status');
+  }
+
+  #dispatch(type, detail) {
+    this.dispatchEvent(new CustomEvent(type, { detail }));
+  }
+}
