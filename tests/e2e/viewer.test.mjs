@@ -391,6 +391,100 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   });
 });
 
+describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  let photos;
+  let cameraBrowser;
+
+  before(async () => {
+    photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-camera-'));
+    const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
+    assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
+    cameraBrowser = await chromium.launch({
+      executablePath: '/usr/bin/chromium',
+      args: [
+        ...CHROMIUM_ARGS,
+        '--use-fake-device-for-media-stream',
+        `--use-file-for-fake-video-capture=${join(photos, 'one-face.y4m')}`,
+      ],
+    });
+  });
+
+  after(async () => {
+    await cameraBrowser?.close();
+    if (photos) rmSync(photos, { recursive: true, force: true });
+  });
+
+  /** The viewer with Mira alone, the photo panel's `transfer` events logged; the camera allowed or not. */
+  async function openCameraViewer(permissions) {
+    const context = await cameraBrowser.newContext({ permissions, viewport: { width: 1200, height: 900 } });
+    const page = await context.newPage();
+    const errors = [];
+    page.on('pageerror', (error) => errors.push(error.message));
+    page.errors = errors;
+    await page.goto(`${origin}/?characters=mira`);
+    await page.waitForFunction(() => window.exprgenViewer?.photos);
+    await page.evaluate(() => {
+      window.transfers = [];
+      window.exprgenViewer.photos.addEventListener('transfer', ({ detail }) => window.transfers.push(detail));
+    });
+    return page;
+  }
+
+  test('the camera drives the characters live, near what `exprgen transfer` gives for the same picture', async () => {
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const reference = JSON.parse(transfer.stdout);
+    const page = await openCameraViewer(['camera']);
+    await page.locator('.camera-button').click();
+    // Several frames read, one after another, each followed by Mira.
+    await page.waitForFunction(() => window.transfers.length >= 3, null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.locator('.photo-panel').getAttribute('data-state'), 'live');
+    assert.equal(await page.locator('.camera-button').textContent(), 'Stop the camera');
+    const top = Object.entries(reference.expression).sort((a, b) => b[1] - a[1])[0][0];
+    assert.equal(await page.locator('.photo-caption').textContent(), `camera: ${top}.`);
+    const last = await page.evaluate(() => window.transfers.at(-1));
+    assert.equal(last.source, 'camera');
+    // The camera hands over the photo as 4:2:0 video, so its pixels, and what follows from them, differ a
+    // little from the PNG's: a few pixels of box, a few hundredths of rig.
+    last.face.box.forEach((value, index) => assert.ok(Math.abs(value - reference.face.box[index]) < 8, `box ${last.face.box} against ${reference.face.box}`));
+    for (const [name, value] of Object.entries(reference.rigs.mira)) {
+      assert.ok(Math.abs(last.rigs.mira[name] - value) < 0.08, `mira.${name}: ${last.rigs.mira[name]} live, ${value} from exprgen transfer`);
+    }
+    await page.waitForFunction(() => {
+      const viewerPanel = window.exprgenViewer.panel('mira');
+      const rig = viewerPanel.model.getRig();
+      return Object.entries(window.transfers.at(-1).rigs.mira).every(([name, value]) => Math.abs(rig[name] - value) < 0.05);
+    }, null, { timeout: LOAD_TIMEOUT_MS });
+
+    // Stopped, the camera's tracks end and the characters keep the last expression.
+    await page.locator('.camera-button').click();
+    assert.equal(await page.locator('.photo-panel').getAttribute('data-state'), 'ready');
+    assert.equal(await page.locator('.camera-button').textContent(), 'Use the camera');
+    await page.waitForFunction(() => !window.exprgenViewer.panel('mira').animator.isAnimating);
+    const count = await page.evaluate(() => window.transfers.length);
+    const rig = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
+    await page.waitForTimeout(500);
+    assert.equal(await page.evaluate(() => window.transfers.length), count, 'frames were still read after the stop');
+    assert.deepEqual(await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig()), rig);
+    assert.deepEqual(page.errors, []);
+    await page.context().close();
+  });
+
+  test('a camera the browser may not use gets a message saying what to do', async () => {
+    const page = await openCameraViewer([]);
+    await page.locator('.camera-button').click();
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'error', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(
+      await page.locator('.photo-message').textContent(),
+      'Could not use the camera: CameraFeed: the browser was not allowed to use the camera; allow it in the site '
+        + 'settings and try again. The characters keep their expression.',
+    );
+    assert.equal(await page.locator('.camera-button').textContent(), 'Use the camera');
+    assert.deepEqual(page.errors, []);
+    await page.context().close();
+  });
+});
+
 describe('embeddable widget, <exprgen-character>, on another origin', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   // Another origin on this machine, as a blog would be: a server of its own (a page that Playwright fulfils
   // counts as a public site, which Chromium does not let reach a loopback server at all).

@@ -177,10 +177,11 @@ export class CharacterPanel {
    * Animates to a rig.
    *
    * @param {Object<string, number>} rig - The target rig; missing parameters are 0.
+   * @param {{duration?: number}} [options] - Seconds the animation takes (default: the animator's).
    * @returns {Promise<boolean>} Resolves `true` when reached, `false` when interrupted.
    */
-  animateTo(rig) {
-    const finished = this.animator.animateTo(rig);
+  animateTo(rig, options) {
+    const finished = this.animator.animateTo(rig, options);
     this.requestRender();
     return finished;
   }

@@ -1,6 +1,7 @@
 import { FacePipeline } from '../face/FacePipeline.js';
 import { readPixels } from '../face/pixels.js';
 import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
+import { CameraFeed } from './CameraFeed.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
 const PHOTO_ENDINGS = ['.jpg', '.jpeg', '.png', '.webp', '.gif', '.bmp', '.avif'];
@@ -11,9 +12,13 @@ const CROP_DISPLAY_SIZE = 96;
 /** Longest side of the photo preview in device pixels (the photo itself is kept only while it is read). */
 const PREVIEW_MAX_SIDE = 640;
 
+const CAMERA_START = 'Use the camera';
+const CAMERA_STOP = 'Stop the camera';
+
 /**
  * @typedef {Object} PhotoTransferDetail
- * @property {string} file - The photo's name.
+ * @property {string} file - The photo's name; `camera` for a frame of the camera.
+ * @property {string} source - `photo` or `camera`.
  * @property {{box: number[], score: number, count: number}} face - The largest face: its box in the photo's
  *   pixels, the detector's score and how many faces the photo has.
  * @property {Object<string, number>} expression - Class to probability (the HCNN's reading of the face).
@@ -27,13 +32,15 @@ const PREVIEW_MAX_SIDE = 640;
  */
 
 /**
- * The user's photo in the viewer: finds the largest face, reads its expression and gives every character's
- * rig for it, all in the page (onnxruntime-web), so the photo never leaves the device. Shows the photo with
- * the face's box, the aligned crop the networks read and the expression's probabilities; a photo that cannot
- * be read or has no face gets a message and leaves the characters as they were.
+ * The user's face in the viewer, from a photo or live from the camera: finds the largest face, reads its
+ * expression and gives every character's rig for it, all in the page (onnxruntime-web), so neither photo nor
+ * video leaves the device. Shows the picture with the face's box, the aligned crop the networks read and the
+ * expression's probabilities; a photo that cannot be read or has no face gets a message and leaves the
+ * characters as they were. The camera reads one frame after another, as fast as the networks go.
  *
- * Dispatches `transfer` (a CustomEvent whose `detail` is a {@link PhotoTransferDetail}) for each photo read.
- * The element carries `data-state`: `empty`, `working`, `ready` or `error`.
+ * Dispatches `transfer` (a CustomEvent whose `detail` is a {@link PhotoTransferDetail}) for each photo or
+ * frame read. The element carries `data-state`: `empty`, `working`, `ready`, `live` (the camera runs) or
+ * `error`.
  *
  * ```js
  * const photos = new PhotoPanel({ manifest });
@@ -87,6 +94,19 @@ export class PhotoPanel extends EventTarget {
     this.input.accept = ['image/*', ...PHOTO_ENDINGS].join(',');
     picker.append(pickerText, this.input);
 
+    /**
+     * Starts and stops the camera.
+     *
+     * @type {HTMLButtonElement}
+     */
+    this.cameraButton = document.createElement('button');
+    this.cameraButton.type = 'button';
+    this.cameraButton.className = 'camera-button';
+    this.cameraButton.textContent = CAMERA_START;
+    const sources = document.createElement('div');
+    sources.className = 'photo-sources';
+    sources.append(picker, this.cameraButton);
+
     this.#preview = document.createElement('canvas');
     this.#preview.className = 'photo-preview';
     this.#preview.setAttribute('aria-label', 'Your photo, the face the characters follow boxed');
@@ -106,7 +126,7 @@ export class PhotoPanel extends EventTarget {
     images.append(this.#preview, this.#crop, this.#bars);
     figures.append(this.#caption, images);
 
-    this.element.append(heading, picker, this.#message, figures);
+    this.element.append(heading, sources, this.#message, figures);
     this.#manifest = manifest;
     this.#setState('empty', '');
   }
@@ -120,9 +140,11 @@ export class PhotoPanel extends EventTarget {
   #networks = null;
   #openToken = 0;
   #container = null;
+  #camera = null;
 
   /**
-   * What the panel shows: `empty`, `working`, `ready` (a face and its expression) or `error` (a message).
+   * What the panel shows: `empty`, `working`, `ready` (a face and its expression), `live` (the camera's
+   * latest) or `error` (a message).
    *
    * @type {string}
    */
@@ -137,6 +159,11 @@ export class PhotoPanel extends EventTarget {
     this.input.value = '';
   };
 
+  #handleCameraClick = () => {
+    if (this.#camera) this.stopCamera();
+    else this.startCamera();
+  };
+
   /**
    * Puts the panel on the page and listens to its file input.
    *
@@ -147,6 +174,7 @@ export class PhotoPanel extends EventTarget {
     this.#container = container;
     container.append(this.element);
     this.input.addEventListener('change', this.#handleChange);
+    this.cameraButton.addEventListener('click', this.#handleCameraClick);
   }
 
   /**
@@ -154,7 +182,9 @@ export class PhotoPanel extends EventTarget {
    */
   disconnect() {
     if (!this.#container) return;
+    this.stopCamera();
     this.input.removeEventListener('change', this.#handleChange);
+    this.cameraButton.removeEventListener('click', this.#handleCameraClick);
     this.element.remove();
     this.#container = null;
   }
@@ -176,44 +206,105 @@ export class PhotoPanel extends EventTarget {
 
   /**
    * Reads a photo: its largest face, that face's expression and every character's rig, shown in the panel and
-   * dispatched as a `transfer` event. A later call supersedes an earlier one still at work.
+   * dispatched as a `transfer` event. Stops the camera; a later call supersedes an earlier one still at work.
    *
    * @param {File|Blob} file - A JPEG, PNG or WebP photo (what the browser decodes).
    * @returns {Promise<PhotoTransferDetail|null>} null when the photo has no face, cannot be read, or was
    *   superseded; the panel says which.
    */
   async open(file) {
+    this.stopCamera();
     const token = ++this.#openToken;
     const name = file.name ?? 'the photo';
     this.#setState('working', `Reading ${name}…`);
-    let detail;
     try {
-      const { pipeline, transfer } = await this.#loadNetworks();
-      const pixels = await readPixels(file);
-      const face = await pipeline.detect(pixels);
-      if (token !== this.#openToken) return null;
-      if (face === null) {
+      const detail = await this.#read(await readPixels(file), name, 'photo', token);
+      if (detail === null && token === this.#openToken) {
         this.#setState('error', `No face found in ${name}. Use a photo of a face seen from the front and well lit. `
           + 'The characters keep their expression.');
-        return null;
       }
-      const { expression, rigs } = await transfer.transfer(face.crop, face.landmarks);
-      if (token !== this.#openToken) return null;
-      detail = { file: name, face: { box: face.box, score: face.score, count: face.count }, expression, rigs };
-      this.#drawPreview(pixels, face.box);
-      this.#drawCrop(face.crop);
-      this.#drawBars(expression);
+      return detail;
     } catch (error) {
-      if (token === this.#openToken) {
-        const reason = error.message.replace(/\.$/, '');
-        this.#setState('error', `Could not read ${name}: ${reason}. The characters keep their expression.`);
-      }
+      if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
       return null;
     }
-    const faces = detail.face.count === 1 ? '' : ` ${detail.face.count} faces found; the largest is used.`;
-    // The caption names the photo the figures (and the characters) show, after a later photo fails too.
-    this.#caption.textContent = `${name}: ${topClass(detail.expression)}.${faces}`;
-    this.#setState('ready', '');
+  }
+
+  /**
+   * Starts the camera: its frames are read one after another (a frame arriving while one is read is
+   * skipped), each dispatched as a `transfer` event, until stopCamera(), open() or disconnect().
+   *
+   * @returns {Promise<boolean>} Whether the camera runs; if not, the panel says why.
+   */
+  async startCamera() {
+    this.stopCamera();
+    const token = ++this.#openToken;
+    this.#setState('working', 'Starting the camera…');
+    let camera;
+    try {
+      await this.#loadNetworks();
+      camera = await CameraFeed.open();
+    } catch (error) {
+      if (token === this.#openToken) this.#setState('error', `Could not use the camera: ${sentence(error)}`);
+      return false;
+    }
+    if (token !== this.#openToken) {
+      camera.close();
+      return false;
+    }
+    this.#camera = camera;
+    this.cameraButton.textContent = CAMERA_STOP;
+    this.#setState('live', 'Looking for a face…');
+    let reading = false;
+    camera.onFrame(async () => {
+      const { video } = camera;
+      if (reading || video.videoWidth === 0) return;
+      reading = true;
+      try {
+        const detail = await this.#read(await readPixels(video), 'camera', 'camera', token);
+        if (detail === null && token === this.#openToken) {
+          this.#setState('live', 'No face in view: face the camera, in good light.');
+        }
+      } catch (error) {
+        if (token === this.#openToken) this.#setState('live', `A frame could not be read: ${sentence(error)}`);
+      } finally {
+        reading = false;
+      }
+    });
+    return true;
+  }
+
+  /**
+   * Stops the camera, if it runs; the panel keeps showing the last frame read.
+   */
+  stopCamera() {
+    if (!this.#camera) return;
+    this.#camera.close();
+    this.#camera = null;
+    this.#openToken += 1;
+    this.cameraButton.textContent = CAMERA_START;
+    this.#setState(this.#caption.textContent ? 'ready' : 'empty', '');
+  }
+
+  /**
+   * The face, expression and rigs of one picture, drawn and dispatched; null when it has no face or a later
+   * photo (or frame) superseded it.
+   */
+  async #read(pixels, name, source, token) {
+    const { pipeline, transfer } = await this.#loadNetworks();
+    const face = await pipeline.detect(pixels);
+    if (token !== this.#openToken || face === null) return null;
+    const { expression, rigs } = await transfer.transfer(face.crop, face.landmarks);
+    if (token !== this.#openToken) return null;
+    const { box, score, count } = face;
+    const detail = { file: name, source, face: { box, score, count }, expression, rigs };
+    this.#drawPreview(pixels, face.box);
+    this.#drawCrop(face.crop);
+    this.#drawBars(expression);
+    const faces = count === 1 ? '' : ` ${count} faces found; the largest is used.`;
+    // The caption names the picture the figures (and the characters) show, after a later photo fails too.
+    this.#caption.textContent = `${name}: ${topClass(expression)}.${faces}`;
+    this.#setState(source === 'camera' ? 'live' : 'ready', '');
     this.dispatchEvent(new CustomEvent('transfer', { detail }));
     return detail;
   }
@@ -303,6 +394,11 @@ export class PhotoPanel extends EventTarget {
     this.#message.hidden = message === '';
     this.#message.setAttribute('role', state === 'error' ? 'alert' : 'status');
   }
+}
+
+/** An error's message as the end of a sentence that tells the user the characters are unchanged. */
+function sentence(error) {
+  return `${error.message.replace(/\.$/, '')}. The characters keep their expression.`;
 }
 
 function topClass(expression) {

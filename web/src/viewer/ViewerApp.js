@@ -7,6 +7,9 @@ import { PhotoPanel } from './PhotoPanel.js';
 /** Key of the panel that shows the user's own file. */
 const FILE_PANEL_KEY = 'file';
 
+/** Seconds the characters take to follow a camera frame: about the time until the next one is read. */
+const LIVE_ANIMATION_SECONDS = 0.15;
+
 /**
  * The viewer page: the characters of the manifest side by side (or those named by `?characters=a,b`), a
  * photo panel whose face every character takes the expression of, and a panel for a glTF file the user
@@ -152,9 +155,10 @@ export class ViewerApp {
   }
 
   #handleTransfer = ({ detail }) => {
+    const options = detail.source === 'camera' ? { duration: LIVE_ANIMATION_SECONDS } : undefined;
     for (const [character, rig] of Object.entries(detail.rigs)) {
       const panel = this.panels.get(character);
-      if (panel?.state === 'ready') panel.animateTo(rig);
+      if (panel?.state === 'ready') panel.animateTo(rig, options);
     }
   };
 
