@@ -1,0 +1,101 @@
+// How fast the viewer reads a face in Chromium (software WebGL, onnxruntime-web's WASM on one thread): the
+// milliseconds from a photo handed to the photo panel to its `transfer` event (face pipeline with landmarks
+// and the transfer network), and the camera's frames read a second (Chromium's fake camera playing the same
+// photo), with one character on the page and with all of them.
+//
+//     node benchmarks/browser_transfer.mjs [--rounds 20] [--seconds 10]
+//
+// Needs `npm start` or `npm test` to have installed everything, and ../shared/data (the test photo is made
+// from its in-the-wild test set by tests/python/viewer_photos.py).
+import { spawn, spawnSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { createServer } from 'node:net';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
+import { fileURLToPath } from 'node:url';
+import { parseArgs } from 'node:util';
+import { chromium } from 'playwright-core';
+
+const ROOT = fileURLToPath(new URL('../', import.meta.url));
+const CHROMIUM_ARGS = [
+  '--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
+  '--disable-sync', '--no-first-run',
+];
+const { values } = parseArgs({ options: { rounds: { type: 'string', default: '20' }, seconds: { type: 'string', default: '10' } } });
+const rounds = Number(values.rounds);
+const seconds = Number(values.seconds);
+
+function freePort() {
+  return new Promise((resolve, reject) => {
+    const probe = createServer();
+    probe.once('error', reject);
+    probe.listen(0, '127.0.0.1', () => {
+      const { port } = probe.address();
+      probe.close(() => resolve(port));
+    });
+  });
+}
+
+const median = (list) => [...list].sort((a, b) => a - b)[Math.floor(list.length / 2)];
+
+const photos = mkdtempSync(join(tmpdir(), 'exprgen-benchmark-'));
+const port = await freePort();
+const server = spawn(join(ROOT, '.venv/bin/exprgen'), ['serve', '--host', '127.0.0.1', '--port', String(port)], { stdio: 'ignore' });
+let browser;
+try {
+  const made = spawnSync(join(ROOT, '.venv/bin/python'), [join(ROOT, 'tests/python/viewer_photos.py'), photos], { encoding: 'utf8' });
+  if (made.status !== 0) throw new Error(`viewer_photos.py failed: ${made.stderr}`);
+  const origin = `http://127.0.0.1:${port}`;
+  for (let tries = 0; ; tries += 1) {
+    try {
+      if ((await fetch(`${origin}/models/manifest.json`)).ok) break;
+    } catch {
+      if (tries > 150) throw new Error('exprgen serve did not start');
+    }
+    await new Promise((resolve) => setTimeout(resolve, 200));
+  }
+  browser = await chromium.launch({
+    executablePath: '/usr/bin/chromium',
+    args: [...CHROMIUM_ARGS, '--use-fake-device-for-media-stream', `--use-file-for-fake-video-capture=${join(photos, 'one-face.y4m')}`],
+  });
+  const photo = readFileSync(join(photos, 'one-face.png')).toString('base64');
+  console.log(`Chromium, software WebGL, onnxruntime-web WASM on one thread; ${rounds} photos, ${seconds} s of camera`);
+  for (const query of ['?characters=mira', '']) {
+    const context = await browser.newContext({ permissions: ['camera'] });
+    const page = await context.newPage();
+    await page.goto(`${origin}/${query}`);
+    await page.waitForFunction(() => window.exprgenViewer?.photos);
+    await page.evaluate(() => window.exprgenViewer.ready);
+    const times = await page.evaluate(async ([base64, count]) => {
+      const file = new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], 'face.png', { type: 'image/png' });
+      const { photos: panel } = window.exprgenViewer;
+      await panel.open(file); // the first loads the networks
+      const list = [];
+      for (let i = 0; i < count; i += 1) {
+        const began = performance.now();
+        await panel.open(file);
+        list.push(performance.now() - began);
+      }
+      return list;
+    }, [photo, rounds]);
+    const frames = await page.evaluate(async (duration) => {
+      const { photos: panel } = window.exprgenViewer;
+      let count = 0;
+      panel.addEventListener('transfer', () => { count += 1; });
+      await panel.startCamera();
+      await new Promise((resolve) => setTimeout(resolve, 1000)); // the first frames
+      const before = count;
+      await new Promise((resolve) => setTimeout(resolve, duration * 1000));
+      panel.stopCamera();
+      return count - before;
+    }, seconds);
+    const characters = query ? 'one character' : 'every character';
+    console.log(`  ${characters}: a photo ${median(times).toFixed(0)} ms (median; fastest ${Math.min(...times).toFixed(0)}), `
+      + `camera ${(frames / seconds).toFixed(1)} frames read a second`);
+    await context.close();
+  }
+} finally {
+  await browser?.close();
+  server.kill('SIGTERM');
+  rmSync(photos, { recursive: true, force: true });
+}
