@@ -367,6 +367,11 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
       await photoState('error');
       assert.match(await page.locator('.photo-message').textContent(), /^Could not read notes\.jpg: pixels: the browser cannot decode this file as an image/);
       assert.deepEqual(await rigs(), shown);
+      // A decompression bomb (400 megapixels in under a megabyte) is refused, and the page lives on.
+      await page.locator('.photo-picker input').setInputFiles(join(photos, 'bomb.png'));
+      await page.waitForFunction(() => document.querySelector('.photo-message').textContent.startsWith('Could not read bomb.png'), null, { timeout: LOAD_TIMEOUT_MS });
+      assert.match(await page.locator('.photo-message').textContent(), /: pixels: the image is 20000x20000 pixels, over the limit of 50 megapixels; scale it down\. The characters keep their expression\.$/);
+      assert.deepEqual(await rigs(), shown);
 
       // A photo dropped on the page goes to the photo panel, not to the glTF panel.
       await page.evaluate((base64) => {

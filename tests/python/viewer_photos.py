@@ -5,11 +5,14 @@
 Writes OUT_DIR/two-faces.png (two faces of the in-the-wild test set, the larger on the right, turned a
 little), OUT_DIR/one-face.png and OUT_DIR/no-face.png (the backdrop alone), as PNG so that the browser and
 Pillow decode the same pixels; and OUT_DIR/one-face.y4m, one-face.png as a one-frame video, which Chromium's
-fake camera plays in a loop (`--use-file-for-fake-video-capture`). Exits 3 with the reason on stderr when
+fake camera plays in a loop (`--use-file-for-fake-video-capture`); and OUT_DIR/bomb.png, a gray PNG of
+20000x20000 pixels in under a megabyte (a decompression bomb). Exits 3 with the reason on stderr when
 ../shared/data is missing.
 """
 
+import struct
 import sys
+import zlib
 from pathlib import Path
 
 from PIL import Image
@@ -28,6 +31,19 @@ def write_y4m(image: Image.Image, path: Path) -> None:
     path.write_bytes(header + b"FRAME\n" + y.tobytes() + b"".join(chroma))
 
 
+def write_bomb(path: Path, side: int = 20_000) -> None:
+    """A valid PNG of side x side black gray pixels, compressed row by row (never held whole in memory)."""
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data))
+
+    compressor = zlib.compressobj(9)
+    row = b"\0" * (side + 1)  # filter byte 0, then the row
+    data = b"".join(compressor.compress(row) for _ in range(side)) + compressor.flush()
+    header = struct.pack(">IIBBBBB", side, side, 8, 0, 0, 0, 0)  # 8-bit gray
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", data) + chunk(b"IEND", b""))
+
+
 def main(out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     first, second, third = faces(3)
@@ -36,6 +52,7 @@ def main(out_dir: Path) -> None:
     one_face.save(out_dir / "one-face.png")
     write_y4m(one_face, out_dir / "one-face.y4m")
     Image.new("RGB", (320, 240), BACKGROUND).save(out_dir / "no-face.png")
+    write_bomb(out_dir / "bomb.png")
 
 
 if __name__ == "__main__":

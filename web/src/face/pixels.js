@@ -6,6 +6,8 @@
 /** The same limit as Python's loader (training/exprgen/face/images.py): larger is more likely a bomb. */
 export const MAX_PIXELS = 50_000_000;
 
+const UNDECODABLE = 'pixels: the browser cannot decode this file as an image; give a JPEG, PNG or WebP photo';
+
 /**
  * @typedef {Object} RGBAPixels
  * @property {Uint8ClampedArray|Uint8Array} data - RGBA, 4 bytes a pixel, row by row, not premultiplied.
@@ -28,12 +30,15 @@ export async function readPixels(source) {
     return checkSize(source);
   }
   if (typeof Blob !== 'undefined' && source instanceof Blob) {
+    // The size its header declares first: a decompression bomb (a small file of a huge image) is refused
+    // before anything allocates its pixels.
+    const declared = await declaredSize(source);
+    if (declared) checkSize(declared);
     let bitmap;
     try {
       bitmap = await createImageBitmap(source, { imageOrientation: 'from-image', premultiplyAlpha: 'none' });
     } catch (error) {
-      throw new Error('pixels: the browser cannot decode this file as an image; give a JPEG, PNG or WebP photo',
-        { cause: error });
+      throw new Error(UNDECODABLE, { cause: error });
     }
     try {
       return draw(bitmap, bitmap.width, bitmap.height);
@@ -47,6 +52,26 @@ export async function readPixels(source) {
     throw new Error('pixels: expected a Blob, an image, video or canvas element, an ImageBitmap or RGBA pixels');
   }
   return draw(source, width, height);
+}
+
+/**
+ * The width and height an image file declares, read by an <img>, which parses the header on load and decodes
+ * the pixels only when drawn; null where there is no <img> (a worker: createImageBitmap's own limits apply).
+ */
+async function declaredSize(blob) {
+  if (typeof Image === 'undefined') return null;
+  const url = URL.createObjectURL(blob);
+  const image = new Image();
+  try {
+    await new Promise((resolve, reject) => {
+      image.onload = resolve;
+      image.onerror = () => reject(new Error(UNDECODABLE));
+      image.src = url;
+    });
+    return { width: image.naturalWidth, height: image.naturalHeight };
+  } finally {
+    URL.revokeObjectURL(url);
+  }
 }
 
 function draw(drawable, width, height) {
