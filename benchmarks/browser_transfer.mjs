@@ -7,55 +7,31 @@
 //
 // Needs `npm start` or `npm test` to have installed everything, and ../shared/data (the test photo is made
 // from its in-the-wild test set by tests/python/viewer_photos.py).
-import { spawn, spawnSync } from 'node:child_process';
+import { spawnSync } from 'node:child_process';
 import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
-import { createServer } from 'node:net';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { fileURLToPath } from 'node:url';
 import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
-const ROOT = fileURLToPath(new URL('../', import.meta.url));
-const CHROMIUM_ARGS = [
-  '--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking', '--disable-component-update',
-  '--disable-sync', '--no-first-run',
-];
+import { CHROMIUM, CHROMIUM_ARGS, PYTHON, ROOT, startServer } from '../tests/e2e/harness.mjs';
+
 const { values } = parseArgs({ options: { rounds: { type: 'string', default: '20' }, seconds: { type: 'string', default: '10' } } });
 const rounds = Number(values.rounds);
 const seconds = Number(values.seconds);
 
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const probe = createServer();
-    probe.once('error', reject);
-    probe.listen(0, '127.0.0.1', () => {
-      const { port } = probe.address();
-      probe.close(() => resolve(port));
-    });
-  });
-}
-
 const median = (list) => [...list].sort((a, b) => a - b)[Math.floor(list.length / 2)];
 
 const photos = mkdtempSync(join(tmpdir(), 'exprgen-benchmark-'));
-const port = await freePort();
-const server = spawn(join(ROOT, '.venv/bin/exprgen'), ['serve', '--host', '127.0.0.1', '--port', String(port)], { stdio: 'ignore' });
+let server;
 let browser;
 try {
-  const made = spawnSync(join(ROOT, '.venv/bin/python'), [join(ROOT, 'tests/python/viewer_photos.py'), photos], { encoding: 'utf8' });
+  const made = spawnSync(PYTHON, [join(ROOT, 'tests/python/viewer_photos.py'), photos], { encoding: 'utf8' });
   if (made.status !== 0) throw new Error(`viewer_photos.py failed: ${made.stderr}`);
-  const origin = `http://127.0.0.1:${port}`;
-  for (let tries = 0; ; tries += 1) {
-    try {
-      if ((await fetch(`${origin}/models/manifest.json`)).ok) break;
-    } catch {
-      if (tries > 150) throw new Error('exprgen serve did not start');
-    }
-    await new Promise((resolve) => setTimeout(resolve, 200));
-  }
+  server = await startServer({ ready: '/models/manifest.json' });
+  const { origin } = server;
   browser = await chromium.launch({
-    executablePath: '/usr/bin/chromium',
+    executablePath: CHROMIUM,
     args: [...CHROMIUM_ARGS, '--use-fake-device-for-media-stream', `--use-file-for-fake-video-capture=${join(photos, 'one-face.y4m')}`],
   });
   const photo = readFileSync(join(photos, 'one-face.png')).toString('base64');
@@ -96,6 +72,6 @@ try {
   }
 } finally {
   await browser?.close();
-  server.kill('SIGTERM');
+  server?.stop();
   rmSync(photos, { recursive: true, force: true });
 }

@@ -2,47 +2,23 @@
 // whole Prolific session from consent to the completion code and the redirect, on a phone-sized screen,
 // answered with clicks and with the number keys; then the answers are checked on the server.
 import assert from 'node:assert/strict';
-import { spawn } from 'node:child_process';
-import { existsSync, mkdtempSync, rmSync } from 'node:fs';
-import { createServer } from 'node:net';
+import { mkdtempSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { after, before, test } from 'node:test';
-import { fileURLToPath } from 'node:url';
 import { crc32, deflateSync } from 'node:zlib';
 import { chromium } from 'playwright-core';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const EXPRGEN = `${ROOT}.venv/bin/exprgen`;
-const CHROMIUM_ARGS = [
-  '--headless',
-  '--no-sandbox',
-  '--disable-gpu',
-  '--disable-background-networking',
-  '--disable-component-update',
-  '--disable-sync',
-  '--no-first-run',
-];
+import { CHROMIUM, CHROMIUM_ARGS, startServer } from './harness.mjs';
+
 const ADMIN_TOKEN = 'e2e-admin-token-0123456789abcdef';
 const ADMIN = { Authorization: `Bearer ${ADMIN_TOKEN}` };
 const CODE = 'E2EC0DE9';
 
 let server;
-let serverLog = '';
 let browser;
 let origin;
 let databaseDir;
-
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const probe = createServer();
-    probe.once('error', reject);
-    probe.listen(0, '127.0.0.1', () => {
-      const { port } = probe.address();
-      probe.close(() => resolve(port));
-    });
-  });
-}
 
 /** A solid-colour RGB PNG of `size` x `size` pixels. */
 function png(size, [r, g, b]) {
@@ -78,31 +54,18 @@ async function api(method, path, body) {
 }
 
 before(async () => {
-  assert.ok(existsSync(`${ROOT}web/dist/rate.html`), 'web/dist/rate.html is missing: run `npm run build` first');
-  assert.ok(existsSync(EXPRGEN), '.venv/bin/exprgen is missing: run `npm test` (it installs the Python environment)');
   databaseDir = mkdtempSync(join(tmpdir(), 'exprgen-rating-e2e-'));
-  const port = await freePort();
-  origin = `http://127.0.0.1:${port}`;
-  const env = { ...process.env, EXPRGEN_ADMIN_TOKEN: ADMIN_TOKEN, DATABASE_URL: `sqlite:///${databaseDir}/e2e.sqlite3` };
-  server = spawn(EXPRGEN, ['serve', '--host', '127.0.0.1', '--port', String(port)], { cwd: ROOT, env });
-  server.stdout.on('data', (chunk) => (serverLog += chunk));
-  server.stderr.on('data', (chunk) => (serverLog += chunk));
-  for (const deadline = Date.now() + 30_000; ;) {
-    if (server.exitCode !== null) throw new Error(`exprgen serve exited (${server.exitCode}):\n${serverLog}`);
-    try {
-      if ((await fetch(`${origin}/api/health`)).ok) break;
-    } catch {
-      // Not listening yet.
-    }
-    if (Date.now() > deadline) throw new Error(`exprgen serve did not answer in time:\n${serverLog}`);
-    await new Promise((resolve) => setTimeout(resolve, 200));
-  }
-  browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args: CHROMIUM_ARGS });
+  server = await startServer({
+    page: 'rate.html',
+    env: { EXPRGEN_ADMIN_TOKEN: ADMIN_TOKEN, DATABASE_URL: `sqlite:///${databaseDir}/e2e.sqlite3` },
+  });
+  ({ origin } = server);
+  browser = await chromium.launch({ executablePath: CHROMIUM, args: CHROMIUM_ARGS });
 });
 
 after(async () => {
   await browser?.close();
-  server?.kill('SIGTERM');
+  server?.stop();
   if (databaseDir) rmSync(databaseDir, { recursive: true, force: true });
 });
 

@@ -1,77 +1,36 @@
 // The viewer page in Chromium against the real server (`exprgen serve`): every character renders, sliders
-// and key poses move the rig and the pixels, and every way loading can fail ends in a message.
+// and key poses move the rig and the pixels, a photo or the camera gives every character its face's
+// expression, and every way loading can fail ends in a message; and the embeddable widget on another origin.
 import assert from 'node:assert/strict';
-import { spawn, spawnSync } from 'node:child_process';
-import { existsSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { spawnSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { createServer as createHttpServer } from 'node:http';
-import { createServer } from 'node:net';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
-import { after, before, describe, test } from 'node:test';
 import { fileURLToPath } from 'node:url';
+import { after, before, describe, test } from 'node:test';
 import { chromium } from 'playwright-core';
 
-const ROOT = fileURLToPath(new URL('../../', import.meta.url));
-const EXPRGEN = `${ROOT}.venv/bin/exprgen`;
-const PYTHON = `${ROOT}.venv/bin/python`;
+import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, PYTHON, ROOT, freePort, startServer } from './harness.mjs';
+
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
 const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
-const CHROMIUM_ARGS = [
-  '--headless',
-  '--no-sandbox',
-  '--disable-gpu',
-  '--disable-background-networking',
-  '--disable-component-update',
-  '--disable-sync',
-  '--no-first-run',
-];
 // Software WebGL draws four characters slowly; loading them all takes seconds, not milliseconds.
 const LOAD_TIMEOUT_MS = 60_000;
 
 let server;
-let serverLog = '';
 let browser;
 let origin;
 
-function freePort() {
-  return new Promise((resolve, reject) => {
-    const probe = createServer();
-    probe.once('error', reject);
-    probe.listen(0, '127.0.0.1', () => {
-      const { port } = probe.address();
-      probe.close(() => resolve(port));
-    });
-  });
-}
-
-async function waitForServer(url, deadline) {
-  for (;;) {
-    if (server.exitCode !== null) throw new Error(`exprgen serve exited (${server.exitCode}):\n${serverLog}`);
-    try {
-      if ((await fetch(url)).ok) return;
-    } catch {
-      // Not listening yet.
-    }
-    if (Date.now() > deadline) throw new Error(`exprgen serve did not answer ${url} in time:\n${serverLog}`);
-    await new Promise((resolve) => setTimeout(resolve, 200));
-  }
-}
-
 before(async () => {
-  assert.ok(existsSync(`${ROOT}web/dist/index.html`), 'web/dist is missing: run `npm run build` (or `npm start`) first');
-  assert.ok(existsSync(EXPRGEN), '.venv/bin/exprgen is missing: run `npm test` (it installs the Python environment)');
-  const port = await freePort();
-  origin = `http://127.0.0.1:${port}`;
-  server = spawn(EXPRGEN, ['serve', '--host', '127.0.0.1', '--port', String(port)], { cwd: ROOT });
-  server.stdout.on('data', (chunk) => (serverLog += chunk));
-  server.stderr.on('data', (chunk) => (serverLog += chunk));
-  await waitForServer(`${origin}/models/manifest.json`, Date.now() + 30_000);
-  browser = await chromium.launch({ executablePath: '/usr/bin/chromium', args: CHROMIUM_ARGS });
+  server = await startServer({ ready: '/models/manifest.json' });
+  ({ origin } = server);
+  browser = await chromium.launch({ executablePath: CHROMIUM, args: CHROMIUM_ARGS });
 });
 
 after(async () => {
   await browser?.close();
-  server?.kill('SIGTERM');
+  server?.stop();
 });
 
 /** A fresh page on the viewer, with `route` applied before it loads, once every panel has settled. */
@@ -405,7 +364,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
     assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
     cameraBrowser = await chromium.launch({
-      executablePath: '/usr/bin/chromium',
+      executablePath: CHROMIUM,
       args: [
         ...CHROMIUM_ARGS,
         '--use-fake-device-for-media-stream',
@@ -637,6 +596,25 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     await page.evaluate(() => document.body.append(window.removedWidget));
     await settledWidget(page, 'joy');
     assert.deepEqual(await rigOf(page, 'joy'), fullRig(poseRig('anger-1')));
+
+    // Another character in the same element: its own pose of the same name, and the orbit on its canvas.
+    const bruno = MANIFEST.characters.find((entry) => entry.name === 'bruno');
+    await page.evaluate(() => {
+      const element = document.getElementById('joy');
+      element.character = 'bruno';
+      element.cameraControls = true;
+    });
+    await page.waitForFunction(() => window.widgetEvents.filter((event) => event.type === 'load').at(-1).detail.character === 'bruno', null, { timeout: LOAD_TIMEOUT_MS });
+    await settledWidget(page, 'joy');
+    const brunoPose = bruno.keyPoses.find((pose) => pose.name === 'anger-1').rig;
+    assert.deepEqual(await rigOf(page, 'joy'), Object.fromEntries(bruno.parameters.map(({ name }) => [name, brunoPose[name] ?? 0])));
+    const brunoHome = await camera();
+    const moved = await page.locator('#joy').boundingBox(); // appended again, so further down the page
+    await page.mouse.move(moved.x + moved.width / 2, moved.y + moved.height / 2);
+    await page.mouse.down();
+    await page.mouse.move(moved.x + moved.width / 2, moved.y + moved.height / 2 + 60, { steps: 5 });
+    await page.mouse.up();
+    assert.notDeepEqual(await camera(), brunoHome, 'dragging Bruno did not orbit');
     assert.deepEqual(page.errors, []);
     await page.close();
   });

@@ -1,10 +1,5 @@
 import { Manifest } from '../Manifest.js';
-import { CharacterModel } from '../stage/CharacterModel.js';
-import { CharacterStage } from '../stage/CharacterStage.js';
-import { RigAnimator } from '../stage/RigAnimator.js';
-
-/** Device pixels per CSS pixel at most: software WebGL pays for every pixel. */
-const MAX_PIXEL_RATIO = 2;
+import { CharacterView } from '../stage/CharacterView.js';
 
 /** The models folder of the server that serves this script: the widget lives at /embed/, models at /models/. */
 const DEFAULT_MANIFEST_URL = new URL('../models/manifest.json', import.meta.url).href;
@@ -13,6 +8,7 @@ const STYLE = `
 :host { display: inline-block; position: relative; width: 300px; height: 300px; overflow: hidden;
   background: #7b8591; contain: strict; }
 :host([hidden]) { display: none; }
+.viewport { position: absolute; inset: 0; }
 canvas { display: block; width: 100%; height: 100%; }
 .message { position: absolute; inset: 0; margin: 0; display: flex; align-items: center; justify-content: center;
   padding: 1rem; text-align: center; font: 500 0.9rem/1.4 system-ui, sans-serif; color: #fff;
@@ -51,6 +47,8 @@ export class CharacterElement extends HTMLElement {
     const root = this.attachShadow({ mode: 'open' });
     const style = document.createElement('style');
     style.textContent = STYLE;
+    const viewport = document.createElement('div');
+    viewport.className = 'viewport';
     this.#message = document.createElement('p');
     this.#message.className = 'message';
     this.#message.setAttribute('part', 'message');
@@ -58,28 +56,9 @@ export class CharacterElement extends HTMLElement {
     this.#notice.className = 'notice';
     this.#notice.setAttribute('role', 'status');
     this.#notice.hidden = true;
-    root.append(style, this.#message, this.#notice);
-
-    /**
-     * The character on screen, or null.
-     *
-     * @type {?CharacterModel}
-     */
-    this.model = null;
-
-    /**
-     * The stage drawing the character, or null before one loads.
-     *
-     * @type {?CharacterStage}
-     */
-    this.stage = null;
-
-    /**
-     * Animates the character's rig, or null before one loads.
-     *
-     * @type {?RigAnimator}
-     */
-    this.animator = null;
+    viewport.append(this.#message, this.#notice);
+    root.append(style, viewport);
+    this.#view = new CharacterView(viewport);
 
     /**
      * Settles when the current load has ended, on screen or with an error.
@@ -91,11 +70,37 @@ export class CharacterElement extends HTMLElement {
 
   #message;
   #notice;
-  #loadToken = 0;
-  #resizeObserver = null;
-  #frameRequest = 0;
-  #lastFrameTime = null;
+  #view;
   #reloadQueued = false;
+  #request = 0;
+  #shown = false;
+
+  /**
+   * The character on screen, or null.
+   *
+   * @type {?import('../stage/CharacterModel.js').CharacterModel}
+   */
+  get model() {
+    return this.#view.model;
+  }
+
+  /**
+   * The stage drawing the character, or null.
+   *
+   * @type {?import('../stage/CharacterStage.js').CharacterStage}
+   */
+  get stage() {
+    return this.#view.stage;
+  }
+
+  /**
+   * Animates the character's rig, or null.
+   *
+   * @type {?import('../stage/RigAnimator.js').RigAnimator}
+   */
+  get animator() {
+    return this.#view.animator;
+  }
 
   /** @type {string} */
   get character() {
@@ -137,17 +142,14 @@ export class CharacterElement extends HTMLElement {
   connectedCallback() {
     // Not in the constructor: an element made by document.createElement may not gain attributes there.
     this.#setState('empty', '');
-    this.#resizeObserver = new ResizeObserver(this.#handleResize);
-    this.#resizeObserver.observe(this);
+    this.#view.connect();
     this.#queueReload();
   }
 
   /** Frees the character and its WebGL context: a page may hold only about 16 contexts at once. */
   disconnectedCallback() {
-    this.#resizeObserver?.disconnect();
-    this.#resizeObserver = null;
-    this.#loadToken += 1;
     this.#release();
+    this.#view.dispose();
     this.#setState('empty', '');
   }
 
@@ -170,10 +172,7 @@ export class CharacterElement extends HTMLElement {
    */
   animateTo(rig) {
     if (!this.animator) throw new Error('exprgen-character: no character has loaded yet; await element.loaded');
-    this.model.schema.normalize(rig, 'CharacterModel');
-    const finished = this.animator.animateTo(rig);
-    this.requestRender();
-    return finished;
+    return this.#view.animateTo(rig);
   }
 
   /**
@@ -187,13 +186,13 @@ export class CharacterElement extends HTMLElement {
 
   /** Draws a frame soon (once per animation frame however often it is asked). */
   requestRender() {
-    if (this.#frameRequest === 0 && this.stage) this.#frameRequest = requestAnimationFrame(this.#frame);
+    this.#view.requestRender();
   }
 
   /**
    * For features: called once a character is on stage (before `load` is dispatched).
    *
-   * @param {CharacterModel} _model
+   * @param {import('../stage/CharacterModel.js').CharacterModel} _model
    */
   onModelLoad(_model) {}
 
@@ -223,38 +222,33 @@ export class CharacterElement extends HTMLElement {
   }
 
   async #load() {
-    const token = ++this.#loadToken;
     const { src, character } = this;
     if (!src && !character) {
       this.#release();
+      this.#view.release();
       this.#fail('exprgen-character: set the `character` attribute to a character\'s name (or `src` to a .glb URL)');
       return false;
     }
     this.#setState('loading', `Loading ${character || src}…`);
+    const request = ++this.#request;
     let model;
     try {
       const url = src ? new URL(src, document.baseURI).href : await this.#characterUrl(character);
-      if (token !== this.#loadToken) return false;
-      model = await CharacterModel.load(url);
+      if (request !== this.#request) return false;
+      model = await this.#view.load(url);
     } catch (error) {
-      if (token === this.#loadToken) {
+      if (request === this.#request) {
         this.#release();
+        this.#view.release();
         this.#fail(error.message);
       }
       return false;
     }
-    if (token !== this.#loadToken) {
-      model.dispose();
-      return false;
-    }
-    try {
-      this.#show(model);
-    } catch (error) {
-      model.dispose();
-      this.#release();
-      this.#fail(error.message);
-      return false;
-    }
+    if (model === null || request !== this.#request) return false;
+    // The view has just swapped characters (in the same task): the features let go of the old one.
+    this.#release();
+    this.#setState('ready', '');
+    this.#shown = true;
     this.onModelLoad(model);
     this.#dispatch('load', { character: model.name, parameters: model.schema.parameterNames });
     return true;
@@ -265,50 +259,13 @@ export class CharacterElement extends HTMLElement {
     return manifest.fileUrl(manifest.character(name));
   }
 
-  #show(model) {
-    this.#release();
-    const canvas = document.createElement('canvas');
-    canvas.setAttribute('part', 'canvas');
-    const stage = new CharacterStage(canvas);
-    stage.setModel(model);
-    this.model = model;
-    this.stage = stage;
-    this.animator = new RigAnimator(model);
-    this.shadowRoot.prepend(canvas);
-    this.#setState('ready', '');
-    this.#handleResize();
-  }
-
+  /** The features let go of the character on screen (the view frees it). */
   #release() {
-    cancelAnimationFrame(this.#frameRequest);
-    this.#frameRequest = 0;
-    this.#lastFrameTime = null;
     this.showNotice('');
-    if (!this.stage) return;
+    if (!this.#shown) return;
+    this.#shown = false;
     this.onModelUnload();
-    this.animator.dispose();
-    this.stage.renderer.domElement.remove();
-    this.stage.dispose();
-    this.model.dispose();
-    this.model = this.stage = this.animator = null;
   }
-
-  #frame = (time) => {
-    this.#frameRequest = 0;
-    const dt = this.#lastFrameTime === null ? 0 : (time - this.#lastFrameTime) / 1000;
-    const animating = this.animator.update(dt);
-    this.stage.render();
-    this.#lastFrameTime = animating ? time : null;
-    if (animating) this.requestRender();
-  };
-
-  #handleResize = () => {
-    if (!this.stage) return;
-    const { clientWidth, clientHeight } = this;
-    if (clientWidth === 0 || clientHeight === 0) return;
-    this.stage.setSize(clientWidth, clientHeight, Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO));
-    this.requestRender();
-  };
 
   #fail(message) {
     this.#setState('error', message);

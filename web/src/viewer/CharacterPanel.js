@@ -1,12 +1,7 @@
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
-import { CharacterModel } from '../stage/CharacterModel.js';
-import { CharacterStage } from '../stage/CharacterStage.js';
-import { RigAnimator } from '../stage/RigAnimator.js';
+import { CharacterView } from '../stage/CharacterView.js';
 import { KeyPoseButtons } from './KeyPoseButtons.js';
 import { RigSliders } from './RigSliders.js';
-
-/** Device pixels per CSS pixel at most: software WebGL pays for every pixel. */
-const MAX_PIXEL_RATIO = 2;
 
 /**
  * One character in the viewer: its canvas with an orbit camera, a slider per control, a button per key
@@ -50,26 +45,10 @@ export class CharacterPanel {
     this.#controls.className = 'panel-controls';
     this.element.append(header, this.#viewport, this.#controls);
 
-    /**
-     * The character, once loaded.
-     *
-     * @type {?CharacterModel}
-     */
-    this.model = null;
-
-    /**
-     * The stage drawing the character, once loaded.
-     *
-     * @type {?CharacterStage}
-     */
-    this.stage = null;
-
-    /**
-     * Animates key poses and reset, once loaded.
-     *
-     * @type {?RigAnimator}
-     */
-    this.animator = null;
+    this.#view = new CharacterView(this.#viewport, {
+      // A key pose or reset moves the rig; the sliders follow it frame by frame.
+      onFrame: (wasAnimating) => wasAnimating && this.#sliders.update(this.model.getRig()),
+    });
 
     this.#classes = classes;
     this.#setState('loading', `Loading ${title}…`);
@@ -79,13 +58,38 @@ export class CharacterPanel {
   #message;
   #controls;
   #classes;
+  #view;
+  #connected = false;
   #orbit = null;
   #sliders = null;
   #poses = null;
-  #resizeObserver = null;
-  #frameRequest = 0;
-  #lastFrameTime = null;
-  #loadToken = 0;
+
+  /**
+   * The character, once loaded.
+   *
+   * @type {?import('../stage/CharacterModel.js').CharacterModel}
+   */
+  get model() {
+    return this.#view.model;
+  }
+
+  /**
+   * The stage drawing the character, once loaded.
+   *
+   * @type {?import('../stage/CharacterStage.js').CharacterStage}
+   */
+  get stage() {
+    return this.#view.stage;
+  }
+
+  /**
+   * Animates key poses and reset, once loaded.
+   *
+   * @type {?import('../stage/RigAnimator.js').RigAnimator}
+   */
+  get animator() {
+    return this.#view.animator;
+  }
 
   /**
    * What the panel shows: `loading`, `ready` (the character) or `error` (a message).
@@ -103,8 +107,8 @@ export class CharacterPanel {
    */
   connect(container) {
     container.append(this.element);
-    this.#resizeObserver = new ResizeObserver(this.#handleResize);
-    this.#resizeObserver.observe(this.#viewport);
+    this.#connected = true;
+    this.#view.connect();
     this.#listen();
   }
 
@@ -112,11 +116,9 @@ export class CharacterPanel {
    * Stops listening and takes the panel off the page; {@link CharacterPanel#connect} puts it back.
    */
   disconnect() {
-    this.#resizeObserver?.disconnect();
-    this.#resizeObserver = null;
+    this.#connected = false;
+    this.#view.disconnect();
     this.#unlisten();
-    cancelAnimationFrame(this.#frameRequest);
-    this.#frameRequest = 0;
     this.element.remove();
   }
 
@@ -127,26 +129,19 @@ export class CharacterPanel {
    * @returns {Promise<boolean>} Whether the character is on screen.
    */
   async load(source) {
-    const token = ++this.#loadToken;
     let model;
     try {
-      model = await CharacterModel.load(source);
-    } catch (error) {
-      if (token === this.#loadToken) this.showError(error.message);
-      return false;
-    }
-    if (token !== this.#loadToken) {
-      model.dispose();
-      return false;
-    }
-    try {
-      this.#show(model);
+      model = await this.#view.load(source);
+      // The view has just swapped characters (in the same task): the old one's controls go with it.
+      if (model) {
+        this.#releaseControls();
+        this.#showControls(model);
+      }
     } catch (error) {
       this.showError(error.message);
-      model.dispose();
       return false;
     }
-    return true;
+    return model !== null;
   }
 
   /**
@@ -155,7 +150,8 @@ export class CharacterPanel {
    * @param {string} message - What went wrong, and what to do about it where known.
    */
   showError(message) {
-    this.#release();
+    this.#releaseControls();
+    this.#view.release();
     this.#setState('error', message);
     this.#message.setAttribute('role', 'alert');
   }
@@ -181,9 +177,7 @@ export class CharacterPanel {
    * @returns {Promise<boolean>} Resolves `true` when reached, `false` when interrupted.
    */
   animateTo(rig, options) {
-    const finished = this.animator.animateTo(rig, options);
-    this.requestRender();
-    return finished;
+    return this.#view.animateTo(rig, options);
   }
 
   /**
@@ -202,49 +196,23 @@ export class CharacterPanel {
    * Draws a frame soon (once per animation frame however often it is asked).
    */
   requestRender() {
-    if (this.#frameRequest === 0 && this.stage) this.#frameRequest = requestAnimationFrame(this.#frame);
+    this.#view.requestRender();
   }
 
   /**
    * Frees the character, the WebGL context and the listeners, and removes the panel from the page.
    */
   dispose() {
-    this.#loadToken += 1;
     this.disconnect();
-    this.#release();
+    this.#releaseControls();
+    this.#view.dispose();
   }
-
-  #frame = (time) => {
-    this.#frameRequest = 0;
-    const dt = this.#lastFrameTime === null ? 0 : (time - this.#lastFrameTime) / 1000;
-    const wasAnimating = this.animator.isAnimating;
-    const animating = this.animator.update(dt);
-    if (wasAnimating) this.#sliders.update(this.model.getRig());
-    this.stage.render();
-    this.#lastFrameTime = animating ? time : null;
-    if (animating) this.requestRender();
-  };
-
-  #handleResize = () => {
-    if (!this.stage) return;
-    const { clientWidth, clientHeight } = this.#viewport;
-    if (clientWidth === 0 || clientHeight === 0) return;
-    this.stage.setSize(clientWidth, clientHeight, Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO));
-    this.requestRender();
-  };
 
   #handleOrbit = () => this.requestRender();
 
-  #show(model) {
-    this.#release();
-    const canvas = document.createElement('canvas');
-    canvas.setAttribute('aria-label', 'Character view; drag to orbit, scroll or pinch to zoom');
-    const stage = new CharacterStage(canvas);
-    this.model = model;
-    this.stage = stage;
-    stage.setModel(model);
-    this.animator = new RigAnimator(model);
-
+  /** The orbit camera, sliders and key pose buttons of the character the view shows. */
+  #showControls(model) {
+    const { stage } = this;
     this.#orbit = new OrbitControls(stage.camera);
     this.#orbit.target.copy(stage.target);
     this.#orbit.minDistance = model.view.distance * 0.3;
@@ -256,16 +224,14 @@ export class CharacterPanel {
       onPose: (pose) => this.animateTo(pose.rig),
       onReset: () => this.reset(),
     });
-    this.#viewport.prepend(canvas);
     this.#controls.append(this.#poses.element, this.#sliders.element);
-    if (this.#resizeObserver) this.#listen();
+    if (this.#connected) this.#listen();
     this.#setState('ready', '');
     this.#message.setAttribute('role', 'status');
-    this.#handleResize();
   }
 
   #listen() {
-    if (!this.stage) return;
+    if (!this.#orbit) return;
     this.#orbit.connect(this.stage.renderer.domElement);
     this.#orbit.addEventListener('change', this.#handleOrbit);
     this.#sliders.connect();
@@ -273,27 +239,20 @@ export class CharacterPanel {
   }
 
   #unlisten() {
-    if (!this.stage) return;
+    if (!this.#orbit) return;
     this.#orbit.removeEventListener('change', this.#handleOrbit);
     this.#orbit.disconnect();
     this.#sliders.disconnect();
     this.#poses.disconnect();
   }
 
-  #release() {
-    cancelAnimationFrame(this.#frameRequest);
-    this.#frameRequest = 0;
-    this.#lastFrameTime = null;
-    if (!this.stage) return;
+  #releaseControls() {
+    if (!this.#orbit) return;
     this.#unlisten();
     this.#orbit.dispose();
     this.#sliders.dispose();
     this.#poses.dispose();
-    this.animator.dispose();
-    this.stage.renderer.domElement.remove();
-    this.stage.dispose();
-    this.model.dispose();
-    this.#orbit = this.#sliders = this.#poses = this.animator = this.stage = this.model = null;
+    this.#orbit = this.#sliders = this.#poses = null;
   }
 
   #setState(state, message) {

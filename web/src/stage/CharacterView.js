@@ -1,0 +1,189 @@
+import { CharacterModel } from './CharacterModel.js';
+import { CharacterStage } from './CharacterStage.js';
+import { RigAnimator } from './RigAnimator.js';
+
+/** Device pixels per CSS pixel at most: software WebGL pays for every pixel. */
+const MAX_PIXEL_RATIO = 2;
+
+/**
+ * One character drawn live into an element: loading (a later load supersedes an earlier one still under
+ * way), its canvas sized to the element, the stage, the rig animator and the frame loop, which draws only
+ * while something changes. The viewer's panels and the embeddable widget both show characters through it.
+ *
+ * ```js
+ * const view = new CharacterView(viewport);
+ * view.connect();
+ * await view.load('/models/characters/mira.glb');
+ * view.animateTo(rig);
+ * view.dispose();
+ * ```
+ */
+export class CharacterView {
+  /**
+   * @param {HTMLElement} viewport - The element the canvas fills (prepended into it) and whose size it takes.
+   * @param {{onFrame?: function(boolean): void}} [options] - `onFrame(wasAnimating)` runs in each frame after
+   *   the animator's step and before the drawing (a panel updates its sliders there).
+   */
+  constructor(viewport, { onFrame = () => {} } = {}) {
+    /**
+     * The character on screen, or null.
+     *
+     * @type {?CharacterModel}
+     */
+    this.model = null;
+
+    /**
+     * The stage drawing it, or null.
+     *
+     * @type {?CharacterStage}
+     */
+    this.stage = null;
+
+    /**
+     * Animates its rig, or null.
+     *
+     * @type {?RigAnimator}
+     */
+    this.animator = null;
+
+    this.#viewport = viewport;
+    this.#onFrame = onFrame;
+  }
+
+  #viewport;
+  #onFrame;
+  #loadToken = 0;
+  #resizeObserver = null;
+  #frameRequest = 0;
+  #lastFrameTime = null;
+
+  /**
+   * Starts following the viewport's size.
+   */
+  connect() {
+    if (this.#resizeObserver) return;
+    this.#resizeObserver = new ResizeObserver(this.#handleResize);
+    this.#resizeObserver.observe(this.#viewport);
+  }
+
+  /**
+   * Stops following the viewport's size and drawing; the character stays loaded.
+   */
+  disconnect() {
+    this.#resizeObserver?.disconnect();
+    this.#resizeObserver = null;
+    this.#cancelFrame();
+  }
+
+  /**
+   * Loads a character and shows it in place of the one on screen.
+   *
+   * @param {string|ArrayBuffer} source - URL of a .glb/.gltf, or the contents of a .glb.
+   * @returns {Promise<?CharacterModel>} The character on screen; null when a later load (or release())
+   *   superseded this one.
+   * @throws {Error} `CharacterModel: ...` when it cannot be loaded, `CharacterStage: ...` when it cannot be
+   *   drawn; what was on screen is released either way.
+   */
+  async load(source) {
+    const token = ++this.#loadToken;
+    let model;
+    try {
+      model = await CharacterModel.load(source);
+    } catch (error) {
+      if (token === this.#loadToken) this.#release();
+      throw error;
+    }
+    if (token !== this.#loadToken) {
+      model.dispose();
+      return null;
+    }
+    this.#release();
+    let stage;
+    const canvas = document.createElement('canvas');
+    try {
+      stage = new CharacterStage(canvas);
+    } catch (error) {
+      model.dispose();
+      throw error;
+    }
+    stage.setModel(model);
+    this.model = model;
+    this.stage = stage;
+    this.animator = new RigAnimator(model);
+    this.#viewport.prepend(canvas);
+    this.#handleResize();
+    return model;
+  }
+
+  /**
+   * Animates to a rig.
+   *
+   * @param {Object<string, number>} rig - The target rig; missing parameters are 0.
+   * @param {{duration?: number}} [options] - Seconds the animation takes (default: the animator's).
+   * @returns {Promise<boolean>} Resolves `true` when reached, `false` when interrupted.
+   * @throws {Error} `CharacterModel: ...` for a rig the character does not have.
+   */
+  animateTo(rig, options) {
+    const finished = this.animator.animateTo(rig, options);
+    this.requestRender();
+    return finished;
+  }
+
+  /**
+   * Draws a frame soon (once per animation frame however often it is asked).
+   */
+  requestRender() {
+    if (this.#frameRequest === 0 && this.stage) this.#frameRequest = requestAnimationFrame(this.#frame);
+  }
+
+  /**
+   * Frees the character, its canvas and WebGL context, and cancels a load under way.
+   */
+  release() {
+    this.#loadToken += 1;
+    this.#release();
+  }
+
+  /**
+   * Like {@link CharacterView#disconnect} and {@link CharacterView#release} together.
+   */
+  dispose() {
+    this.disconnect();
+    this.release();
+  }
+
+  #frame = (time) => {
+    this.#frameRequest = 0;
+    const dt = this.#lastFrameTime === null ? 0 : (time - this.#lastFrameTime) / 1000;
+    const wasAnimating = this.animator.isAnimating;
+    const animating = this.animator.update(dt);
+    this.#onFrame(wasAnimating);
+    this.stage.render();
+    this.#lastFrameTime = animating ? time : null;
+    if (animating) this.requestRender();
+  };
+
+  #handleResize = () => {
+    if (!this.stage) return;
+    const { clientWidth, clientHeight } = this.#viewport;
+    if (clientWidth === 0 || clientHeight === 0) return;
+    this.stage.setSize(clientWidth, clientHeight, Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO));
+    this.requestRender();
+  };
+
+  #cancelFrame() {
+    cancelAnimationFrame(this.#frameRequest);
+    this.#frameRequest = 0;
+    this.#lastFrameTime = null;
+  }
+
+  #release() {
+    this.#cancelFrame();
+    if (!this.stage) return;
+    this.animator.dispose();
+    this.stage.renderer.domElement.remove();
+    this.stage.dispose();
+    this.model.dispose();
+    this.model = this.stage = this.animator = null;
+  }
+}
