@@ -355,6 +355,32 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   });
 });
 
+describe('viewer page, when the networks do not load', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  test('a photo gets a message naming the network; the next photo tries again and works', async () => {
+    const photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-photos-'));
+    try {
+      const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
+      assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
+      const failing = (route) => route.fulfill({ status: 503, body: 'down for maintenance' });
+      const page = await openViewer('?characters=finn', { route: (target) => target.route('**/models/transfer.onnx', failing) });
+      await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+      await page.waitForFunction(() => window.exprgenViewer.photos.state === 'error', null, { timeout: LOAD_TIMEOUT_MS });
+      assert.match(await page.locator('.photo-message').textContent(), /^Could not read one-face\.png: ExpressionTransfer: could not load the transfer network: .*The characters keep their expression\.$/);
+      assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('finn').model.getRig())).every((value) => value === 0));
+
+      await page.unroute('**/models/transfer.onnx', failing);
+      await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+      await page.waitForFunction(() => window.exprgenViewer.photos.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+      await page.waitForFunction(() => !window.exprgenViewer.panel('finn').animator.isAnimating);
+      assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('finn').model.getRig())).some((value) => value > 0.05));
+      assert.deepEqual(page.errors, []);
+      await page.close();
+    } finally {
+      rmSync(photos, { recursive: true, force: true });
+    }
+  });
+});
+
 describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   let photos;
   let cameraBrowser;
