@@ -3,7 +3,7 @@
 // expression, and every way loading can fail ends in a message; and the embeddable widget on another origin.
 import assert from 'node:assert/strict';
 import { spawnSync } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { createServer as createHttpServer } from 'node:http';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -167,6 +167,38 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
     assert.ok(Object.values(rest).every((value) => value === 0), 'reset did not return to rest');
     assert.equal(await panel(page, 'mira').locator(`input[name="${parameter}"]`).inputValue(), '0');
     await page.close();
+  });
+
+  test('a pose says how it reads, as `exprgen perceive` reads `exprgen render`\'s image of it', async () => {
+    const scratch = mkdtempSync(join(tmpdir(), 'exprgen-viewer-reading-'));
+    try {
+      const pose = MANIFEST.characters.find((entry) => entry.name === 'bruno').keyPoses.find((p) => p.name === 'disgust-1');
+      writeFileSync(join(scratch, 'rig.json'), JSON.stringify(pose.rig));
+      const render = spawnSync(EXPRGEN, ['render', '--character', 'bruno', '--rig', join(scratch, 'rig.json'), '--out', join(scratch, 'pose.png'), '--size', '128'], { encoding: 'utf8' });
+      assert.equal(render.status, 0, `exprgen render failed: ${render.stderr}`);
+      const perceive = spawnSync(EXPRGEN, ['perceive', '--json', '--character', 'bruno', join(scratch, 'pose.png')], { encoding: 'utf8' });
+      assert.equal(perceive.status, 0, `exprgen perceive failed: ${perceive.stderr}`);
+      const { expression } = JSON.parse(perceive.stdout);
+      const [top, probability] = Object.entries(expression).sort((a, b) => b[1] - a[1])[0];
+
+      const page = await openViewer('?characters=bruno');
+      const reading = panel(page, 'bruno').locator('.reading');
+      assert.equal(await reading.isVisible(), false, 'a reading before the rig changed');
+      await panel(page, 'bruno').locator('button[data-pose="disgust-1"]').click();
+      await page.waitForFunction(() => document.querySelector('.reading')?.dataset.expression, null, { timeout: LOAD_TIMEOUT_MS });
+      assert.equal(await reading.getAttribute('data-expression'), top);
+      const shown = Number(await reading.getAttribute('data-probability'));
+      assert.ok(Math.abs(shown - probability) < 2e-3, `${shown} in the page, ${probability} from exprgen perceive`);
+      assert.equal(await reading.textContent(), `Reads as ${top} (${Math.round(shown * 100)}%)`);
+
+      // Reset: the reading follows once the rig is back at rest.
+      await panel(page, 'bruno').locator('button[data-action="reset"]').click();
+      await page.waitForFunction(() => document.querySelector('.reading').dataset.expression === 'neutral', null, { timeout: LOAD_TIMEOUT_MS });
+      assert.deepEqual(page.errors, []);
+      await page.close();
+    } finally {
+      rmSync(scratch, { recursive: true, force: true });
+    }
   });
 
   test('dragging a view orbits its camera; reset puts it back', async () => {

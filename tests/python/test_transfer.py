@@ -10,6 +10,7 @@ import pytest
 import torch
 from face_photos import needs_data
 
+from exprgen.geometry.character import CharacterGeometry
 from exprgen.networks.rigcnn import mirror_permutation
 from exprgen.paths import MODELS_DIR
 from exprgen.transfer.checkpoints import load_stage
@@ -101,6 +102,12 @@ def test_export_lists_every_network_with_its_outputs(quick_pipeline):
         assert rigs[character["name"]] == [p["name"] for p in character["parameters"]]
     for name in ("transfer", "scnn", "judge"):
         assert (quick_pipeline["models"] / networks[name]["file"]).stat().st_size == networks[name]["bytes"]
+    # The browser crops a render for the SCNN from these alone: the crop `exprgen perceive` makes.
+    keypoints = networks["scnn"]["restKeypoints"]
+    assert set(keypoints) == set(networks["scnn"]["restCrops"])
+    for character in manifest["characters"]:
+        at_128 = CharacterGeometry.load(character, quick_pipeline["models"]).keypoints(128)
+        np.testing.assert_allclose(np.array(keypoints[character["name"]]) * 128, at_128, atol=1e-9)
 
 
 def test_balanced_draw_takes_each_class_alike_repeating_rare_ones():

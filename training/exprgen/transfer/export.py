@@ -30,8 +30,10 @@ from torch import nn
 
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import expression_classes
+from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.features import FEATURES, HUMAN_LANDMARKS
-from exprgen.manifest import update_manifest
+from exprgen.manifest import read_manifest, update_manifest
+from exprgen.render.rigs import character_entry
 from exprgen.networks.cmlp import Cmlp
 from exprgen.networks.export import HCNN_VIEW_MIRROR, HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked
 from exprgen.networks.follow import GeometricFollow
@@ -172,6 +174,16 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
                          for name, rest in trained.rest_crops.items()}
     scnn["restCropFormat"] = (f"base64 of {c.image_size}x{c.image_size} uint8 gray pixels, row by row, not "
                               "equalized: each character's rest pose rendered and cropped as its database is")
+    # What a client needs to crop a render as the SCNN's images were, without the character's mesh: the
+    # alignment keypoints scale with the render's side.
+    manifest = read_manifest(models_dir / "manifest.json")
+    scnn["restKeypoints"] = {
+        name: CharacterGeometry.load(character_entry(manifest, name), models_dir).keypoints(1).tolist()
+        for name in trained.rest_crops
+    }
+    scnn["restKeypointsFormat"] = ("each character's six alignment keypoints at rest (exprgen.geometry.character."
+                                   "CharacterGeometry.keypoints), [x, y] as fractions of a square render's side: "
+                                   "times the side, they are what the face pipeline's crop matrix takes")
     judge = reader("judge", JUDGE_FILE, judge_bytes, list(trained.cmlps) + [primary],
                    "the evaluation's independent reader: random initial weights, every character", image_input)
     geometric = {

@@ -1,6 +1,6 @@
 import * as ort from 'onnxruntime-web';
 
-import { equalizeHistogram } from '../face/align.js';
+import { alignedCrop, cropMatrix, equalizeHistogram } from '../face/align.js';
 import { FEATURES, geometricFeatures } from '../face/geometry.js';
 import { Manifest } from '../Manifest.js';
 
@@ -167,6 +167,36 @@ export class ExpressionTransfer {
   }
 
   /**
+   * How the SCNN reads a render of a shipped character: cropped as its training images were (the character's
+   * rest keypoints from the manifest, scaled to the render) and read against its rest crop. What
+   * `exprgen perceive RENDER --character NAME` gives for the same render.
+   *
+   * @param {import('../face/warp.js').RGBImage} render - A square render in the character's view, RGB (3
+   *   bytes a pixel), top row first; the SCNN was trained on 128x128 renders, and reads other sizes less
+   *   surely.
+   * @param {string} character - A character the manifest's scnn entry has rest keypoints and a rest crop of.
+   * @returns {Promise<Perception>}
+   * @throws {Error} `ExpressionTransfer: ...` for a render that is not square RGB, a character the SCNN has no
+   *   rest pose of, or after close().
+   */
+  async perceiveRender(render, character) {
+    const { data, width, height } = render ?? {};
+    if (!(data?.length === width * height * 3) || width !== height || width < 1) {
+      throw new Error(`ExpressionTransfer: perceiveRender() needs a square RGB render (3 bytes a pixel), got `
+        + `${width}x${height} with ${data?.length ?? 'no'} bytes`);
+    }
+    const keypoints = this.#scnn.keypoints[character];
+    if (keypoints === undefined) {
+      throw new Error(
+        `ExpressionTransfer: perceiveRender() has no rest keypoints of ${JSON.stringify(character)}; known: `
+        + `${Object.keys(this.#scnn.keypoints).join(', ') || 'none'}; ${RETRAIN}`,
+      );
+    }
+    const matrix = cropMatrix(keypoints.map(([x, y]) => [x * width, y * width]), this.cropSize);
+    return this.perceive(alignedCrop(render, matrix, this.cropSize, true, false), character);
+  }
+
+  /**
    * Releases the networks; transfer() and perceive() fail after this.
    *
    * @returns {Promise<void>}
@@ -262,7 +292,7 @@ function describeTransfer(manifest) {
 /**
  * The manifest's SCNN, checked to read the transfer network's crops, each stacked with a rest crop.
  *
- * @returns {{entry: Object, input: string, rests: Object<string, string>}}
+ * @returns {{entry: Object, input: string, rests: Object<string, string>, keypoints: Object<string, number[][]>}}
  */
 function describeScnn(manifest, size) {
   const entry = findNetwork(manifest, 'scnn');
@@ -274,7 +304,7 @@ function describeScnn(manifest, size) {
     );
   }
   expectClassOutput(manifest, entry, 'logits');
-  return { entry, input: input.input, rests: entry.restCrops ?? {} };
+  return { entry, input: input.input, rests: entry.restCrops ?? {}, keypoints: entry.restKeypoints ?? {} };
 }
 
 function findNetwork(manifest, name) {

@@ -12,10 +12,12 @@ import { RigSliders } from './RigSliders.js';
  */
 export class CharacterPanel {
   /**
-   * @param {{key: string, title: string, subtitle?: string, classes?: string[]}} options - `key` identifies
-   *   the panel (`data-character`), `title` and `subtitle` head it, `classes` orders the key pose groups.
+   * @param {{key: string, title: string, subtitle?: string, classes?: string[],
+   *   onRigChange?: function(CharacterPanel): void}} options - `key` identifies the panel
+   *   (`data-character`), `title` and `subtitle` head it, `classes` orders the key pose groups;
+   *   `onRigChange` is called when the user moves a slider and when an animation reaches its pose.
    */
-  constructor({ key, title, subtitle = '', classes = [] }) {
+  constructor({ key, title, subtitle = '', classes = [], onRigChange = () => {} }) {
     /**
      * The panel's root element.
      *
@@ -41,13 +43,23 @@ export class CharacterPanel {
     this.#message.setAttribute('role', 'status');
     this.#viewport.append(this.#message);
 
+    this.#reading = document.createElement('p');
+    this.#reading.className = 'reading';
+    this.#reading.setAttribute('aria-live', 'polite');
+    this.#reading.hidden = true;
+
     this.#controls = document.createElement('div');
     this.#controls.className = 'panel-controls';
-    this.element.append(header, this.#viewport, this.#controls);
+    this.element.append(header, this.#viewport, this.#reading, this.#controls);
 
+    this.#onRigChange = onRigChange;
     this.#view = new CharacterView(this.#viewport, {
       // A key pose or reset moves the rig; the sliders follow it frame by frame.
-      onFrame: (wasAnimating) => wasAnimating && this.#sliders.update(this.model.getRig()),
+      onFrame: (wasAnimating) => {
+        if (!wasAnimating) return;
+        this.#sliders.update(this.model.getRig());
+        if (!this.animator.isAnimating) this.#onRigChange(this);
+      },
     });
 
     this.#classes = classes;
@@ -56,6 +68,8 @@ export class CharacterPanel {
 
   #viewport;
   #message;
+  #reading;
+  #onRigChange;
   #controls;
   #classes;
   #view;
@@ -135,6 +149,7 @@ export class CharacterPanel {
       // The view has just swapped characters (in the same task): the old one's controls go with it.
       if (model) {
         this.#releaseControls();
+        this.showReading(null);
         this.#showControls(model);
       }
     } catch (error) {
@@ -152,6 +167,7 @@ export class CharacterPanel {
   showError(message) {
     this.#releaseControls();
     this.#view.release();
+    this.showReading(null);
     this.#setState('error', message);
     this.#message.setAttribute('role', 'alert');
   }
@@ -167,6 +183,21 @@ export class CharacterPanel {
     this.model.setRig({ ...this.model.getRig(), [name]: value });
     this.#sliders.update(this.model.getRig());
     this.requestRender();
+    this.#onRigChange(this);
+  }
+
+  /**
+   * Shows how the rig on screen reads (the SCNN's most likely expression and its probability), or nothing.
+   *
+   * @param {?{expression: Object<string, number>}} perception - A reading, or null to hide it.
+   */
+  showReading(perception) {
+    this.#reading.hidden = perception === null;
+    if (perception === null) return;
+    const [name, probability] = Object.entries(perception.expression).reduce((best, entry) => (entry[1] > best[1] ? entry : best));
+    this.#reading.dataset.expression = name;
+    this.#reading.dataset.probability = String(probability);
+    this.#reading.textContent = `Reads as ${name} (${Math.round(probability * 100)}%)`;
   }
 
   /**

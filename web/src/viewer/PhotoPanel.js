@@ -1,6 +1,5 @@
 import { FacePipeline } from '../face/FacePipeline.js';
 import { readPixels } from '../face/pixels.js';
-import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CameraFeed } from './CameraFeed.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
@@ -28,7 +27,7 @@ const CAMERA_STOP = 'Stop the camera';
 /**
  * @typedef {Object} PhotoNetworks
  * @property {FacePipeline} pipeline - With `landmarks` on (the primary's rig follows the face's shape).
- * @property {ExpressionTransfer} transfer
+ * @property {import('../transfer/ExpressionTransfer.js').ExpressionTransfer} transfer
  */
 
 /**
@@ -63,10 +62,12 @@ export class PhotoPanel extends EventTarget {
   }
 
   /**
-   * @param {{manifest: import('../Manifest.js').Manifest}} options - The loaded manifest: it names the face
-   *   networks' files and describes the transfer network.
+   * @param {{manifest: import('../Manifest.js').Manifest, transfer: function(): Promise<import(
+   *   '../transfer/ExpressionTransfer.js').ExpressionTransfer>}} options - The loaded manifest (it names the
+   *   face networks' files), and where the transfer networks come from (the viewer shares them; they are
+   *   asked for at the first photo, and again after a failure).
    */
-  constructor({ manifest }) {
+  constructor({ manifest, transfer }) {
     super();
     /**
      * The panel's root element.
@@ -128,10 +129,12 @@ export class PhotoPanel extends EventTarget {
 
     this.element.append(heading, sources, this.#message, figures);
     this.#manifest = manifest;
+    this.#transferNetworks = transfer;
     this.#setState('empty', '');
   }
 
   #manifest;
+  #transferNetworks;
   #preview;
   #crop;
   #bars;
@@ -190,7 +193,8 @@ export class PhotoPanel extends EventTarget {
   }
 
   /**
-   * Like {@link PhotoPanel#disconnect}, and releases the networks; open() fails after this.
+   * Like {@link PhotoPanel#disconnect}, and releases the face pipeline (the transfer networks are the
+   * viewer's); open() fails after this.
    *
    * @returns {Promise<void>}
    */
@@ -201,7 +205,7 @@ export class PhotoPanel extends EventTarget {
     this.#networks = Promise.reject(new Error('PhotoPanel: open() after dispose()'));
     this.#networks.catch(() => {});
     const loaded = await networks?.catch(() => null);
-    await Promise.all([loaded?.pipeline.close(), loaded?.transfer.close()]);
+    await loaded?.pipeline.close();
   }
 
   /**
@@ -309,7 +313,7 @@ export class PhotoPanel extends EventTarget {
     return detail;
   }
 
-  /** The networks, loaded on the first photo (the page does not pay for them until then). */
+  /** The networks, asked for at the first photo (the page does not pay for them until then). */
   #loadNetworks() {
     if (!this.#networks) {
       const manifest = this.#manifest;
@@ -321,7 +325,7 @@ export class PhotoPanel extends EventTarget {
           landmarks: true,
         });
         try {
-          return { pipeline, transfer: await ExpressionTransfer.create({ manifest }) };
+          return { pipeline, transfer: await this.#transferNetworks() };
         } catch (error) {
           await pipeline.close();
           throw error;

@@ -1,7 +1,9 @@
 import { Manifest } from '../Manifest.js';
+import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
 import { FileDrop } from './FileDrop.js';
 import { ModelFilePicker } from './ModelFilePicker.js';
+import { PerceptionReader } from './PerceptionReader.js';
 import { PhotoPanel } from './PhotoPanel.js';
 
 /** Key of the panel that shows the user's own file. */
@@ -10,10 +12,14 @@ const FILE_PANEL_KEY = 'file';
 /** Seconds the characters take to follow a camera frame: about the time until the next one is read. */
 const LIVE_ANIMATION_SECONDS = 0.15;
 
+/** A rig is read this long after it last changed (a dragged slider changes it at every step). */
+const READING_DELAY_MS = 150;
+
 /**
  * The viewer page: the characters of the manifest side by side (or those named by `?characters=a,b`), a
  * photo panel whose face every character takes the expression of, and a panel for a glTF file the user
- * opens. A file dropped on the page goes to the photo panel if it is an image, else to the glTF panel.
+ * opens. A file dropped on the page goes to the photo panel if it is an image, else to the glTF panel. Once
+ * a character's rig changes (a photo, a key pose, a slider), its panel says how the rig reads to the SCNN.
  */
 export class ViewerApp {
   /**
@@ -69,6 +75,9 @@ export class ViewerApp {
   #drop;
   #photoArea = null;
   #grid = null;
+  #transfer = null;
+  #reader = new PerceptionReader(() => this.#transferNetworks());
+  #readingTimers = new Map();
 
   /**
    * Builds the page inside `root` and starts loading the characters.
@@ -138,6 +147,8 @@ export class ViewerApp {
     this.#drop.disconnect();
     this.photos?.removeEventListener('transfer', this.#handleTransfer);
     this.photos?.disconnect();
+    for (const timer of this.#readingTimers.values()) clearTimeout(timer);
+    this.#readingTimers.clear();
     for (const panel of this.panels.values()) panel.dispose();
     this.panels.clear();
   }
@@ -151,8 +162,40 @@ export class ViewerApp {
     this.#drop.dispose();
     this.photos?.dispose();
     this.photos = null;
+    this.#reader.dispose();
+    this.#transfer?.then((transfer) => transfer.close(), () => {});
+    this.#transfer = null;
     this.#grid?.parentElement?.remove();
   }
+
+  /** The transfer networks, shared by the photo panel and the readings; asked for again after a failure. */
+  #transferNetworks() {
+    if (!this.#transfer) {
+      this.#transfer = ExpressionTransfer.create({ manifest: this.manifest });
+      this.#transfer.catch(() => {
+        this.#transfer = null;
+      });
+    }
+    return this.#transfer;
+  }
+
+  /** Reads a manifest character's rig once it has stopped changing, and shows the reading in its panel. */
+  #scheduleReading = (panel) => {
+    const key = panel.element.dataset.character;
+    if (key === FILE_PANEL_KEY) return; // a foreign rig: the SCNN has no rest pose of it
+    clearTimeout(this.#readingTimers.get(key));
+    this.#readingTimers.set(key, setTimeout(async () => {
+      this.#readingTimers.delete(key);
+      if (this.panels.get(key) !== panel || panel.state !== 'ready') return;
+      try {
+        panel.showReading(await this.#reader.read(key, panel.model.getRig()));
+      } catch (error) {
+        // The networks did not load (the photo panel says why at the next photo), or the stage failed.
+        console.warn(`ViewerApp: could not read how ${key}'s rig reads: ${error.message}`);
+        panel.showReading(null);
+      }
+    }, READING_DELAY_MS));
+  };
 
   #handleTransfer = ({ detail }) => {
     const options = detail.source === 'camera' ? { duration: LIVE_ANIMATION_SECONDS } : undefined;
@@ -171,7 +214,7 @@ export class ViewerApp {
       );
       return;
     }
-    this.photos = new PhotoPanel({ manifest: this.manifest });
+    this.photos = new PhotoPanel({ manifest: this.manifest, transfer: () => this.#transferNetworks() });
     this.photos.addEventListener('transfer', this.#handleTransfer);
     this.photos.connect(this.#photoArea);
     const names = this.#requested ?? this.manifest.names;
@@ -189,6 +232,7 @@ export class ViewerApp {
           title: entry.title,
           subtitle: [entry.role, entry.description].filter(Boolean).join(' · '),
           classes: this.manifest.classes,
+          onRigChange: this.#scheduleReading,
         }),
       );
       return panel.load(this.manifest.fileUrl(entry));
