@@ -179,10 +179,12 @@ export class ViewerApp {
     return this.#transfer;
   }
 
-  /** Reads a manifest character's rig once it has stopped changing, and shows the reading in its panel. */
+  /**
+   * Reads a manifest character's rig once it has stopped changing, and shows the reading in its panel (only
+   * the manifest's panels ask: the SCNN has no rest pose of a foreign rig).
+   */
   #scheduleReading = (panel) => {
     const key = panel.element.dataset.character;
-    if (key === FILE_PANEL_KEY) return; // a foreign rig: the SCNN has no rest pose of it
     clearTimeout(this.#readingTimers.get(key));
     this.#readingTimers.set(key, setTimeout(async () => {
       this.#readingTimers.delete(key);
