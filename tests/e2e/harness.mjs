@@ -45,7 +45,9 @@ export async function startServer({ env = {}, ready = '/api/health', page = 'ind
   if (!existsSync(`${ROOT}web/dist/${page}`)) {
     throw new Error(`web/dist/${page} is missing: run \`npm run build\` (or \`npm start\`) first`);
   }
-  if (!existsSync(EXPRGEN)) throw new Error('.venv/bin/exprgen is missing: run `npm test` (it installs the Python environment)');
+  if (!existsSync(EXPRGEN)) {
+    throw new Error('.venv/bin/exprgen is missing: run `npm test` (it installs the Python environment)');
+  }
   const port = await freePort();
   const origin = `http://127.0.0.1:${port}`;
   const server = spawn(EXPRGEN, ['serve', '--host', '127.0.0.1', '--port', String(port)], {

@@ -96,7 +96,8 @@ export const ExpressionFeature = (Base) => class extends Base {
     if (this.hasAttribute('rig')) {
       const { rig } = this;
       if (rig === null) {
-        throw new Error(`exprgen-character: rig must be a JSON object of parameter values, not ${this.getAttribute('rig')}`);
+        const given = this.getAttribute('rig');
+        throw new Error(`exprgen-character: rig must be a JSON object of parameter values, not ${given}`);
       }
       return rig;
     }

@@ -194,7 +194,8 @@ export class CharacterPanel {
   showReading(perception) {
     this.#reading.hidden = perception === null;
     if (perception === null) return;
-    const [name, probability] = Object.entries(perception.expression).reduce((best, entry) => (entry[1] > best[1] ? entry : best));
+    const [name, probability] = Object.entries(perception.expression)
+      .reduce((best, entry) => (entry[1] > best[1] ? entry : best));
     this.#reading.dataset.expression = name;
     this.#reading.dataset.probability = String(probability);
     this.#reading.textContent = `Reads as ${name} (${Math.round(probability * 100)}%)`;
