@@ -26,6 +26,16 @@ import { Manifest } from '../Manifest.js';
  * @property {Object<string, number>} expression - Class to probability, in the manifest's class order.
  */
 
+/**
+ * The most likely class of an expression and its probability (the first of a tie, in class order).
+ *
+ * @param {Object<string, number>} expression - Class to probability, as transfer() and perceive() give it.
+ * @returns {[string, number]}
+ */
+export function mostLikely(expression) {
+  return Object.entries(expression).reduce((best, entry) => (entry[1] > best[1] ? entry : best));
+}
+
 const DEFAULTS = {
   manifest: null,
   transferModel: null,

@@ -1,5 +1,6 @@
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { CharacterView } from '../stage/CharacterView.js';
+import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { KeyPoseButtons } from './KeyPoseButtons.js';
 import { RigSliders } from './RigSliders.js';
 
@@ -194,8 +195,7 @@ export class CharacterPanel {
   showReading(perception) {
     this.#reading.hidden = perception === null;
     if (perception === null) return;
-    const [name, probability] = Object.entries(perception.expression)
-      .reduce((best, entry) => (entry[1] > best[1] ? entry : best));
+    const [name, probability] = mostLikely(perception.expression);
     this.#reading.dataset.expression = name;
     this.#reading.dataset.probability = String(probability);
     this.#reading.textContent = `Reads as ${name} (${Math.round(probability * 100)}%)`;

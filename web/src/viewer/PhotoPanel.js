@@ -1,5 +1,6 @@
 import { FacePipeline } from '../face/FacePipeline.js';
 import { readPixels } from '../face/pixels.js';
+import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { CameraFeed } from './CameraFeed.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
@@ -22,12 +23,6 @@ const CAMERA_STOP = 'Stop the camera';
  *   pixels, the detector's score and how many faces the photo has.
  * @property {Object<string, number>} expression - Class to probability (the HCNN's reading of the face).
  * @property {Object<string, Object<string, number>>} rigs - Character to rig: what each character shows.
- */
-
-/**
- * @typedef {Object} PhotoNetworks
- * @property {FacePipeline} pipeline - With `landmarks` on (the primary's rig follows the face's shape).
- * @property {import('../transfer/ExpressionTransfer.js').ExpressionTransfer} transfer
  */
 
 /**
@@ -307,7 +302,7 @@ export class PhotoPanel extends EventTarget {
     this.#drawBars(expression);
     const faces = count === 1 ? '' : ` ${count} faces found; the largest is used.`;
     // The caption names the picture the figures (and the characters) show, after a later photo fails too.
-    this.#caption.textContent = `${name}: ${topClass(expression)}.${faces}`;
+    this.#caption.textContent = `${name}: ${mostLikely(expression)[0]}.${faces}`;
     this.#setState(source === 'camera' ? 'live' : 'ready', '');
     this.dispatchEvent(new CustomEvent('transfer', { detail }));
     return detail;
@@ -372,7 +367,7 @@ export class PhotoPanel extends EventTarget {
 
   /** One bar per class, the most likely marked. */
   #drawBars(expression) {
-    const top = topClass(expression);
+    const top = mostLikely(expression)[0];
     const rows = Object.entries(expression).flatMap(([name, probability]) => {
       const term = document.createElement('dt');
       term.textContent = name;
@@ -403,8 +398,4 @@ export class PhotoPanel extends EventTarget {
 /** An error's message as the end of a sentence that tells the user the characters are unchanged. */
 function sentence(error) {
   return `${error.message.replace(/\.$/, '')}. The characters keep their expression.`;
-}
-
-function topClass(expression) {
-  return Object.entries(expression).reduce((best, entry) => (entry[1] > best[1] ? entry : best))[0];
 }
