@@ -21,7 +21,7 @@ from typing import Literal
 
 from alembic import command
 from alembic.config import Config
-from sqlalchemy import Engine, create_engine, event, make_url, text
+from sqlalchemy import Connection, Engine, create_engine, event, make_url, text
 from sqlalchemy.exc import OperationalError
 from sqlalchemy.orm import Session, sessionmaker
 
@@ -139,8 +139,6 @@ def create_session_factory(engine: Engine) -> sessionmaker:
 
 def migrate(engine: Engine) -> None:
     """Bring the database's tables up to the newest migration (a no-op when they are)."""
-    config = Config()
-    config.set_main_option("script_location", str(MIGRATIONS_DIR))
     # A writing transaction from the start: on SQLite, processes starting at once queue on BEGIN IMMEDIATE.
     with engine.connect().execution_options(**{WRITE: True}) as connection:
         sqlite = connection.dialect.name == "sqlite"
@@ -152,13 +150,21 @@ def migrate(engine: Engine) -> None:
             connection.connection.driver_connection.execute("PRAGMA foreign_keys=OFF")
         try:
             with connection.begin():
-                config.attributes["connection"] = connection
-                command.upgrade(config, "head")
+                upgrade(connection)
                 if sqlite and (broken := connection.exec_driver_sql("PRAGMA foreign_key_check").all()):
                     raise RuntimeError(f"migration left rows whose foreign keys point nowhere: {broken[:5]}")
         finally:
             if sqlite:
                 connection.connection.driver_connection.execute("PRAGMA foreign_keys=ON")
+
+
+def upgrade(connection: Connection, revision: str = "head") -> None:
+    """Run the migrations up to `revision` in `connection`'s open transaction: they take effect at its COMMIT,
+    and another process migrating the same database waits for that COMMIT (see migrations/env.py)."""
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.attributes["connection"] = connection
+    command.upgrade(config, revision)
 
 
 class Schema:

@@ -14,7 +14,7 @@ from sqlalchemy import inspect, select
 
 from exprgen_server.cli import newest_revision
 from exprgen_server.config import Settings
-from exprgen_server.db import create_db_engine
+from exprgen_server.db import WRITE, create_db_engine, upgrade
 from exprgen_server.models import EXPRESSIONS, Assignment, Image, Rater, Response, Stimulus, Study
 from exprgen_server.ratings import begin_rater_request, next_step, save
 
@@ -507,6 +507,33 @@ def test_several_servers_start_at_once_on_one_database(database_url):
         assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == [
             newest_revision()]
         assert "responses" in inspect(connection).get_table_names()
+    engine.dispose()
+
+
+def test_a_server_starting_while_another_migrates_waits_for_its_commit(database_url):
+    # The race the test above can only hit by chance: this process migrates and holds its transaction open
+    # past the migrations, as a slow worker would; the worker started meanwhile must wait for the COMMIT and
+    # then find the tables, not look earlier, find none and create them again.
+    import subprocess
+    import sys
+    import time
+
+    script = ("import sys; from exprgen_server.db import Schema, create_db_engine; print('migrating', flush=True); "
+              "Schema(create_db_engine(sys.argv[1])).ensure()")
+    engine = create_db_engine(database_url)
+    with engine.connect().execution_options(**{WRITE: True}) as connection:
+        with connection.begin():
+            upgrade(connection)
+            worker = subprocess.Popen([sys.executable, "-c", script, database_url], stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True)
+            assert worker.stdout.readline() == "migrating\n"
+            time.sleep(1.0)  # ample for the worker to connect and reach the lock
+            assert worker.poll() is None, worker.communicate()[1]
+        _, stderr = worker.communicate(timeout=120)
+    assert worker.returncode == 0, stderr
+    with engine.connect() as connection:
+        assert connection.exec_driver_sql("SELECT version_num FROM alembic_version").scalars().all() == [
+            newest_revision()]
     engine.dispose()
 
 

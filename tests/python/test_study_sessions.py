@@ -11,14 +11,12 @@ from datetime import timedelta
 from types import SimpleNamespace
 
 import pytest
-from alembic import command
-from alembic.config import Config
 from PIL import Image as PILImage
 from PIL import PngImagePlugin
 from sqlalchemy import MetaData, func, insert, select, update
 
 from exprgen_server.cli import newest_revision
-from exprgen_server.db import MIGRATIONS_DIR, begin_write, create_db_engine, migrate
+from exprgen_server.db import begin_write, create_db_engine, migrate, upgrade
 from exprgen_server.models import Assignment, HumanImage, Image, Rater, Response, Stimulus, Study, utc_now
 from exprgen_server.ratings import ORDER_MODULUS, STIMULI, as_utc, order_key, order_params
 from exprgen_server.uploads import pixel_digest
@@ -416,12 +414,8 @@ def test_the_same_picture_in_another_study_and_another_picture_are_stored(client
 # ---- migration 0002 over a study of revision 0001
 
 def upgrade_to(engine, revision: str) -> None:
-    """Alembic's upgrade to `revision`, configured as exprgen_server.db.migrate configures it for the head."""
-    config = Config()
-    config.set_main_option("script_location", str(MIGRATIONS_DIR))
     with engine.begin() as connection:
-        config.attributes["connection"] = connection
-        command.upgrade(config, revision)
+        upgrade(connection, revision)
 
 
 def test_migration_0002_carries_raters_and_pictures_over_from_0001(database_url, tmp_path):
