@@ -25,7 +25,7 @@ const NODE_MODULES = join(ROOT, 'node_modules');
 const WEB = join(ROOT, 'web');
 const WEB_DIST = join(WEB, 'dist');
 const VITE_CONFIG = join(WEB, 'vite.config.js');
-// The embeddable widget: its own self-contained bundle in web/dist/embed, built after the app.
+// The embeddable widget: its own bundle in web/dist/embed (with the onnxruntime files it loads), built after the app.
 const VITE_WIDGET_CONFIG = join(WEB, 'vite.widget.config.js');
 const CHROMIUM = '/usr/bin/chromium';
 const POSTGRESQL = '/usr/lib/postgresql';

@@ -3,7 +3,7 @@
 // expression, and every way loading can fail ends in a message; and the embeddable widget on another origin.
 import assert from 'node:assert/strict';
 import { spawnSync } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { existsSync, mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { createServer as createHttpServer } from 'node:http';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
@@ -513,18 +513,30 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
   let embedder;
   let embedderOrigin;
   let embedderBody = '';
+  // The viewer's test photos (tests/python/viewer_photos.py), served by the embedder as its own pictures.
+  let photos;
 
   before(async () => {
+    photos = mkdtempSync(join(tmpdir(), 'exprgen-widget-photos-'));
+    const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
+    assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
     embedder = createHttpServer((request, response) => {
       if (request.url === '/robot.glb') {
         response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(readFileSync(ROBOT));
+        return;
+      }
+      const photo = request.url.match(/^\/photos\/([a-z-]+\.png)$/);
+      if (photo) {
+        const file = join(photos, photo[1]);
+        if (existsSync(file)) response.writeHead(200, { 'Content-Type': 'image/png' }).end(readFileSync(file));
+        else response.writeHead(404).end();
         return;
       }
       response.writeHead(200, { 'Content-Type': 'text/html; charset=utf-8' }).end(`<!doctype html><html><body>${embedderBody}
         <script>
           window.widgetEvents = [];
           for (const element of document.querySelectorAll('exprgen-character')) {
-            for (const type of ['load', 'error']) {
+            for (const type of ['load', 'error', 'transfer']) {
               element.addEventListener(type, (event) => window.widgetEvents.push({ id: element.id, type, detail: event.detail }));
             }
           }
@@ -538,7 +550,10 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     embedderOrigin = `http://localhost:${port}`;
   });
 
-  after(() => embedder?.close());
+  after(() => {
+    embedder?.close();
+    if (photos) rmSync(photos, { recursive: true, force: true });
+  });
 
   /** A page of the other origin with `body`, loading the widget from the ExprGen server; its events logged. */
   async function openEmbedder(body) {
@@ -691,6 +706,95 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
       element.expression = 'joy';
     });
     assert.match(await page.locator('#robot').locator('.notice').textContent(), /has no key pose of the expression "joy"; its expressions: none/);
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('follows the face in a picture, as `exprgen transfer` does; a picture it cannot use leaves the character as it was', async () => {
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png'), join(photos, 'two-faces.png')], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const [oneFace, twoFaces] = transfer.stdout.trim().split('\n').map((line) => JSON.parse(line));
+    const assertNear = (shown, expected, what) => {
+      assert.deepEqual(Object.keys(shown), Object.keys(expected), what);
+      for (const [name, value] of Object.entries(expected)) {
+        assert.ok(Math.abs(shown[name] - value) < 2e-3, `${what} ${name}: ${shown[name]} in the widget, ${value} from exprgen transfer`);
+      }
+    };
+    const page = await openEmbedder(`
+      <exprgen-character id="finn" character="finn" photo="/photos/one-face.png" photo-input></exprgen-character>
+      <exprgen-character id="robot" src="/robot.glb"></exprgen-character>`);
+    const requests = [];
+    page.on('request', (request) => requests.push(request.url()));
+    const transfers = async () => (await eventsOf(page, 'finn')).filter((event) => event.type === 'transfer');
+    const nextTransfer = (count) => page.waitForFunction(
+      (wanted) => window.widgetEvents.filter((event) => event.id === 'finn' && event.type === 'transfer').length === wanted,
+      count,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+
+    // The `photo` attribute: once the character and the networks have loaded, Finn follows the face.
+    await nextTransfer(1);
+    await settledWidget(page, 'finn');
+    const [first] = await transfers();
+    assertNear(first.detail.rig, oneFace.rigs.finn, 'rig');
+    assertNear(first.detail.expression, oneFace.expression, 'expression');
+    assert.equal(first.detail.face.count, 1);
+    assertNear(await rigOf(page, 'finn'), oneFace.rigs.finn, 'shown rig');
+    // onnxruntime's WebAssembly came from the ExprGen server beside the widget, as a file of its own.
+    assert.ok(requests.includes(`${origin}/embed/ort/ort-wasm-simd-threaded.wasm`), requests.join('\n'));
+
+    // The visitor's own picture, through the widget's button: two faces, the larger is followed.
+    const picker = page.locator('#finn').locator('.photo-input');
+    assert.equal(await picker.isVisible(), true);
+    await picker.locator('input').setInputFiles(join(photos, 'two-faces.png'));
+    await nextTransfer(2);
+    await settledWidget(page, 'finn');
+    const second = (await transfers())[1];
+    assert.equal(second.detail.face.count, 2);
+    assertNear(await rigOf(page, 'finn'), twoFaces.rigs.finn, 'rig after the picker');
+
+    // Pictures it cannot use: a notice and an `error` event each, and Finn keeps the expression.
+    const kept = await rigOf(page, 'finn');
+    const notice = page.locator('#finn').locator('.notice');
+    assert.equal(await page.evaluate(() => document.getElementById('finn').showPhoto('/photos/no-face.png')), null);
+    assert.match(await notice.textContent(), /^No face found in \/photos\/no-face\.png\. .*keeps its expression\.$/);
+    const failure = (source) => page.evaluate(async (given) => {
+      const element = document.getElementById(given.id ?? 'finn');
+      const picture = given.text ? new File([given.text], 'notes.txt', { type: 'text/plain' }) : given.url;
+      try {
+        await element.showPhoto(picture);
+        return 'no error';
+      } catch (error) {
+        return { thrown: error.message, notice: element.shadowRoot.querySelector('.notice').textContent };
+      }
+    }, source);
+    const notes = await failure({ text: 'not a picture' });
+    assert.match(notes.thrown, /^exprgen-character: could not read notes\.txt: pixels: the browser cannot decode this file/);
+    assert.match(notes.notice, /keeps its expression\.$/);
+    assert.match((await failure({ url: '/photos/missing.png' })).thrown, /^exprgen-character: could not fetch \/photos\/missing\.png: HTTP 404$/);
+    assert.deepEqual(await rigOf(page, 'finn'), kept);
+    const errors = (await eventsOf(page, 'finn')).filter((event) => event.type === 'error').map((event) => event.detail.message);
+    assert.equal(errors.length, 3, errors.join('\n'));
+
+    // Dropped on the widget, a picture is read too; the next good picture clears the notice.
+    await page.evaluate(async () => {
+      const bytes = await (await fetch('/photos/one-face.png')).arrayBuffer();
+      const data = new DataTransfer();
+      data.items.add(new File([bytes], 'dropped.png', { type: 'image/png' }));
+      const element = document.getElementById('finn');
+      element.dispatchEvent(new DragEvent('dragover', { dataTransfer: data, bubbles: true, cancelable: true }));
+      element.dispatchEvent(new DragEvent('drop', { dataTransfer: data, bubbles: true, cancelable: true }));
+    });
+    await nextTransfer(3);
+    await settledWidget(page, 'finn');
+    assertNear(await rigOf(page, 'finn'), oneFace.rigs.finn, 'rig after the drop');
+    assert.equal(await notice.isVisible(), false);
+
+    // A glTF of the page's own has no transfer network: the reason, and its rig stays.
+    await settledWidget(page, 'robot');
+    const robot = await failure({ id: 'robot', url: '/photos/one-face.png' });
+    assert.match(robot.thrown, /^exprgen-character: faces drive the characters of the manifest, not a glTF of the page's own \(`src`\)/);
+    assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 0, Sad: 0 });
     assert.deepEqual(page.errors, []);
     await page.close();
   });

@@ -13,6 +13,7 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { Manifest } from '../../web/src/Manifest.js';
 import { FEATURES, geometricFeatures } from '../../web/src/face/geometry.js';
 import { ExpressionTransfer } from '../../web/src/transfer/ExpressionTransfer.js';
+import { PhotoTransfer } from '../../web/src/transfer/PhotoTransfer.js';
 
 const ROOT = fileURLToPath(new URL('../..', import.meta.url));
 // The models both languages run: the committed ones (`exprgen train all` exports them).
@@ -256,5 +257,14 @@ describe('ExpressionTransfer refuses', () => {
     await expect(closing.perceive(cropOf(cases[0]), 'mira')).rejects.toThrow(
       'ExpressionTransfer: perceive() after close()',
     );
+  });
+});
+
+describe('PhotoTransfer refuses', () => {
+  it('options it does not know, and no manifest', async () => {
+    await expect(PhotoTransfer.create({ manifest: new Manifest(manifestJson, null), crop: 48 })).rejects.toThrow(
+      'PhotoTransfer: unknown option crop',
+    );
+    await expect(PhotoTransfer.create({})).rejects.toThrow('PhotoTransfer: give the loaded manifest (Manifest.load())');
   });
 });

@@ -1,6 +1,7 @@
 import { CameraControlsFeature } from './CameraControlsFeature.js';
 import { CharacterElement } from './CharacterElement.js';
 import { ExpressionFeature } from './ExpressionFeature.js';
+import { PhotoFeature } from './PhotoFeature.js';
 
 /**
  * `<exprgen-character>`: an ExprGen character for other people's pages.
@@ -11,9 +12,10 @@ import { ExpressionFeature } from './ExpressionFeature.js';
  * ```
  *
  * See CharacterElement.js (character, manifest, src; `load` and `error` events), ExpressionFeature.js
- * (expression, pose, rig) and CameraControlsFeature.js (camera-controls).
+ * (expression, pose, rig), PhotoFeature.js (photo, photo-input, showPhoto(); `transfer` events) and
+ * CameraControlsFeature.js (camera-controls).
  */
-export class ExprgenCharacter extends CameraControlsFeature(ExpressionFeature(CharacterElement)) {}
+export class ExprgenCharacter extends CameraControlsFeature(PhotoFeature(ExpressionFeature(CharacterElement))) {}
 
 // A page may load the script twice (two widgets' snippets); the first definition stands.
 if (!customElements.get('exprgen-character')) customElements.define('exprgen-character', ExprgenCharacter);

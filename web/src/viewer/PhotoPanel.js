@@ -1,6 +1,6 @@
-import { FacePipeline } from '../face/FacePipeline.js';
 import { readPixels } from '../face/pixels.js';
 import { mostLikely } from '../transfer/ExpressionTransfer.js';
+import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
 import { CameraFeed } from './CameraFeed.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
@@ -199,8 +199,8 @@ export class PhotoPanel extends EventTarget {
     const networks = this.#networks;
     this.#networks = Promise.reject(new Error('PhotoPanel: open() after dispose()'));
     this.#networks.catch(() => {});
-    const loaded = await networks?.catch(() => null);
-    await loaded?.pipeline.close();
+    const photos = await networks?.catch(() => null);
+    await photos?.close();
   }
 
   /**
@@ -290,11 +290,10 @@ export class PhotoPanel extends EventTarget {
    * photo (or frame) superseded it.
    */
   async #read(pixels, name, source, token) {
-    const { pipeline, transfer } = await this.#loadNetworks();
-    const face = await pipeline.detect(pixels);
-    if (token !== this.#openToken || face === null) return null;
-    const { expression, rigs } = await transfer.transfer(face.crop, face.landmarks);
-    if (token !== this.#openToken) return null;
+    const photos = await this.#loadNetworks();
+    const reading = await photos.read(pixels);
+    if (token !== this.#openToken || reading === null) return null;
+    const { face, expression, rigs } = reading;
     const { box, score, count } = face;
     const detail = { file: name, source, face: { box, score, count }, expression, rigs };
     this.#drawPreview(pixels, face.box);
@@ -311,21 +310,10 @@ export class PhotoPanel extends EventTarget {
   /** The networks, asked for at the first photo (the page does not pay for them until then). */
   #loadNetworks() {
     if (!this.#networks) {
-      const manifest = this.#manifest;
-      const url = (name) => manifest.fileUrl(manifest.network(name));
-      this.#networks = (async () => {
-        const pipeline = await FacePipeline.create({
-          detectorModel: url('face-detector'),
-          landmarkModel: url('face-landmarker'),
-          landmarks: true,
-        });
-        try {
-          return { pipeline, transfer: await this.#transferNetworks() };
-        } catch (error) {
-          await pipeline.close();
-          throw error;
-        }
-      })();
+      this.#networks = (async () => PhotoTransfer.create({
+        manifest: this.#manifest,
+        transfer: await this.#transferNetworks(),
+      }))();
       // A network that failed to load is tried again with the next photo.
       this.#networks.catch(() => {
         this.#networks = null;

@@ -1,0 +1,32 @@
+import * as ort from 'onnxruntime-web';
+
+import { Manifest } from '../Manifest.js';
+import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
+
+// One WASM thread: threads need a cross-origin isolated page, which few pages that embed the widget are.
+ort.env.wasm.numThreads = 1;
+// The widget's build puts onnxruntime's loader and WebAssembly at embed/ort/ (web/vite.widget.config.js).
+ort.env.wasm.wasmPaths = new URL('./ort/', import.meta.url).href;
+
+/** Manifest URL to its networks, loading or loaded: every widget of the page shares them. */
+const loaded = new Map();
+
+/**
+ * The face and transfer networks that a manifest names, loaded once per page for every `<exprgen-character>`
+ * that reads pictures with it; a load that failed is tried again at the next picture. Its own module, which
+ * the widget imports at its first picture: the widget's script stays small, and a page whose widgets read no
+ * picture never loads onnxruntime-web.
+ *
+ * @param {string} manifestUrl - Absolute URL of the manifest.
+ * @returns {Promise<PhotoTransfer>}
+ * @throws {Error} `Manifest: ...`, or the networks' own errors when one cannot be loaded.
+ */
+export function loadPhotoTransfer(manifestUrl) {
+  let photos = loaded.get(manifestUrl);
+  if (!photos) {
+    photos = Manifest.load(manifestUrl).then((manifest) => PhotoTransfer.create({ manifest }));
+    loaded.set(manifestUrl, photos);
+    photos.catch(() => loaded.delete(manifestUrl));
+  }
+  return photos;
+}
