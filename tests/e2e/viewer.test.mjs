@@ -21,16 +21,27 @@ const LOAD_TIMEOUT_MS = 60_000;
 let server;
 let browser;
 let origin;
+// Photos with faces of the research test set (never committed; tests/python/viewer_photos.py), one of them
+// also as the video that Chromium's fake camera plays.
+let photos;
 
 before(async () => {
+  photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-photos-'));
+  const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
+  assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
   server = await startServer({ ready: '/models/manifest.json' });
   ({ origin } = server);
-  browser = await chromium.launch({ executablePath: CHROMIUM, args: CHROMIUM_ARGS });
+  // A page gets the camera only where its context is given the permission.
+  browser = await chromium.launch({
+    executablePath: CHROMIUM,
+    args: [...CHROMIUM_ARGS, '--use-fake-device-for-media-stream', `--use-file-for-fake-video-capture=${join(photos, 'one-face.y4m')}`],
+  });
 });
 
 after(async () => {
   await browser?.close();
   server?.stop();
+  if (photos) rmSync(photos, { recursive: true, force: true });
 });
 
 /** A fresh page on the viewer, with `route` applied before it loads, once every panel has settled. */
@@ -297,148 +308,112 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   });
 
   test('a photo gives every character the rig `exprgen transfer` gives it; a bad photo leaves them as they were', async () => {
-    // Photos with faces of the research test set (never committed), and Python's answers for the same files.
-    const photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-photos-'));
-    try {
-      const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
-      assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
-      const files = ['two-faces.png', 'one-face.png'].map((name) => join(photos, name));
-      const transfer = spawnSync(EXPRGEN, ['transfer', '--json', ...files], { encoding: 'utf8' });
-      assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
-      const [twoFaces, oneFace] = transfer.stdout.trim().split('\n').map((line) => JSON.parse(line));
+    // Python's answers for the same files.
+    const files = ['two-faces.png', 'one-face.png'].map((name) => join(photos, name));
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', ...files], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const [twoFaces, oneFace] = transfer.stdout.trim().split('\n').map((line) => JSON.parse(line));
 
-      const page = await openViewer();
-      const rigs = () => page.evaluate(() => Object.fromEntries(
-        [...window.exprgenViewer.panels].map(([name, viewerPanel]) => [name, viewerPanel.model.getRig()]),
-      ));
-      const settled = () => page.waitForFunction(
-        () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
-        null,
-        { timeout: LOAD_TIMEOUT_MS },
-      );
-      const photoState = (state) => page.waitForFunction(
-        (wanted) => window.exprgenViewer.photos.state === wanted,
-        state,
-        { timeout: LOAD_TIMEOUT_MS },
-      );
+    const page = await openViewer();
+    const rigs = () => page.evaluate(() => Object.fromEntries(
+      [...window.exprgenViewer.panels].map(([name, viewerPanel]) => [name, viewerPanel.model.getRig()]),
+    ));
+    const settled = () => page.waitForFunction(
+      () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+      null,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+    const photoState = (state) => page.waitForFunction(
+      (wanted) => window.exprgenViewer.photos.state === wanted,
+      state,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
 
-      await page.locator('.photo-picker input').setInputFiles(files[0]);
-      await photoState('ready');
-      await settled();
-      const shown = await rigs();
-      assert.deepEqual(Object.keys(twoFaces.rigs).sort(), MANIFEST.characters.map((entry) => entry.name).sort());
-      for (const [character, rig] of Object.entries(twoFaces.rigs)) {
-        assert.deepEqual(Object.keys(shown[character]).sort(), Object.keys(rig).sort(), character);
-        for (const [name, value] of Object.entries(rig)) {
-          // Python prints 4 decimals; the browser's pipeline matches Python's within 1e-3 (tests/web).
-          assert.ok(Math.abs(shown[character][name] - value) < 2e-3, `${character}.${name}: ${shown[character][name]} in the page, ${value} from exprgen transfer`);
-        }
+    await page.locator('.photo-picker input').setInputFiles(files[0]);
+    await photoState('ready');
+    await settled();
+    const shown = await rigs();
+    assert.deepEqual(Object.keys(twoFaces.rigs).sort(), MANIFEST.characters.map((entry) => entry.name).sort());
+    for (const [character, rig] of Object.entries(twoFaces.rigs)) {
+      assert.deepEqual(Object.keys(shown[character]).sort(), Object.keys(rig).sort(), character);
+      for (const [name, value] of Object.entries(rig)) {
+        // Python prints 4 decimals; the browser's pipeline matches Python's within 1e-3 (tests/web).
+        assert.ok(Math.abs(shown[character][name] - value) < 2e-3, `${character}.${name}: ${shown[character][name]} in the page, ${value} from exprgen transfer`);
       }
-      const bars = await page.locator('.expression-bars dd').evaluateAll((values) => Object.fromEntries(
-        values.map((value) => [value.dataset.expression, Number(value.dataset.probability)]),
-      ));
-      for (const [name, probability] of Object.entries(twoFaces.expression)) {
-        assert.ok(Math.abs(bars[name] - probability) < 2e-3, `${name}: ${bars[name]} in the page, ${probability} from exprgen transfer`);
-      }
-      const top = Object.entries(twoFaces.expression).sort((a, b) => b[1] - a[1])[0][0];
-      assert.equal(await page.locator('.photo-caption').textContent(), `two-faces.png: ${top}. 2 faces found; the largest is used.`);
-      assert.equal(await page.locator('.expression-bars dd.top').getAttribute('data-expression'), top);
-      // What the GPU draws with: the morph target of Mira's strongest control has the rig's weight.
-      const [strongest, weight] = Object.entries(shown.mira).sort((a, b) => b[1] - a[1])[0];
-      assert.ok(weight > 0.1, `the photo left Mira near rest (strongest control ${strongest} ${weight})`);
-      assert.ok(Math.abs(await morphWeight(page, 'mira', strongest) - weight) < 1e-6, strongest);
-
-      // No face, then a file that is no image: a message each, and the characters keep the last photo's rigs.
-      await page.locator('.photo-picker input').setInputFiles(join(photos, 'no-face.png'));
-      await photoState('error');
-      assert.match(await page.locator('.photo-message').textContent(), /^No face found in no-face\.png\. .*The characters keep their expression\.$/);
-      assert.deepEqual(await rigs(), shown);
-      assert.match(await page.locator('.photo-caption').textContent(), /^two-faces\.png: /);
-      await page.locator('.photo-picker input').setInputFiles({ name: 'notes.jpg', mimeType: 'image/jpeg', buffer: Buffer.from('not a photo') });
-      await photoState('error');
-      assert.match(await page.locator('.photo-message').textContent(), /^Could not read notes\.jpg: pixels: the browser cannot decode this file as an image/);
-      assert.deepEqual(await rigs(), shown);
-      // A decompression bomb (400 megapixels in under a megabyte) is refused, and the page lives on.
-      await page.locator('.photo-picker input').setInputFiles(join(photos, 'bomb.png'));
-      await page.waitForFunction(() => document.querySelector('.photo-message').textContent.startsWith('Could not read bomb.png'), null, { timeout: LOAD_TIMEOUT_MS });
-      assert.match(await page.locator('.photo-message').textContent(), /: pixels: the image is 20000x20000 pixels, over the limit of 50 megapixels; scale it down\. The characters keep their expression\.$/);
-      assert.deepEqual(await rigs(), shown);
-
-      // A photo dropped on the page goes to the photo panel, not to the glTF panel.
-      await page.evaluate((base64) => {
-        const bytes = Uint8Array.from(atob(base64), (char) => char.charCodeAt(0));
-        const dropped = new DataTransfer();
-        dropped.items.add(new File([bytes], 'one-face.png', { type: 'image/png' }));
-        document.body.dispatchEvent(new DragEvent('drop', { dataTransfer: dropped, bubbles: true, cancelable: true }));
-      }, readFileSync(files[1]).toString('base64'));
-      await photoState('ready');
-      await settled();
-      assert.match(await page.locator('.photo-caption').textContent(), /^one-face\.png: [a-z]+\.$/);
-      const mira = (await rigs()).mira;
-      for (const [name, value] of Object.entries(oneFace.rigs.mira)) {
-        assert.ok(Math.abs(mira[name] - value) < 2e-3, `mira.${name}: ${mira[name]} in the page, ${value} from exprgen transfer`);
-      }
-      assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 0);
-      assert.deepEqual(page.errors, []);
-      await page.close();
-    } finally {
-      rmSync(photos, { recursive: true, force: true });
     }
+    const bars = await page.locator('.expression-bars dd').evaluateAll((values) => Object.fromEntries(
+      values.map((value) => [value.dataset.expression, Number(value.dataset.probability)]),
+    ));
+    for (const [name, probability] of Object.entries(twoFaces.expression)) {
+      assert.ok(Math.abs(bars[name] - probability) < 2e-3, `${name}: ${bars[name]} in the page, ${probability} from exprgen transfer`);
+    }
+    const top = Object.entries(twoFaces.expression).sort((a, b) => b[1] - a[1])[0][0];
+    assert.equal(await page.locator('.photo-caption').textContent(), `two-faces.png: ${top}. 2 faces found; the largest is used.`);
+    assert.equal(await page.locator('.expression-bars dd.top').getAttribute('data-expression'), top);
+    // What the GPU draws with: the morph target of Mira's strongest control has the rig's weight.
+    const [strongest, weight] = Object.entries(shown.mira).sort((a, b) => b[1] - a[1])[0];
+    assert.ok(weight > 0.1, `the photo left Mira near rest (strongest control ${strongest} ${weight})`);
+    assert.ok(Math.abs(await morphWeight(page, 'mira', strongest) - weight) < 1e-6, strongest);
+
+    // No face, then a file that is no image: a message each, and the characters keep the last photo's rigs.
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'no-face.png'));
+    await photoState('error');
+    assert.match(await page.locator('.photo-message').textContent(), /^No face found in no-face\.png\. .*The characters keep their expression\.$/);
+    assert.deepEqual(await rigs(), shown);
+    assert.match(await page.locator('.photo-caption').textContent(), /^two-faces\.png: /);
+    await page.locator('.photo-picker input').setInputFiles({ name: 'notes.jpg', mimeType: 'image/jpeg', buffer: Buffer.from('not a photo') });
+    await photoState('error');
+    assert.match(await page.locator('.photo-message').textContent(), /^Could not read notes\.jpg: pixels: the browser cannot decode this file as an image/);
+    assert.deepEqual(await rigs(), shown);
+    // A decompression bomb (400 megapixels in under a megabyte) is refused, and the page lives on.
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'bomb.png'));
+    await page.waitForFunction(() => document.querySelector('.photo-message').textContent.startsWith('Could not read bomb.png'), null, { timeout: LOAD_TIMEOUT_MS });
+    assert.match(await page.locator('.photo-message').textContent(), /: pixels: the image is 20000x20000 pixels, over the limit of 50 megapixels; scale it down\. The characters keep their expression\.$/);
+    assert.deepEqual(await rigs(), shown);
+
+    // A photo dropped on the page goes to the photo panel, not to the glTF panel.
+    await page.evaluate((base64) => {
+      const bytes = Uint8Array.from(atob(base64), (char) => char.charCodeAt(0));
+      const dropped = new DataTransfer();
+      dropped.items.add(new File([bytes], 'one-face.png', { type: 'image/png' }));
+      document.body.dispatchEvent(new DragEvent('drop', { dataTransfer: dropped, bubbles: true, cancelable: true }));
+    }, readFileSync(files[1]).toString('base64'));
+    await photoState('ready');
+    await settled();
+    assert.match(await page.locator('.photo-caption').textContent(), /^one-face\.png: [a-z]+\.$/);
+    const mira = (await rigs()).mira;
+    for (const [name, value] of Object.entries(oneFace.rigs.mira)) {
+      assert.ok(Math.abs(mira[name] - value) < 2e-3, `mira.${name}: ${mira[name]} in the page, ${value} from exprgen transfer`);
+    }
+    assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 0);
+    assert.deepEqual(page.errors, []);
+    await page.close();
   });
 });
 
 describe('viewer page, when the networks do not load', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   test('a photo gets a message naming the network; the next photo tries again and works', async () => {
-    const photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-photos-'));
-    try {
-      const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
-      assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
-      const failing = (route) => route.fulfill({ status: 503, body: 'down for maintenance' });
-      const page = await openViewer('?characters=finn', { route: (target) => target.route('**/models/transfer.onnx', failing) });
-      await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
-      await page.waitForFunction(() => window.exprgenViewer.photos.state === 'error', null, { timeout: LOAD_TIMEOUT_MS });
-      assert.match(await page.locator('.photo-message').textContent(), /^Could not read one-face\.png: ExpressionTransfer: could not load the transfer network: .*The characters keep their expression\.$/);
-      assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('finn').model.getRig())).every((value) => value === 0));
+    const failing = (route) => route.fulfill({ status: 503, body: 'down for maintenance' });
+    const page = await openViewer('?characters=finn', { route: (target) => target.route('**/models/transfer.onnx', failing) });
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'error', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.match(await page.locator('.photo-message').textContent(), /^Could not read one-face\.png: ExpressionTransfer: could not load the transfer network: .*The characters keep their expression\.$/);
+    assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('finn').model.getRig())).every((value) => value === 0));
 
-      await page.unroute('**/models/transfer.onnx', failing);
-      await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
-      await page.waitForFunction(() => window.exprgenViewer.photos.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
-      await page.waitForFunction(() => !window.exprgenViewer.panel('finn').animator.isAnimating);
-      assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('finn').model.getRig())).some((value) => value > 0.05));
-      assert.deepEqual(page.errors, []);
-      await page.close();
-    } finally {
-      rmSync(photos, { recursive: true, force: true });
-    }
+    await page.unroute('**/models/transfer.onnx', failing);
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await page.waitForFunction(() => !window.exprgenViewer.panel('finn').animator.isAnimating);
+    assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('finn').model.getRig())).some((value) => value > 0.05));
+    assert.deepEqual(page.errors, []);
+    await page.close();
   });
 });
 
 describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
-  let photos;
-  let cameraBrowser;
-
-  before(async () => {
-    photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-camera-'));
-    const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
-    assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
-    cameraBrowser = await chromium.launch({
-      executablePath: CHROMIUM,
-      args: [
-        ...CHROMIUM_ARGS,
-        '--use-fake-device-for-media-stream',
-        `--use-file-for-fake-video-capture=${join(photos, 'one-face.y4m')}`,
-      ],
-    });
-  });
-
-  after(async () => {
-    await cameraBrowser?.close();
-    if (photos) rmSync(photos, { recursive: true, force: true });
-  });
-
   /** The viewer with Mira alone, the photo panel's `transfer` events logged; the camera allowed or not. */
   async function openCameraViewer(permissions) {
-    const context = await cameraBrowser.newContext({ permissions, viewport: { width: 1200, height: 900 } });
+    const context = await browser.newContext({ permissions, viewport: { width: 1200, height: 900 } });
     const page = await context.newPage();
     const errors = [];
     page.on('pageerror', (error) => errors.push(error.message));
@@ -513,18 +488,14 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
   let embedder;
   let embedderOrigin;
   let embedderBody = '';
-  // The viewer's test photos (tests/python/viewer_photos.py), served by the embedder as its own pictures.
-  let photos;
 
   before(async () => {
-    photos = mkdtempSync(join(tmpdir(), 'exprgen-widget-photos-'));
-    const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
-    assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
     embedder = createHttpServer((request, response) => {
       if (request.url === '/robot.glb') {
         response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(readFileSync(ROBOT));
         return;
       }
+      // The test photos, as the embedder's own pictures.
       const photo = request.url.match(/^\/photos\/([a-z-]+\.png)$/);
       if (photo) {
         const file = join(photos, photo[1]);
@@ -550,15 +521,15 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     embedderOrigin = `http://localhost:${port}`;
   });
 
-  after(() => {
-    embedder?.close();
-    if (photos) rmSync(photos, { recursive: true, force: true });
-  });
+  after(() => embedder?.close());
 
-  /** A page of the other origin with `body`, loading the widget from the ExprGen server; its events logged. */
-  async function openEmbedder(body) {
+  /**
+   * A page of the other origin with `body`, loading the widget from the ExprGen server; its events logged.
+   * `permissions`: what the page may use (`['camera']`).
+   */
+  async function openEmbedder(body, { permissions = [] } = {}) {
     embedderBody = body;
-    const page = await browser.newPage({ viewport: { width: 1000, height: 800 } });
+    const page = await browser.newPage({ viewport: { width: 1000, height: 800 }, permissions });
     const errors = [];
     page.on('pageerror', (error) => errors.push(error.message));
     page.errors = errors;
@@ -797,5 +768,58 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 0, Sad: 0 });
     assert.deepEqual(page.errors, []);
     await page.close();
+  });
+
+  test('follows the visitor\'s camera live until stopped; a camera it may not use gets the reason', async () => {
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const reference = JSON.parse(transfer.stdout);
+    const body = '<exprgen-character id="mira" character="mira" camera-input></exprgen-character>';
+    const page = await openEmbedder(body, { permissions: ['camera'] });
+    await settledWidget(page, 'mira');
+    const transfers = async () => (await eventsOf(page, 'mira')).filter((event) => event.type === 'transfer');
+    const button = page.locator('#mira').locator('.camera-input');
+    assert.equal(await button.textContent(), 'Camera');
+    await button.click();
+    // Several frames read, one after another, each followed by Mira.
+    await page.waitForFunction(() => window.widgetEvents.filter((event) => event.type === 'transfer').length >= 3, null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await button.textContent(), 'Stop camera');
+    assert.equal(await page.evaluate(() => document.getElementById('mira').cameraActive), true);
+    const last = (await transfers()).at(-1).detail;
+    assert.equal(last.source, 'camera');
+    // 4:2:0 video of the PNG: a few hundredths of rig from what the PNG gives (as in the viewer's test).
+    for (const [name, value] of Object.entries(reference.rigs.mira)) {
+      assert.ok(Math.abs(last.rig[name] - value) < 0.08, `mira.${name}: ${last.rig[name]} live, ${value} from exprgen transfer`);
+    }
+
+    // Stopped, no frame is read any more and Mira keeps the last expression.
+    await button.click();
+    assert.equal(await button.textContent(), 'Camera');
+    assert.equal(await page.evaluate(() => document.getElementById('mira').cameraActive), false);
+    await settledWidget(page, 'mira');
+    const count = (await transfers()).length;
+    const rig = await rigOf(page, 'mira');
+    await page.waitForTimeout(500);
+    assert.equal((await transfers()).length, count, 'frames were still read after the stop');
+    assert.deepEqual(await rigOf(page, 'mira'), rig);
+    assert.deepEqual((await eventsOf(page, 'mira')).filter((event) => event.type === 'error'), []);
+    assert.deepEqual(page.errors, []);
+    await page.close();
+
+    const denied = await openEmbedder(body);
+    await settledWidget(denied, 'mira');
+    const refused = await denied.evaluate(async () => {
+      const element = document.getElementById('mira');
+      try {
+        await element.startCamera();
+        return 'started';
+      } catch (error) {
+        return { thrown: error.message, notice: element.shadowRoot.querySelector('.notice').textContent, active: element.cameraActive };
+      }
+    });
+    const reason = 'exprgen-character: could not use the camera: CameraFeed: the browser was not allowed to use the camera; allow it in the site settings and try again';
+    assert.deepEqual(refused, { thrown: reason, notice: `${reason}. The character keeps its expression.`, active: false });
+    assert.deepEqual(denied.errors, []);
+    await denied.close();
   });
 });

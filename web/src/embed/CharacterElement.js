@@ -166,13 +166,14 @@ export class CharacterElement extends HTMLElement {
    * Animates to a rig.
    *
    * @param {Object<string, number>} rig - Parameter name to value in [0, 1]; missing parameters are 0.
+   * @param {{duration?: number}} [options] - Seconds the animation takes (default 0.6).
    * @returns {Promise<boolean>} Resolves `true` when reached, `false` when interrupted.
    * @throws {Error} `exprgen-character: ...` before a character has loaded; `CharacterModel: ...` for an
    *   unknown parameter or a value outside [0, 1].
    */
-  animateTo(rig) {
+  animateTo(rig, options) {
     if (!this.animator) throw new Error('exprgen-character: no character has loaded yet; await element.loaded');
-    return this.#view.animateTo(rig);
+    return this.#view.animateTo(rig, options);
   }
 
   /**
@@ -201,14 +202,15 @@ export class CharacterElement extends HTMLElement {
 
   /**
    * For features: a message over the character that does not take it away (an invalid attribute, say);
-   * dispatched as `error` too. An empty message hides it.
+   * dispatched as `error` too, unless it only says what is going on. An empty message hides it.
    *
    * @param {string} message
+   * @param {{isError?: boolean}} [options] - `isError` (default true): dispatch the message as `error`.
    */
-  showNotice(message) {
+  showNotice(message, { isError = true } = {}) {
     this.#notice.textContent = message;
     this.#notice.hidden = message === '';
-    if (message) this.#dispatch('error', { message });
+    if (message && isError) this.#dispatch('error', { message });
   }
 
   /** Attribute changes arrive one by one; reload once for all of those in the same task. */

@@ -1,7 +1,7 @@
 import { CameraControlsFeature } from './CameraControlsFeature.js';
 import { CharacterElement } from './CharacterElement.js';
 import { ExpressionFeature } from './ExpressionFeature.js';
-import { PhotoFeature } from './PhotoFeature.js';
+import { FaceFeature } from './FaceFeature.js';
 
 /**
  * `<exprgen-character>`: an ExprGen character for other people's pages.
@@ -12,10 +12,10 @@ import { PhotoFeature } from './PhotoFeature.js';
  * ```
  *
  * See CharacterElement.js (character, manifest, src; `load` and `error` events), ExpressionFeature.js
- * (expression, pose, rig), PhotoFeature.js (photo, photo-input, showPhoto(); `transfer` events) and
- * CameraControlsFeature.js (camera-controls).
+ * (expression, pose, rig), FaceFeature.js (photo, photo-input, camera-input, showPhoto(), startCamera();
+ * `transfer` events) and CameraControlsFeature.js (camera-controls).
  */
-export class ExprgenCharacter extends CameraControlsFeature(PhotoFeature(ExpressionFeature(CharacterElement))) {}
+export class ExprgenCharacter extends CameraControlsFeature(FaceFeature(ExpressionFeature(CharacterElement))) {}
 
 // A page may load the script twice (two widgets' snippets); the first definition stands.
 if (!customElements.get('exprgen-character')) customElements.define('exprgen-character', ExprgenCharacter);

@@ -1,7 +1,7 @@
 import { readPixels } from '../face/pixels.js';
 import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
-import { CameraFeed } from './CameraFeed.js';
+import { CameraFeed } from '../face/CameraFeed.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
 const PHOTO_ENDINGS = ['.jpg', '.jpeg', '.png', '.webp', '.gif', '.bmp', '.avif'];

@@ -1,3 +1,4 @@
+import { CameraFeed } from '../face/CameraFeed.js';
 import { Manifest } from '../Manifest.js';
 import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
@@ -8,9 +9,6 @@ import { PhotoPanel } from './PhotoPanel.js';
 
 /** Key of the panel that shows the user's own file. */
 const FILE_PANEL_KEY = 'file';
-
-/** Seconds the characters take to follow a camera frame: about the time until the next one is read. */
-const LIVE_ANIMATION_SECONDS = 0.15;
 
 /** A rig is read this long after it last changed (a dragged slider changes it at every step). */
 const READING_DELAY_MS = 150;
@@ -200,7 +198,7 @@ export class ViewerApp {
   };
 
   #handleTransfer = ({ detail }) => {
-    const options = detail.source === 'camera' ? { duration: LIVE_ANIMATION_SECONDS } : undefined;
+    const options = detail.source === 'camera' ? { duration: CameraFeed.FOLLOW_SECONDS } : undefined;
     for (const [character, rig] of Object.entries(detail.rigs)) {
       const panel = this.panels.get(character);
       if (panel?.state === 'ready') panel.animateTo(rig, options);

@@ -20,6 +20,14 @@ const FAILURES = {
  */
 export class CameraFeed {
   /**
+   * Seconds a character should take to follow a frame's expression: about the time until the next frame is
+   * read, so that it moves on steadily instead of jumping from frame to frame.
+   *
+   * @type {number}
+   */
+  static FOLLOW_SECONDS = 0.15;
+
+  /**
    * @param {{width?: number, height?: number}} [options] - The resolution to ask for (default 640x480:
    *   the face pipeline reads 128x128 and 192x192, so more only costs time).
    * @returns {Promise<CameraFeed>}

@@ -1,0 +1,361 @@
+import { CameraFeed } from '../face/CameraFeed.js';
+import { readPixels } from '../face/pixels.js';
+
+const STYLE = `
+.face-inputs { position: absolute; top: 0.4rem; right: 0.4rem; display: flex; gap: 0.3rem; }
+.face-inputs > * { padding: 0.25rem 0.6rem; border: 0; border-radius: 1rem; font: 500 0.8rem/1.3 system-ui,
+  sans-serif; background: rgb(0 0 0 / 0.6); color: #fff; cursor: pointer; }
+.face-inputs > :focus-within, .face-inputs > :focus-visible { outline: 2px solid #fff; }
+.face-inputs [aria-busy='true'] { opacity: 0.7; cursor: progress; }
+.face-inputs input { position: absolute; width: 1px; height: 1px; opacity: 0; }
+`;
+
+const PICK = 'Your face';
+const READING = 'Reading…';
+const CAMERA_START = 'Camera';
+const CAMERA_STOP = 'Stop camera';
+const KEEPS = 'The character keeps its expression.';
+
+/**
+ * @typedef {Object} FaceTransferDetail
+ * @property {Object<string, number>} expression - Class to probability: the HCNN's reading of the face.
+ * @property {{box: number[], score: number, count: number}} face - The largest face: its box in the picture's
+ *   pixels, the detector's score and how many faces the picture has.
+ * @property {Object<string, number>} rig - The rig the character animates to.
+ * @property {string} source - `photo` or `camera`.
+ */
+
+/**
+ * Faces for `<exprgen-character>` (mixed onto CharacterElement): the character takes the expression of the
+ * largest face in a picture or, live, in the visitor's camera, read in the visitor's browser
+ * (onnxruntime-web), so neither picture nor video leaves the device.
+ * - `photo`: a picture's URL (the page's own, or served with CORS); the character follows it once loaded and
+ *   at each new value.
+ * - `photo-input` (boolean, property `photoInput`): a "Your face" button over the character that opens a
+ *   picture of the visitor's; a picture dropped on the character is read too.
+ * - `camera-input` (boolean, property `cameraInput`): a "Camera" button that starts and stops the camera.
+ * - `showPhoto(source)`, `startCamera()`, `stopCamera()`: the same from the page's code.
+ *
+ * Each picture or camera frame read dispatches `transfer` (a CustomEvent whose `detail` is a
+ * {@link FaceTransferDetail}). A picture without a face, one that cannot be read, a camera that cannot be
+ * used, or a character the networks do not drive (a `src` glTF) gets a notice and an `error` event, and the
+ * character keeps its expression; a frame without a face gets a notice only. The networks load at the first
+ * picture or frame (about 20 MB: WebAssembly and models), once per page.
+ *
+ * @param {typeof import('./CharacterElement.js').CharacterElement} Base
+ */
+export const FaceFeature = (Base) => class extends Base {
+  /** @returns {string[]} */
+  static get observedAttributes() {
+    return [...super.observedAttributes, 'photo', 'photo-input', 'camera-input'];
+  }
+
+  constructor() {
+    super();
+    const style = document.createElement('style');
+    style.textContent = STYLE;
+    this.#picker = document.createElement('label');
+    this.#picker.className = 'photo-input';
+    this.#picker.setAttribute('part', 'photo-input');
+    this.#pickerText = document.createElement('span');
+    this.#pickerText.textContent = PICK;
+    this.#input = document.createElement('input');
+    this.#input.type = 'file';
+    this.#input.accept = 'image/*';
+    this.#picker.append(this.#pickerText, this.#input);
+    this.#cameraButton = document.createElement('button');
+    this.#cameraButton.type = 'button';
+    this.#cameraButton.className = 'camera-input';
+    this.#cameraButton.setAttribute('part', 'camera-input');
+    this.#cameraButton.textContent = CAMERA_START;
+    const inputs = document.createElement('div');
+    inputs.className = 'face-inputs';
+    inputs.append(this.#picker, this.#cameraButton);
+    this.#picker.hidden = true;
+    this.#cameraButton.hidden = true;
+    this.shadowRoot.append(style, inputs);
+  }
+
+  #picker;
+  #pickerText;
+  #input;
+  #cameraButton;
+  #camera = null;
+  #token = 0;
+  #listening = false;
+
+  /** @type {string} */
+  get photo() {
+    return this.getAttribute('photo') ?? '';
+  }
+
+  set photo(value) {
+    this.setAttribute('photo', value);
+  }
+
+  /** @type {boolean} */
+  get photoInput() {
+    return this.hasAttribute('photo-input');
+  }
+
+  set photoInput(value) {
+    this.toggleAttribute('photo-input', Boolean(value));
+  }
+
+  /** @type {boolean} */
+  get cameraInput() {
+    return this.hasAttribute('camera-input');
+  }
+
+  set cameraInput(value) {
+    this.toggleAttribute('camera-input', Boolean(value));
+  }
+
+  /**
+   * Whether the camera runs.
+   *
+   * @type {boolean}
+   */
+  get cameraActive() {
+    return this.#camera !== null;
+  }
+
+  /**
+   * The character takes the expression of the largest face in a picture; stops the camera, and a later
+   * picture supersedes one still being read.
+   *
+   * @param {string|Blob|HTMLImageElement|HTMLVideoElement|HTMLCanvasElement|ImageBitmap} source - A URL
+   *   (resolved against the page's), a file, or something drawable.
+   * @returns {Promise<?FaceTransferDetail>} What the character shows; null when the picture has no face
+   *   (the notice says so) or a later picture superseded it.
+   * @throws {Error} `exprgen-character: ...` when the picture cannot be read, the networks cannot be loaded,
+   *   or the character is not one the networks drive; the notice shows the same message.
+   */
+  async showPhoto(source) {
+    this.stopCamera();
+    const token = ++this.#token;
+    const name = typeof source === 'string' ? source : source?.name || 'the picture';
+    this.#setBusy(true);
+    try {
+      const model = this.#drivenModel();
+      const [pixels, photos] = await Promise.all([
+        readPixels(typeof source === 'string' ? await fetchPicture(source) : source),
+        this.#networks(),
+      ]);
+      const reading = await photos.read(pixels);
+      if (token !== this.#token || model !== this.model) return null;
+      if (reading === null) {
+        this.showNotice(`No face found in ${name}. Use a photo of a face seen from the front and well lit; ${
+          KEEPS.toLowerCase()}`);
+        return null;
+      }
+      return this.#follow(photos, reading, 'photo');
+    } catch (error) {
+      throw this.#fail(error, `could not read ${name}`, token);
+    } finally {
+      if (token === this.#token) this.#setBusy(false);
+    }
+  }
+
+  /**
+   * Starts the camera: its frames are read one after another (a frame arriving while one is read is
+   * skipped), the character following each, until stopCamera(), showPhoto(), a change of character, or the
+   * element leaving the page.
+   *
+   * @returns {Promise<boolean>} Whether the camera runs (false: a later call superseded this one).
+   * @throws {Error} `exprgen-character: ...` when the camera cannot be used (saying what to do), the networks
+   *   cannot be loaded, or the character is not one the networks drive; the notice shows the same message.
+   */
+  async startCamera() {
+    this.stopCamera();
+    const token = ++this.#token;
+    this.#cameraButton.setAttribute('aria-busy', 'true');
+    let camera;
+    let photos;
+    try {
+      this.#drivenModel();
+      photos = await this.#networks();
+      camera = await CameraFeed.open();
+    } catch (error) {
+      throw this.#fail(error, 'could not use the camera', token);
+    } finally {
+      if (token === this.#token) this.#cameraButton.removeAttribute('aria-busy');
+    }
+    if (token !== this.#token) {
+      camera.close();
+      return false;
+    }
+    this.#camera = camera;
+    this.#cameraButton.textContent = CAMERA_STOP;
+    this.showNotice('Looking for a face…', { isError: false });
+    let reading = false;
+    camera.onFrame(async () => {
+      if (reading || camera.video.videoWidth === 0) return;
+      reading = true;
+      try {
+        const frame = await photos.read(await readPixels(camera.video));
+        if (token !== this.#token) return;
+        if (frame === null) this.showNotice('No face in view: face the camera, in good light.', { isError: false });
+        else this.#follow(photos, frame, 'camera');
+      } catch (error) {
+        if (token === this.#token) this.showNotice(`A frame could not be read: ${error.message}`, { isError: false });
+      } finally {
+        reading = false;
+      }
+    });
+    return true;
+  }
+
+  /** Stops the camera, if it runs (its light goes off); the character keeps the last expression. */
+  stopCamera() {
+    if (!this.#camera) return;
+    this.#camera.close();
+    this.#camera = null;
+    this.#token += 1;
+    this.#cameraButton.textContent = CAMERA_START;
+    this.showNotice('');
+  }
+
+  /** Listens to the buttons and to drops while on the page. */
+  connectedCallback() {
+    super.connectedCallback();
+    this.#listen(true);
+  }
+
+  disconnectedCallback() {
+    this.#listen(false);
+    this.stopCamera();
+    this.#token += 1;
+    this.#setBusy(false);
+    super.disconnectedCallback();
+  }
+
+  /**
+   * @param {string} name
+   * @param {?string} previous
+   * @param {?string} value
+   */
+  attributeChangedCallback(name, previous, value) {
+    if (name === 'photo') {
+      if (previous !== value && this.model && value) this.#showPhotoAttribute();
+      return;
+    }
+    if (name === 'photo-input' || name === 'camera-input') {
+      this.#picker.hidden = !this.photoInput;
+      this.#cameraButton.hidden = !this.cameraInput;
+      if (!this.cameraInput) this.stopCamera();
+      return;
+    }
+    super.attributeChangedCallback(name, previous, value);
+  }
+
+  /** @param {import('../stage/CharacterModel.js').CharacterModel} model */
+  onModelLoad(model) {
+    super.onModelLoad(model);
+    if (this.photo) this.#showPhotoAttribute();
+  }
+
+  onModelUnload() {
+    this.stopCamera();
+    super.onModelUnload();
+  }
+
+  /** The character on screen, if the networks drive it. */
+  #drivenModel() {
+    const { model } = this;
+    if (!model) throw new Error('exprgen-character: no character has loaded yet; await element.loaded');
+    if (this.src) {
+      throw new Error('exprgen-character: faces drive the characters of the manifest, not a glTF of the page\'s '
+        + 'own (`src`); set `character` instead');
+    }
+    return model;
+  }
+
+  /** The face and transfer networks, in a module of their own that is imported at the first picture. */
+  async #networks() {
+    const { loadPhotoTransfer } = await import('./loadPhotoTransfer.js');
+    return loadPhotoTransfer(this.manifest);
+  }
+
+  /** Animates to the reading's rig for the character on screen, and dispatches it. */
+  #follow(photos, reading, source) {
+    const { name } = this.model;
+    const rig = reading.rigs[name];
+    if (!rig) {
+      throw new Error(`exprgen-character: the networks drive ${photos.transfer.characters.join(', ')}, not ${name}`);
+    }
+    const { expression, face: { box, score, count } } = reading;
+    this.showNotice('');
+    this.animateTo(rig, source === 'camera' ? { duration: CameraFeed.FOLLOW_SECONDS } : undefined);
+    const detail = { expression, face: { box, score, count }, rig, source };
+    this.dispatchEvent(new CustomEvent('transfer', { detail }));
+    return detail;
+  }
+
+  /** The error to throw, its message prefixed; shown as the notice (and `error`) unless superseded. */
+  #fail(error, doing, token) {
+    const prefix = 'exprgen-character: ';
+    const message = error.message.startsWith(prefix) ? error.message : `${prefix}${doing}: ${error.message}`;
+    if (token === this.#token) this.showNotice(`${message.replace(/\.$/, '')}. ${KEEPS}`);
+    return new Error(message, { cause: error });
+  }
+
+  /** The attribute's picture; its failure is the notice and the `error` event, nobody awaits it. */
+  #showPhotoAttribute() {
+    this.showPhoto(this.photo).catch(() => {});
+  }
+
+  #handleChange = () => {
+    const [file] = this.#input.files;
+    // Picking the same picture again should read it again.
+    this.#input.value = '';
+    if (file) this.showPhoto(file).catch(() => {});
+  };
+
+  #handleCameraClick = () => {
+    if (this.#camera) this.stopCamera();
+    else this.startCamera().catch(() => {});
+  };
+
+  #handleDragOver = (event) => {
+    if (!this.photoInput || !event.dataTransfer?.types.includes('Files')) return;
+    event.preventDefault();
+    event.dataTransfer.dropEffect = 'copy';
+  };
+
+  #handleDrop = (event) => {
+    if (!this.photoInput) return;
+    const [file] = event.dataTransfer?.files ?? [];
+    if (!file) return;
+    event.preventDefault();
+    this.showPhoto(file).catch(() => {});
+  };
+
+  #listen(on) {
+    if (on === this.#listening) return;
+    this.#listening = on;
+    const method = on ? 'addEventListener' : 'removeEventListener';
+    this.#input[method]('change', this.#handleChange);
+    this.#cameraButton[method]('click', this.#handleCameraClick);
+    this[method]('dragover', this.#handleDragOver);
+    this[method]('drop', this.#handleDrop);
+  }
+
+  #setBusy(busy) {
+    this.#picker.setAttribute('aria-busy', String(busy));
+    this.#pickerText.textContent = busy ? READING : PICK;
+  }
+};
+
+/** A picture's bytes by URL, with an error that says what went wrong (CORS shows as a failed fetch). */
+async function fetchPicture(url) {
+  let response;
+  try {
+    response = await fetch(new URL(url, document.baseURI));
+  } catch (error) {
+    throw new Error(`exprgen-character: could not fetch ${url} (${error.message}); a picture of another site `
+      + 'must be served with CORS', { cause: error });
+  }
+  if (!response.ok) throw new Error(`exprgen-character: could not fetch ${url}: HTTP ${response.status}`);
+  return response.blob();
+}
