@@ -188,10 +188,7 @@ export const FaceFeature = (Base) => class extends Base {
     this.#camera = camera;
     this.#cameraButton.textContent = CAMERA_STOP;
     this.showNotice('Looking for a face…', { isError: false });
-    let reading = false;
     camera.onFrame(async () => {
-      if (reading || camera.video.videoWidth === 0) return;
-      reading = true;
       try {
         const frame = await photos.read(await readPixels(camera.video));
         if (token !== this.#token) return;
@@ -199,8 +196,6 @@ export const FaceFeature = (Base) => class extends Base {
         else this.#follow(photos, frame, 'camera');
       } catch (error) {
         if (token === this.#token) this.showNotice(`A frame could not be read: ${error.message}`, { isError: false });
-      } finally {
-        reading = false;
       }
     });
     return true;

@@ -81,12 +81,15 @@ export class CameraFeed {
   #stream;
   #callback = null;
   #frameRequest = 0;
+  #busy = false;
 
   /**
    * Calls `callback` for each new video frame (each animation frame where the browser lacks
-   * `requestVideoFrameCallback`) until close(); a second call replaces the callback.
+   * `requestVideoFrameCallback`) until close(), one call at a time: frames that arrive while the promise the
+   * last call returned is pending are skipped, so a slow reader reads the newest frame next instead of
+   * falling behind. A second call replaces the callback.
    *
-   * @param {function(): void} callback
+   * @param {function(): (void|Promise<void>)} callback - Handles its own errors.
    */
   onFrame(callback) {
     this.#callback = callback;
@@ -110,8 +113,14 @@ export class CameraFeed {
   #request() {
     const next = () => {
       this.#frameRequest = 0;
-      if (!this.#callback) return;
-      this.#callback();
+      const callback = this.#callback;
+      if (!callback) return;
+      if (!this.#busy && this.video.videoWidth > 0) {
+        this.#busy = true;
+        Promise.resolve(callback()).finally(() => {
+          this.#busy = false;
+        });
+      }
       this.#request();
     };
     this.#frameRequest = 'requestVideoFrameCallback' in this.video

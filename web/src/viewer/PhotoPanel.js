@@ -254,20 +254,14 @@ export class PhotoPanel extends EventTarget {
     this.#camera = camera;
     this.cameraButton.textContent = CAMERA_STOP;
     this.#setState('live', 'Looking for a face…');
-    let reading = false;
     camera.onFrame(async () => {
-      const { video } = camera;
-      if (reading || video.videoWidth === 0) return;
-      reading = true;
       try {
-        const detail = await this.#read(await readPixels(video), 'camera', 'camera', token);
+        const detail = await this.#read(await readPixels(camera.video), 'camera', 'camera', token);
         if (detail === null && token === this.#openToken) {
           this.#setState('live', 'No face in view: face the camera, in good light.');
         }
       } catch (error) {
         if (token === this.#openToken) this.#setState('live', `A frame could not be read: ${sentence(error)}`);
-      } finally {
-        reading = false;
       }
     });
     return true;
