@@ -467,6 +467,64 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     await page.context().close();
   });
 
+  test('records the camera as a take: JSON of every character, and each character\'s .glb animated with it', async () => {
+    const page = await openCameraViewer(['camera']);
+    const recorder = page.locator('.take-recorder');
+    const status = recorder.locator('.take-status');
+    // Without the camera, a take records nothing, and says so.
+    await page.locator('.take-button').click();
+    assert.equal(await recorder.getAttribute('data-state'), 'recording');
+    await page.locator('.take-button').click();
+    assert.equal(await recorder.getAttribute('data-state'), 'error');
+    assert.equal(await status.textContent(), 'Nothing recorded: a take records the camera\'s frames; start the camera, then record.');
+
+    await page.locator('.camera-button').click();
+    await page.waitForFunction(() => window.transfers.length >= 1, null, { timeout: LOAD_TIMEOUT_MS });
+    // Clicked and counted in one task of the page, so no frame falls between the two.
+    const clickAndCount = () => page.evaluate(() => {
+      document.querySelector('.take-button').click();
+      return window.transfers.length;
+    });
+    const first = await clickAndCount();
+    await page.waitForFunction((from) => window.transfers.length >= from + 3, first, { timeout: LOAD_TIMEOUT_MS });
+    const end = await clickAndCount();
+    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    const frames = await page.evaluate(([from, to]) => window.transfers.slice(from, to), [first, end]);
+    assert.match(await status.textContent(), new RegExp(`^Take: ${frames.length} frames, \\d+\\.\\d s\\.$`));
+
+    const links = recorder.locator('.take-downloads a');
+    const names = MANIFEST.characters.map((entry) => entry.name);
+    assert.deepEqual((await links.allTextContents()).sort(), ['exprgen-take.json', ...names.map((name) => `exprgen-take-${name}.glb`)].sort());
+    const download = async (name) => {
+      const [file] = await Promise.all([page.waitForEvent('download'), links.filter({ hasText: name }).click()]);
+      return readFileSync(await file.path());
+    };
+
+    // The JSON: each frame's time and every character's rig, the frames the page read while recording.
+    const take = JSON.parse(await download('exprgen-take.json'));
+    assert.equal(take.format, 'exprgen-take');
+    assert.equal(take.times.length, frames.length);
+    assert.equal(take.times[0], 0);
+    take.times.slice(1).forEach((time, index) => assert.ok(time > take.times[index], `times ${take.times}`));
+    assert.deepEqual(Object.keys(take.characters), names);
+    for (const { name, parameters } of MANIFEST.characters) {
+      assert.deepEqual(take.characters[name].parameters, parameters.map((parameter) => parameter.name));
+      take.characters[name].values.forEach((values, index) => assert.deepEqual(
+        values, parameters.map((parameter) => frames[index].rigs[name][parameter.name]), `${name}, frame ${index}`));
+    }
+    assert.deepEqual(take.expressions.values, frames.map((frame) => MANIFEST.classes.map((name) => frame.expression[name])));
+
+    // Mira's .glb: her file, plus the take as an animation of her face's morph targets, one key a frame.
+    const glb = await download('exprgen-take-mira.glb');
+    const json = JSON.parse(glb.subarray(20, 20 + glb.readUInt32LE(12)).toString('utf8'));
+    const [animation] = json.animations;
+    assert.equal(animation.name, 'exprgen take');
+    assert.equal(json.accessors[animation.samplers[0].input].count, frames.length);
+    assert.deepEqual(animation.channels.map((channel) => json.nodes[channel.target.node].name), ['face']);
+    assert.deepEqual(page.errors, []);
+    await page.context().close();
+  });
+
   test('a camera the browser may not use gets a message saying what to do', async () => {
     const page = await openCameraViewer([]);
     await page.locator('.camera-button').click();

@@ -6,6 +6,7 @@ import { FileDrop } from './FileDrop.js';
 import { ModelFilePicker } from './ModelFilePicker.js';
 import { PerceptionReader } from './PerceptionReader.js';
 import { PhotoPanel } from './PhotoPanel.js';
+import { TakeRecorder } from './TakeRecorder.js';
 
 /** Key of the panel that shows the user's own file. */
 const FILE_PANEL_KEY = 'file';
@@ -18,6 +19,7 @@ const READING_DELAY_MS = 150;
  * photo panel whose face every character takes the expression of, and a panel for a glTF file the user
  * opens. A file dropped on the page goes to the photo panel if it is an image, else to the glTF panel. Once
  * a character's rig changes (a photo, a key pose, a slider), its panel says how the rig reads to the SCNN.
+ * The camera's performance can be recorded as a take, and downloaded as JSON or animated glTF.
  */
 export class ViewerApp {
   /**
@@ -52,6 +54,13 @@ export class ViewerApp {
      * @type {?PhotoPanel}
      */
     this.photos = null;
+
+    /**
+     * Records the camera's performance as a take, once the manifest is loaded.
+     *
+     * @type {?TakeRecorder}
+     */
+    this.recorder = null;
 
     this.#manifestUrl = manifestUrl;
     this.#requested = new URLSearchParams(search)
@@ -144,6 +153,7 @@ export class ViewerApp {
     this.#picker.disconnect();
     this.#drop.disconnect();
     this.photos?.removeEventListener('transfer', this.#handleTransfer);
+    this.recorder?.disconnect();
     this.photos?.disconnect();
     for (const timer of this.#readingTimers.values()) clearTimeout(timer);
     this.#readingTimers.clear();
@@ -158,6 +168,8 @@ export class ViewerApp {
     this.disconnect();
     this.#picker.dispose();
     this.#drop.dispose();
+    this.recorder?.dispose();
+    this.recorder = null;
     this.photos?.dispose();
     this.photos = null;
     this.#reader.dispose();
@@ -217,6 +229,8 @@ export class ViewerApp {
     this.photos = new PhotoPanel({ manifest: this.manifest, transfer: () => this.#transferNetworks() });
     this.photos.addEventListener('transfer', this.#handleTransfer);
     this.photos.connect(this.#photoArea);
+    this.recorder = new TakeRecorder({ manifest: this.manifest, photos: this.photos });
+    this.recorder.connect(this.photos.element);
     const names = this.#requested ?? this.manifest.names;
     const loads = names.map((name) => {
       let entry;

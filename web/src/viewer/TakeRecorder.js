@@ -1,0 +1,212 @@
+import { addMorphAnimation } from '../take/addMorphAnimation.js';
+import { Take } from '../take/Take.js';
+
+const RECORD = 'Record a take';
+const STOP = 'Stop recording';
+
+/** The name the take's animation has in each character's .glb. */
+const ANIMATION_NAME = 'exprgen take';
+
+/**
+ * Records the camera's performance as a take: every frame the photo panel reads while recording, with each
+ * character's rig and the time. Stopped, it offers the take for download as JSON (every character, with the
+ * expressions) and as each character's .glb with the take as an animation of its morph targets (standard
+ * glTF, docs/character-format.md).
+ *
+ * The element carries `data-state`: `idle`, `recording`, `working` (making the downloads), `ready` (a take
+ * to download) or `error`.
+ *
+ * ```js
+ * const recorder = new TakeRecorder({ manifest, photos });
+ * recorder.connect(toolbar);
+ * recorder.start();
+ * const take = await recorder.stop(); // the links are on the page
+ * ```
+ */
+export class TakeRecorder {
+  /**
+   * @param {{manifest: import('../Manifest.js').Manifest, photos: EventTarget}} options - The loaded manifest
+   *   (the characters' files and parameters), and the photo panel, whose `transfer` events of the camera
+   *   are the frames.
+   */
+  constructor({ manifest, photos }) {
+    /**
+     * The recorder's root element.
+     *
+     * @type {HTMLElement}
+     */
+    this.element = document.createElement('div');
+    this.element.className = 'take-recorder';
+
+    /**
+     * Starts and stops recording.
+     *
+     * @type {HTMLButtonElement}
+     */
+    this.button = document.createElement('button');
+    this.button.type = 'button';
+    this.button.className = 'take-button';
+    this.button.textContent = RECORD;
+    this.#status = document.createElement('p');
+    this.#status.className = 'take-status';
+    this.#status.setAttribute('role', 'status');
+    this.#links = document.createElement('ul');
+    this.#links.className = 'take-downloads';
+    this.element.append(this.button, this.#status, this.#links);
+    this.#manifest = manifest;
+    this.#photos = photos;
+    this.#setState('idle', '');
+  }
+
+  #manifest;
+  #photos;
+  #status;
+  #links;
+  #container = null;
+  #take = null;
+  #urls = [];
+
+  /**
+   * `idle`, `recording`, `working`, `ready` or `error`.
+   *
+   * @type {string}
+   */
+  get state() {
+    return this.element.dataset.state;
+  }
+
+  /**
+   * Whether a take is being recorded.
+   *
+   * @type {boolean}
+   */
+  get recording() {
+    return this.#take !== null;
+  }
+
+  #handleClick = () => {
+    if (this.recording) this.stop();
+    else this.start();
+  };
+
+  #handleTransfer = ({ detail }) => {
+    if (!this.#take || detail.source !== 'camera') return;
+    this.#take.add(performance.now() / 1000, detail.expression, detail.rigs);
+    this.#setState('recording', `Recording: ${describe(this.#take)}.`);
+  };
+
+  /**
+   * Puts the recorder on the page and listens to its button and to the photo panel.
+   *
+   * @param {HTMLElement} container
+   */
+  connect(container) {
+    if (this.#container) this.disconnect();
+    this.#container = container;
+    container.append(this.element);
+    this.button.addEventListener('click', this.#handleClick);
+    this.#photos.addEventListener('transfer', this.#handleTransfer);
+  }
+
+  /** Stops listening (a take being recorded is dropped) and takes the recorder off the page. */
+  disconnect() {
+    if (!this.#container) return;
+    this.#take = null;
+    this.button.removeEventListener('click', this.#handleClick);
+    this.#photos.removeEventListener('transfer', this.#handleTransfer);
+    this.element.remove();
+    this.#container = null;
+  }
+
+  /** Like {@link TakeRecorder#disconnect}, and frees the downloads. */
+  dispose() {
+    this.disconnect();
+    this.#clearDownloads();
+  }
+
+  /**
+   * Starts a new take (the last one's downloads go): the camera's frames from now on.
+   */
+  start() {
+    this.#clearDownloads();
+    const characters = this.#manifest.characters.map(({ name, parameters }) => [name, parameters.map((p) => p.name)]);
+    this.#take = new Take(Object.fromEntries(characters), this.#manifest.classes);
+    this.button.textContent = STOP;
+    this.#setState('recording', 'Recording: waiting for the camera\'s frames (start the camera if it is off).');
+  }
+
+  /**
+   * Ends the take and offers its downloads: `exprgen-take.json` and `exprgen-take-<character>.glb`.
+   *
+   * @returns {Promise<?Take>} The take; null when it has no frame (the status says so) or none was recorded.
+   */
+  async stop() {
+    const take = this.#take;
+    if (!take) return null;
+    this.#take = null;
+    this.button.textContent = RECORD;
+    if (take.frameCount === 0) {
+      this.#setState('error', 'Nothing recorded: a take records the camera\'s frames; start the camera, then '
+        + 'record.');
+      return null;
+    }
+    this.#setState('working', `Take: ${describe(take)}. Preparing the downloads…`);
+    const json = new Blob([JSON.stringify(take.toJSON())], { type: 'application/json' });
+    const downloads = [{ name: 'exprgen-take.json', blob: json, label: 'every character (JSON)' }];
+    const failed = [];
+    await Promise.all(take.characters.map(async (character) => {
+      try {
+        const entry = this.#manifest.character(character);
+        const response = await fetch(this.#manifest.fileUrl(entry));
+        if (!response.ok) throw new Error(`HTTP ${response.status}`);
+        const glb = addMorphAnimation(await response.arrayBuffer(), take.animation(character, ANIMATION_NAME));
+        downloads.push({
+          name: `exprgen-take-${character}.glb`,
+          blob: new Blob([glb], { type: 'model/gltf-binary' }),
+          label: `${entry.title ?? character} (glTF, animated)`,
+        });
+      } catch (error) {
+        failed.push(`${character} (${error.message})`);
+      }
+    }));
+    if (this.#take) return take; // a new take began meanwhile; its state stands
+    this.#showDownloads(downloads);
+    const missing = failed.length > 0 ? ` No .glb for ${failed.join(', ')}.` : '';
+    this.#setState('ready', `Take: ${describe(take)}.${missing}`);
+    return take;
+  }
+
+  #showDownloads(downloads) {
+    this.#clearDownloads();
+    const items = downloads.map(({ name, blob, label }) => {
+      const url = URL.createObjectURL(blob);
+      this.#urls.push(url);
+      const link = document.createElement('a');
+      link.href = url;
+      link.download = name;
+      link.textContent = name;
+      const item = document.createElement('li');
+      item.append(link, ` ${label}`);
+      return item;
+    });
+    this.#links.replaceChildren(...items);
+  }
+
+  #clearDownloads() {
+    for (const url of this.#urls) URL.revokeObjectURL(url);
+    this.#urls = [];
+    this.#links.replaceChildren();
+  }
+
+  #setState(state, message) {
+    this.element.dataset.state = state;
+    this.#status.textContent = message;
+    this.#status.hidden = message === '';
+  }
+}
+
+/** "48 frames, 6.1 s". */
+function describe(take) {
+  const frames = take.frameCount === 1 ? '1 frame' : `${take.frameCount} frames`;
+  return `${frames}, ${take.duration.toFixed(1)} s`;
+}
