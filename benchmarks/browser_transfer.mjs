@@ -1,6 +1,7 @@
 // How fast the viewer reads a face in Chromium (software WebGL, onnxruntime-web's WASM on one thread): the
 // milliseconds from a photo handed to the photo panel to its `transfer` event (face pipeline with landmarks
-// and the transfer network), and the camera's frames read a second (Chromium's fake camera playing the same
+// and the transfer network; the first photo also loads the networks, about 20 MB from the local server, as
+// the widget's first picture does), and the camera's frames read a second (Chromium's fake camera playing the same
 // photo), with one character on the page and with all of them.
 //
 //     node benchmarks/browser_transfer.mjs [--rounds 20] [--seconds 10]
@@ -42,17 +43,19 @@ try {
     await page.goto(`${origin}/${query}`);
     await page.waitForFunction(() => window.exprgenViewer?.photos);
     await page.evaluate(() => window.exprgenViewer.ready);
-    const times = await page.evaluate(async ([base64, count]) => {
+    const [first, times] = await page.evaluate(async ([base64, count]) => {
       const file = new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], 'face.png', { type: 'image/png' });
       const { photos: panel } = window.exprgenViewer;
+      const loading = performance.now();
       await panel.open(file); // the first loads the networks
+      const firstMs = performance.now() - loading;
       const list = [];
       for (let i = 0; i < count; i += 1) {
         const began = performance.now();
         await panel.open(file);
         list.push(performance.now() - began);
       }
-      return list;
+      return [firstMs, list];
     }, [photo, rounds]);
     const frames = await page.evaluate(async (duration) => {
       const { photos: panel } = window.exprgenViewer;
@@ -66,8 +69,8 @@ try {
       return count - before;
     }, seconds);
     const characters = query ? 'one character' : 'every character';
-    console.log(`  ${characters}: a photo ${median(times).toFixed(0)} ms (median; fastest ${Math.min(...times).toFixed(0)}), `
-      + `camera ${(frames / seconds).toFixed(1)} frames read a second`);
+    console.log(`  ${characters}: the first photo ${first.toFixed(0)} ms, then a photo ${median(times).toFixed(0)} ms `
+      + `(median; fastest ${Math.min(...times).toFixed(0)}), camera ${(frames / seconds).toFixed(1)} frames read a second`);
     await context.close();
   }
 } finally {
