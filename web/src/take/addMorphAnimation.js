@@ -32,7 +32,8 @@ export function addMorphAnimation(glb, { name, times, weights }) {
   if (frames === 0) throw new Error('addMorphAnimation: the animation has no frames');
   for (let i = 1; i < frames; i += 1) {
     if (!(times[i] > times[i - 1])) {
-      throw new Error(`addMorphAnimation: times must increase; frame ${i} is at ${times[i]} s, after ${times[i - 1]} s`);
+      throw new Error(`addMorphAnimation: times must increase; frame ${i} is at ${times[i]} s, after ${
+        times[i - 1]} s`);
     }
   }
   for (const [target, values] of Object.entries(weights)) {

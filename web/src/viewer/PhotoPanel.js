@@ -1,7 +1,7 @@
+import { CameraFeed } from '../face/CameraFeed.js';
 import { readPixels } from '../face/pixels.js';
 import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
-import { CameraFeed } from '../face/CameraFeed.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
 const PHOTO_ENDINGS = ['.jpg', '.jpeg', '.png', '.webp', '.gif', '.bmp', '.avif'];
@@ -304,10 +304,8 @@ export class PhotoPanel extends EventTarget {
   /** The networks, asked for at the first photo (the page does not pay for them until then). */
   #loadNetworks() {
     if (!this.#networks) {
-      this.#networks = (async () => PhotoTransfer.create({
-        manifest: this.#manifest,
-        transfer: await this.#transferNetworks(),
-      }))();
+      const manifest = this.#manifest;
+      this.#networks = this.#transferNetworks().then((transfer) => PhotoTransfer.create({ manifest, transfer }));
       // A network that failed to load is tried again with the next photo.
       this.#networks.catch(() => {
         this.#networks = null;
