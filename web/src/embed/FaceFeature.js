@@ -1,5 +1,6 @@
 import { CameraFeed } from '../face/CameraFeed.js';
 import { readPixels } from '../face/pixels.js';
+import { RigSmoother } from '../face/RigSmoother.js';
 
 const STYLE = `
 .face-inputs { position: absolute; top: 0.4rem; right: 0.4rem; display: flex; gap: 0.3rem; }
@@ -21,7 +22,8 @@ const KEEPS = 'The character keeps its expression.';
  * @property {Object<string, number>} expression - Class to probability: the HCNN's reading of the face.
  * @property {{box: number[], score: number, count: number}} face - The largest face: its box in the picture's
  *   pixels, the detector's score and how many faces the picture has.
- * @property {Object<string, number>} rig - The rig the character animates to.
+ * @property {Object<string, number>} rig - The rig the character animates to; for the camera, smoothed over its
+ *   frames (RigSmoother).
  * @property {string} source - `photo` or `camera`.
  */
 
@@ -81,6 +83,7 @@ export const FaceFeature = (Base) => class extends Base {
   #input;
   #cameraButton;
   #camera = null;
+  #smoother = new RigSmoother();
   #token = 0;
   #listening = false;
 
@@ -186,14 +189,19 @@ export const FaceFeature = (Base) => class extends Base {
       return false;
     }
     this.#camera = camera;
+    this.#smoother.reset();
     this.#cameraButton.textContent = CAMERA_STOP;
     this.showNotice('Looking for a face…', { isError: false });
     camera.onFrame(async () => {
       try {
         const frame = await photos.read(await readPixels(camera.video));
         if (token !== this.#token) return;
-        if (frame === null) this.showNotice('No face in view: face the camera, in good light.', { isError: false });
-        else this.#follow(photos, frame, 'camera');
+        if (frame === null) {
+          this.showNotice('No face in view: face the camera, in good light.', { isError: false });
+          return;
+        }
+        const rigs = this.#smoother.smooth(frame.rigs, performance.now() / 1000);
+        this.#follow(photos, { ...frame, rigs }, 'camera');
       } catch (error) {
         if (token === this.#token) this.showNotice(`A frame could not be read: ${error.message}`, { isError: false });
       }

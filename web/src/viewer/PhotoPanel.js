@@ -1,5 +1,6 @@
 import { CameraFeed } from '../face/CameraFeed.js';
 import { readPixels } from '../face/pixels.js';
+import { RigSmoother } from '../face/RigSmoother.js';
 import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
 
@@ -22,7 +23,8 @@ const CAMERA_STOP = 'Stop the camera';
  * @property {{box: number[], score: number, count: number}} face - The largest face: its box in the photo's
  *   pixels, the detector's score and how many faces the photo has.
  * @property {Object<string, number>} expression - Class to probability (the HCNN's reading of the face).
- * @property {Object<string, Object<string, number>>} rigs - Character to rig: what each character shows.
+ * @property {Object<string, Object<string, number>>} rigs - Character to rig: what each character shows; for
+ *   the camera, smoothed over its frames (RigSmoother).
  */
 
 /**
@@ -139,6 +141,7 @@ export class PhotoPanel extends EventTarget {
   #openToken = 0;
   #container = null;
   #camera = null;
+  #smoother = new RigSmoother();
 
   /**
    * What the panel shows: `empty`, `working`, `ready` (a face and its expression), `live` (the camera's
@@ -238,6 +241,7 @@ export class PhotoPanel extends EventTarget {
   async startCamera() {
     this.stopCamera();
     const token = ++this.#openToken;
+    this.#smoother.reset();
     this.#setState('working', 'Starting the camera…');
     let camera;
     try {
@@ -287,7 +291,8 @@ export class PhotoPanel extends EventTarget {
     const photos = await this.#loadNetworks();
     const reading = await photos.read(pixels);
     if (token !== this.#openToken || reading === null) return null;
-    const { face, expression, rigs } = reading;
+    const { face, expression } = reading;
+    const rigs = source === 'camera' ? this.#smoother.smooth(reading.rigs, performance.now() / 1000) : reading.rigs;
     const { box, score, count } = face;
     const detail = { file: name, source, face: { box, score, count }, expression, rigs };
     this.#drawPreview(pixels, face.box);
