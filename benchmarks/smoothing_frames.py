@@ -10,20 +10,15 @@ listing them. Exits 3 with the reason on stderr when ../shared/data is missing.
 """
 
 import argparse
-import io
 import json
 import sys
-import tarfile
 from pathlib import Path
 
 import numpy as np
-from PIL import Image
 
 sys.path.insert(0, str(Path(__file__).parent.parent / "tests" / "python"))
 
-from face_photos import DATA_DIR, MissingDataError, _archive_members, photo, require_data  # noqa: E402
-
-ARCHIVE = "effectnet/test.tar.gz"
+from face_photos import MissingDataError, labelled_face, photo  # noqa: E402
 
 SIZE = (640, 480)
 NOISE_GREY_LEVELS = 4.0
@@ -38,17 +33,9 @@ def frame(face, rng: np.random.Generator) -> bytes:
     return np.concatenate([noisy, alpha], axis=2).tobytes()
 
 
-def first_face(expression: str) -> Image.Image:
-    """The first face of the test set labelled `expression` (its archive holds one folder per class)."""
-    require_data()
-    name = next(member for member in _archive_members(ARCHIVE) if member.startswith(f"{expression}/"))
-    with tarfile.open(DATA_DIR / ARCHIVE) as tar:
-        return Image.open(io.BytesIO(tar.extractfile(name).read())).convert("RGB")
-
-
 def main(out_dir: Path, count: int) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
-    held, changed = first_face("neutral"), first_face("joy")
+    held, changed = labelled_face("neutral"), labelled_face("joy")
     rng = np.random.default_rng(0)
     listing = {"width": SIZE[0], "height": SIZE[1], "still": [], "step": []}
     for name, sequence in (("still", [held] * count), ("step", [held] * count + [changed] * count)):

@@ -59,6 +59,15 @@ def faces(count: int) -> list[Image.Image]:
     return data_images("effectnet/test.tar.gz", count, every=97)
 
 
+def labelled_face(expression: str) -> Image.Image:
+    """The first face of the in-the-wild test set labelled `expression` (its archive has a folder per class)."""
+    require_data()
+    archive = "effectnet/test.tar.gz"
+    name = next(member for member in _archive_members(archive) if member.startswith(f"{expression}/"))
+    with tarfile.open(DATA_DIR / archive) as tar:
+        return Image.open(io.BytesIO(tar.extractfile(name).read())).convert("RGB")
+
+
 def photo(placements: list[tuple[Image.Image, int, int, int, float]], size=(640, 480)) -> Image.Image:
     """An RGB photo with each (face, x, y, side, degrees) pasted at (x, y), scaled to side, turned
     counter-clockwise by degrees around its centre."""
