@@ -391,6 +391,78 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   });
 });
 
+describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  test('a video is read through, the characters following it, and becomes a take timed by the video', async () => {
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const reference = JSON.parse(transfer.stdout);
+    const page = await openViewer('?characters=mira');
+    // A WebM of the test photo, 2 s, recorded in the page by Chromium's own encoder (VP8).
+    const webm = await page.evaluate(async (base64) => {
+      const picture = await createImageBitmap(await (await fetch(`data:image/png;base64,${base64}`)).blob());
+      const canvas = document.createElement('canvas');
+      canvas.width = picture.width;
+      canvas.height = picture.height;
+      const context = canvas.getContext('2d');
+      const recorder = new MediaRecorder(canvas.captureStream(15), { mimeType: 'video/webm;codecs=vp8' });
+      const chunks = [];
+      recorder.ondataavailable = (event) => chunks.push(event.data);
+      recorder.start();
+      const began = performance.now();
+      await new Promise((resolve) => {
+        const draw = () => {
+          context.drawImage(picture, 0, 0);
+          if (performance.now() - began < 2000) requestAnimationFrame(draw);
+          else resolve();
+        };
+        draw();
+      });
+      const stopped = new Promise((resolve) => { recorder.onstop = resolve; });
+      recorder.stop();
+      await stopped;
+      const bytes = new Uint8Array(await new Blob(chunks).arrayBuffer());
+      let binary = '';
+      for (const byte of bytes) binary += String.fromCharCode(byte);
+      return btoa(binary);
+    }, readFileSync(join(photos, 'one-face.png')).toString('base64'));
+    const video = join(photos, 'performance.webm');
+    writeFileSync(video, Buffer.from(webm, 'base64'));
+
+    await page.evaluate(() => {
+      window.transfers = [];
+      window.exprgenViewer.photos.addEventListener('transfer', ({ detail }) => window.transfers.push(detail));
+    });
+    await page.locator('.photo-picker input').setInputFiles(video);
+    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.evaluate(() => window.exprgenViewer.photos.state), 'ready');
+    const frames = await page.evaluate(() => window.transfers);
+    assert.ok(frames.length >= 3, `only ${frames.length} frames read`);
+    assert.ok(frames.every((frame) => frame.source === 'video' && frame.file === 'performance.webm'));
+    frames.slice(1).forEach((frame, k) => assert.ok(frame.time > frames[k].time, 'frame times go back'));
+    assert.ok(frames.at(-1).time <= 2.5, `a frame at ${frames.at(-1).time} s of a 2 s video`);
+    assert.match(await page.locator('.photo-caption').textContent(), /^performance\.webm at \d+\.\d s: [a-z]+\.$/);
+    // VP8 changes the photo's pixels a little, as the camera's 4:2:0 video does.
+    for (const [name, value] of Object.entries(reference.rigs.mira)) {
+      assert.ok(Math.abs(frames.at(-1).rigs.mira[name] - value) < 0.08, `mira.${name}: ${frames.at(-1).rigs.mira[name]} from the video, ${value} from exprgen transfer`);
+    }
+    // The take: one frame for each frame read, at the video's times.
+    assert.match(await page.locator('.take-status').textContent(), new RegExp(`^Take from performance\\.webm: ${frames.length} frames, `));
+    const [file] = await Promise.all([page.waitForEvent('download'), page.locator('.take-downloads a', { hasText: 'exprgen-take.json' }).click()]);
+    const take = JSON.parse(readFileSync(await file.path(), 'utf8'));
+    assert.equal(take.times.length, frames.length);
+    take.times.forEach((time, k) => assert.ok(Math.abs(time - (frames[k].time - frames[0].time)) < 1e-9, `take time ${time}`));
+
+    // A file that is not a video: a message, the characters keep their expression.
+    const rig = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
+    await page.locator('.photo-picker input').setInputFiles({ name: 'broken.webm', mimeType: 'video/webm', buffer: Buffer.from('not a video') });
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'error', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.locator('.photo-message').textContent(), 'Could not read broken.webm: VideoFile: the browser cannot play this file as a video; give a WebM or MP4 video. The characters keep their expression.');
+    assert.deepEqual(await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig()), rig);
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+});
+
 describe('viewer page, when the networks do not load', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
   test('a photo gets a message naming the network; the next photo tries again and works', async () => {
     const failing = (route) => route.fulfill({ status: 503, body: 'down for maintenance' });

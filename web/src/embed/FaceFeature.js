@@ -1,4 +1,5 @@
 import { CameraFeed } from '../face/CameraFeed.js';
+import { FrameLoop } from '../face/FrameLoop.js';
 import { readPixels } from '../face/pixels.js';
 import { RigSmoother } from '../face/RigSmoother.js';
 
@@ -289,7 +290,7 @@ export const FaceFeature = (Base) => class extends Base {
     }
     const { expression, face: { box, score, count } } = reading;
     this.showNotice('');
-    this.animateTo(rig, source === 'camera' ? { duration: CameraFeed.FOLLOW_SECONDS } : undefined);
+    this.animateTo(rig, source === 'camera' ? { duration: FrameLoop.FOLLOW_SECONDS } : undefined);
     const detail = { expression, face: { box, score, count }, rig, source };
     this.dispatchEvent(new CustomEvent('transfer', { detail }));
     return detail;

@@ -1,3 +1,5 @@
+import { FrameLoop } from './FrameLoop.js';
+
 /** What each getUserMedia failure means to the user, and what to do about it. */
 const FAILURES = {
   NotAllowedError: 'the browser was not allowed to use the camera; allow it in the site settings and try again',
@@ -19,14 +21,6 @@ const FAILURES = {
  * ```
  */
 export class CameraFeed {
-  /**
-   * Seconds a character should take to follow a frame's expression: about the time until the next frame is
-   * read, so that it moves on steadily instead of jumping from frame to frame.
-   *
-   * @type {number}
-   */
-  static FOLLOW_SECONDS = 0.15;
-
   /**
    * @param {{width?: number, height?: number}} [options] - The resolution to ask for (default 640x480:
    *   the face pipeline reads 128x128 and 192x192, so more only costs time).
@@ -76,55 +70,28 @@ export class CameraFeed {
      */
     this.video = video;
     this.#stream = stream;
+    this.#frames = new FrameLoop(video);
   }
 
   #stream;
-  #callback = null;
-  #frameRequest = 0;
-  #busy = false;
+  #frames;
 
   /**
-   * Calls `callback` for each new video frame (each animation frame where the browser lacks
-   * `requestVideoFrameCallback`) until close(), one call at a time: frames that arrive while the promise the
-   * last call returned is pending are skipped, so a slow reader reads the newest frame next instead of
-   * falling behind. A second call replaces the callback.
+   * Calls `callback` for each new frame until close(), one call at a time (FrameLoop.js: frames that arrive
+   * while the last call is pending are skipped). A second call replaces the callback.
    *
-   * @param {function(): (void|Promise<void>)} callback - Handles its own errors.
+   * @param {function(number): (void|Promise<void>)} callback - Gets the frame's time; handles its own errors.
    */
   onFrame(callback) {
-    this.#callback = callback;
-    if (this.#frameRequest === 0) this.#request();
+    this.#frames.onFrame(callback);
   }
 
   /**
    * Stops the camera (its light goes off) and the frame callbacks.
    */
   close() {
-    this.#callback = null;
-    if (this.#frameRequest !== 0) {
-      if ('cancelVideoFrameCallback' in this.video) this.video.cancelVideoFrameCallback(this.#frameRequest);
-      else cancelAnimationFrame(this.#frameRequest);
-      this.#frameRequest = 0;
-    }
+    this.#frames.close();
     for (const track of this.#stream.getTracks()) track.stop();
     this.video.srcObject = null;
-  }
-
-  #request() {
-    const next = () => {
-      this.#frameRequest = 0;
-      const callback = this.#callback;
-      if (!callback) return;
-      if (!this.#busy && this.video.videoWidth > 0) {
-        this.#busy = true;
-        Promise.resolve(callback()).finally(() => {
-          this.#busy = false;
-        });
-      }
-      this.#request();
-    };
-    this.#frameRequest = 'requestVideoFrameCallback' in this.video
-      ? this.video.requestVideoFrameCallback(next)
-      : requestAnimationFrame(next);
   }
 }

@@ -1,6 +1,7 @@
 import { CameraFeed } from '../face/CameraFeed.js';
 import { readPixels } from '../face/pixels.js';
 import { RigSmoother } from '../face/RigSmoother.js';
+import { VideoFile } from '../face/VideoFile.js';
 import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
 
@@ -18,13 +19,22 @@ const CAMERA_STOP = 'Stop the camera';
 
 /**
  * @typedef {Object} PhotoTransferDetail
- * @property {string} file - The photo's name; `camera` for a frame of the camera.
- * @property {string} source - `photo` or `camera`.
+ * @property {string} file - The photo's or the video's name; `camera` for a frame of the camera.
+ * @property {string} source - `photo`, `camera` or `video`.
+ * @property {number} time - Seconds: a video frame's time in the video; a camera frame's on the page's clock
+ *   (`performance.now()`); 0 for a photo.
  * @property {{box: number[], score: number, count: number}} face - The largest face: its box in the photo's
  *   pixels, the detector's score and how many faces the photo has.
  * @property {Object<string, number>} expression - Class to probability (the HCNN's reading of the face).
  * @property {Object<string, Object<string, number>>} rigs - Character to rig: what each character shows; for
- *   the camera, smoothed over its frames (RigSmoother).
+ *   the camera and a video, smoothed over their frames (RigSmoother).
+ */
+
+/**
+ * @typedef {Object} VideoEndDetail
+ * @property {string} file - The video's name.
+ * @property {number} frames - How many of its frames had a face and were read.
+ * @property {number} duration - The video's length in seconds.
  */
 
 /**
@@ -32,11 +42,13 @@ const CAMERA_STOP = 'Stop the camera';
  * expression and gives every character's rig for it, all in the page (onnxruntime-web), so neither photo nor
  * video leaves the device. Shows the picture with the face's box, the aligned crop the networks read and the
  * expression's probabilities; a photo that cannot be read or has no face gets a message and leaves the
- * characters as they were. The camera reads one frame after another, as fast as the networks go.
+ * characters as they were. The camera reads one frame after another, as fast as the networks go; so does a
+ * video file (a recorded performance), played through once at half speed.
  *
  * Dispatches `transfer` (a CustomEvent whose `detail` is a {@link PhotoTransferDetail}) for each photo or
- * frame read. The element carries `data-state`: `empty`, `working`, `ready`, `live` (the camera runs) or
- * `error`.
+ * frame read; `videostart` (detail: `{file, duration}`) as a video begins to play, and `videoend` (detail: a
+ * {@link VideoEndDetail}) once it has been read through (a video superseded first has none). The
+ * element carries `data-state`: `empty`, `working`, `ready`, `live` (the camera or a video runs) or `error`.
  *
  * ```js
  * const photos = new PhotoPanel({ manifest });
@@ -47,12 +59,13 @@ const CAMERA_STOP = 'Stop the camera';
  */
 export class PhotoPanel extends EventTarget {
   /**
-   * Whether a file looks like a photo this panel opens (by type, else by name).
+   * Whether a file looks like a photo or a video this panel opens (by type, else by name).
    *
    * @param {File} file
    * @returns {boolean}
    */
   static accepts(file) {
+    if (VideoFile.accepts(file)) return true;
     if (file.type) return file.type.startsWith('image/');
     const name = file.name.toLowerCase();
     return PHOTO_ENDINGS.some((ending) => name.endsWith(ending));
@@ -80,7 +93,7 @@ export class PhotoPanel extends EventTarget {
     const picker = document.createElement('label');
     picker.className = 'photo-picker';
     const pickerText = document.createElement('span');
-    pickerText.textContent = 'Open a photo (or drop it on the page); it stays on this device';
+    pickerText.textContent = 'Open a photo or a video (or drop it on the page); it stays on this device';
 
     /**
      * The file input.
@@ -89,7 +102,7 @@ export class PhotoPanel extends EventTarget {
      */
     this.input = document.createElement('input');
     this.input.type = 'file';
-    this.input.accept = ['image/*', ...PHOTO_ENDINGS].join(',');
+    this.input.accept = ['image/*', 'video/*', ...PHOTO_ENDINGS, ...VideoFile.ENDINGS].join(',');
     picker.append(pickerText, this.input);
 
     /**
@@ -140,7 +153,7 @@ export class PhotoPanel extends EventTarget {
   #networks = null;
   #openToken = 0;
   #container = null;
-  #camera = null;
+  #live = null;
   #smoother = new RigSmoother();
 
   /**
@@ -161,7 +174,7 @@ export class PhotoPanel extends EventTarget {
   };
 
   #handleCameraClick = () => {
-    if (this.#camera) this.stopCamera();
+    if (this.#live instanceof CameraFeed) this.stopCamera();
     else this.startCamera();
   };
 
@@ -183,7 +196,7 @@ export class PhotoPanel extends EventTarget {
    */
   disconnect() {
     if (!this.#container) return;
-    this.stopCamera();
+    this.#stopLive();
     this.input.removeEventListener('change', this.#handleChange);
     this.cameraButton.removeEventListener('click', this.#handleCameraClick);
     this.element.remove();
@@ -208,17 +221,20 @@ export class PhotoPanel extends EventTarget {
 
   /**
    * Reads a photo: its largest face, that face's expression and every character's rig, shown in the panel and
-   * dispatched as a `transfer` event. Stops the camera; a later call supersedes an earlier one still at work.
+   * dispatched as a `transfer` event. A video is read through, frame after frame, each a `transfer` event,
+   * then a `videoend`. Stops the camera (or a video); a later call supersedes an earlier one still at work.
    *
-   * @param {File|Blob} file - A JPEG, PNG or WebP photo (what the browser decodes).
-   * @returns {Promise<PhotoTransferDetail|null>} null when the photo has no face, cannot be read, or was
-   *   superseded; the panel says which.
+   * @param {File|Blob} file - A JPEG, PNG or WebP photo, or a WebM or MP4 video (what the browser decodes).
+   * @returns {Promise<PhotoTransferDetail|VideoEndDetail|null>} The photo's reading, or the video's summary
+   *   once read through; null when the photo has no face, a file cannot be read, or a later one superseded
+   *   it; the panel says which.
    */
   async open(file) {
-    this.stopCamera();
+    this.#stopLive();
     const token = ++this.#openToken;
     const name = file.name ?? 'the photo';
     this.#setState('working', `Reading ${name}…`);
+    if (VideoFile.accepts(file)) return this.#openVideo(file, name, token);
     try {
       const detail = await this.#read(await readPixels(file), name, 'photo', token);
       if (detail === null && token === this.#openToken) {
@@ -239,7 +255,7 @@ export class PhotoPanel extends EventTarget {
    * @returns {Promise<boolean>} Whether the camera runs; if not, the panel says why.
    */
   async startCamera() {
-    this.stopCamera();
+    this.#stopLive();
     const token = ++this.#openToken;
     this.#smoother.reset();
     this.#setState('working', 'Starting the camera…');
@@ -255,12 +271,13 @@ export class PhotoPanel extends EventTarget {
       camera.close();
       return false;
     }
-    this.#camera = camera;
+    this.#live = camera;
     this.cameraButton.textContent = CAMERA_STOP;
     this.#setState('live', 'Looking for a face…');
     camera.onFrame(async () => {
       try {
-        const detail = await this.#read(await readPixels(camera.video), 'camera', 'camera', token);
+        const pixels = await readPixels(camera.video);
+        const detail = await this.#read(pixels, 'camera', 'camera', token, performance.now() / 1000);
         if (detail === null && token === this.#openToken) {
           this.#setState('live', 'No face in view: face the camera, in good light.');
         }
@@ -275,33 +292,90 @@ export class PhotoPanel extends EventTarget {
    * Stops the camera, if it runs; the panel keeps showing the last frame read.
    */
   stopCamera() {
-    if (!this.#camera) return;
-    this.#camera.close();
-    this.#camera = null;
+    if (this.#live instanceof CameraFeed) this.#stopLive();
+  }
+
+  /** Stops the camera or the video that runs, if any. */
+  #stopLive() {
+    if (!this.#live) return;
+    this.#live.close();
+    this.#live = null;
     this.#openToken += 1;
     this.cameraButton.textContent = CAMERA_START;
     this.#setState(this.#caption.textContent ? 'ready' : 'empty', '');
   }
 
+  /** A video, read through at the pace its frames come (see open()). */
+  async #openVideo(file, name, token) {
+    let clip;
+    try {
+      await this.#loadNetworks();
+      clip = await VideoFile.open(file);
+    } catch (error) {
+      if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
+      return null;
+    }
+    if (token !== this.#openToken) {
+      clip.close();
+      return null;
+    }
+    this.#live = clip;
+    this.#smoother.reset();
+    this.#setState('live', `Reading ${name}…`);
+    this.dispatchEvent(new CustomEvent('videostart', { detail: { file: name, duration: clip.duration } }));
+    let frames = 0;
+    clip.onFrame(async (time) => {
+      try {
+        const detail = await this.#read(await readPixels(clip.video), name, 'video', token, time);
+        if (detail !== null) frames += 1;
+        else if (token === this.#openToken) this.#setState('live', `No face at ${time.toFixed(1)} s of ${name}.`);
+      } catch (error) {
+        if (token === this.#openToken) this.#setState('live', `A frame could not be read: ${sentence(error)}`);
+      }
+    });
+    let ended;
+    try {
+      ended = await clip.play();
+    } catch (error) {
+      if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
+      ended = false;
+    }
+    if (this.#live === clip) {
+      clip.close();
+      this.#live = null;
+    }
+    if (!ended || token !== this.#openToken) return null;
+    if (frames === 0) {
+      this.#setState('error', `No face found in ${name}. Use a video of a face seen from the front and well lit. `
+        + 'The characters keep their expression.');
+      return null;
+    }
+    this.#setState('ready', '');
+    const detail = { file: name, frames, duration: clip.duration };
+    this.dispatchEvent(new CustomEvent('videoend', { detail }));
+    return detail;
+  }
+
   /**
    * The face, expression and rigs of one picture, drawn and dispatched; null when it has no face or a later
-   * photo (or frame) superseded it.
+   * photo (or frame) superseded it. A frame's rigs are smoothed with the frames before it, by its `time`.
    */
-  async #read(pixels, name, source, token) {
+  async #read(pixels, name, source, token, time = 0) {
     const photos = await this.#loadNetworks();
     const reading = await photos.read(pixels);
     if (token !== this.#openToken || reading === null) return null;
     const { face, expression } = reading;
-    const rigs = source === 'camera' ? this.#smoother.smooth(reading.rigs, performance.now() / 1000) : reading.rigs;
+    const rigs = source === 'photo' ? reading.rigs : this.#smoother.smooth(reading.rigs, time);
     const { box, score, count } = face;
-    const detail = { file: name, source, face: { box, score, count }, expression, rigs };
+    const detail = { file: name, source, time, face: { box, score, count }, expression, rigs };
     this.#drawPreview(pixels, face.box);
     this.#drawCrop(face.crop);
     this.#drawBars(expression);
     const faces = count === 1 ? '' : ` ${count} faces found; the largest is used.`;
     // The caption names the picture the figures (and the characters) show, after a later photo fails too.
-    this.#caption.textContent = `${name}: ${mostLikely(expression)[0]}.${faces}`;
-    this.#setState(source === 'camera' ? 'live' : 'ready', '');
+    const picture = source === 'video' ? `${name} at ${time.toFixed(1)} s` : name;
+    this.#caption.textContent = `${picture}: ${mostLikely(expression)[0]}.${faces}`;
+    this.#setState(source === 'photo' ? 'ready' : 'live', '');
     this.dispatchEvent(new CustomEvent('transfer', { detail }));
     return detail;
   }

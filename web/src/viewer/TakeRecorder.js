@@ -11,7 +11,8 @@ const ANIMATION_NAME = 'exprgen take';
  * Records the camera's performance as a take: every frame the photo panel reads while recording, with each
  * character's rig and the time. Stopped, it offers the take for download as JSON (every character, with the
  * expressions) and as each character's .glb with the take as an animation of its morph targets (standard
- * glTF, docs/character-format.md).
+ * glTF, docs/character-format.md). A video the photo panel reads through becomes a take by itself, timed by
+ * the video: its downloads are offered once it has ended.
  *
  * The element carries `data-state`: `idle`, `recording`, `working` (making the downloads), `ready` (a take
  * to download) or `error`.
@@ -64,6 +65,7 @@ export class TakeRecorder {
   #links;
   #container = null;
   #take = null;
+  #videoTake = null;
   #urls = [];
 
   /**
@@ -90,9 +92,26 @@ export class TakeRecorder {
   };
 
   #handleTransfer = ({ detail }) => {
+    if (detail.source === 'video') {
+      if (!this.#videoTake) return;
+      this.#videoTake.add(detail.time, detail.expression, detail.rigs);
+      this.#setState('recording', `Recording ${detail.file}: ${describe(this.#videoTake)}.`);
+      return;
+    }
     if (!this.#take || detail.source !== 'camera') return;
-    this.#take.add(performance.now() / 1000, detail.expression, detail.rigs);
+    this.#take.add(detail.time, detail.expression, detail.rigs);
     this.#setState('recording', `Recording: ${describe(this.#take)}.`);
+  };
+
+  #handleVideoStart = () => {
+    this.#clearDownloads();
+    this.#videoTake = this.#newTake();
+  };
+
+  #handleVideoEnd = ({ detail }) => {
+    const take = this.#videoTake;
+    this.#videoTake = null;
+    if (take) this.#offer(take, `Take from ${detail.file}`);
   };
 
   /**
@@ -106,14 +125,19 @@ export class TakeRecorder {
     container.append(this.element);
     this.button.addEventListener('click', this.#handleClick);
     this.#photos.addEventListener('transfer', this.#handleTransfer);
+    this.#photos.addEventListener('videostart', this.#handleVideoStart);
+    this.#photos.addEventListener('videoend', this.#handleVideoEnd);
   }
 
   /** Stops listening (a take being recorded is dropped) and takes the recorder off the page. */
   disconnect() {
     if (!this.#container) return;
     this.#take = null;
+    this.#videoTake = null;
     this.button.removeEventListener('click', this.#handleClick);
     this.#photos.removeEventListener('transfer', this.#handleTransfer);
+    this.#photos.removeEventListener('videostart', this.#handleVideoStart);
+    this.#photos.removeEventListener('videoend', this.#handleVideoEnd);
     this.element.remove();
     this.#container = null;
   }
@@ -129,8 +153,7 @@ export class TakeRecorder {
    */
   start() {
     this.#clearDownloads();
-    const characters = this.#manifest.characters.map(({ name, parameters }) => [name, parameters.map((p) => p.name)]);
-    this.#take = new Take(Object.fromEntries(characters), this.#manifest.classes);
+    this.#take = this.#newTake();
     this.button.textContent = STOP;
     this.#setState('recording', 'Recording: waiting for the camera\'s frames (start the camera if it is off).');
   }
@@ -150,7 +173,19 @@ export class TakeRecorder {
         + 'record.');
       return null;
     }
-    this.#setState('working', `Take: ${describe(take)}. Preparing the downloads…`);
+    await this.#offer(take, 'Take');
+    return take;
+  }
+
+  /** An empty take of every character of the manifest. */
+  #newTake() {
+    const characters = this.#manifest.characters.map(({ name, parameters }) => [name, parameters.map((p) => p.name)]);
+    return new Take(Object.fromEntries(characters), this.#manifest.classes);
+  }
+
+  /** Makes a take's downloads and puts them on the page, unless another take began meanwhile. */
+  async #offer(take, title) {
+    this.#setState('working', `${title}: ${describe(take)}. Preparing the downloads…`);
     const json = new Blob([JSON.stringify(take.toJSON())], { type: 'application/json' });
     const downloads = [{ name: 'exprgen-take.json', blob: json, label: 'every character (JSON)' }];
     const failed = [];
@@ -169,11 +204,10 @@ export class TakeRecorder {
         failed.push(`${character} (${error.message})`);
       }
     }));
-    if (this.#take) return take; // a new take began meanwhile; its state stands
+    if (this.#take || this.#videoTake) return; // a new take began meanwhile; its state stands
     this.#showDownloads(downloads);
     const missing = failed.length > 0 ? ` No .glb for ${failed.join(', ')}.` : '';
-    this.#setState('ready', `Take: ${describe(take)}.${missing}`);
-    return take;
+    this.#setState('ready', `${title}: ${describe(take)}.${missing}`);
   }
 
   #showDownloads(downloads) {

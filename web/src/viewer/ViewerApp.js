@@ -1,4 +1,4 @@
-import { CameraFeed } from '../face/CameraFeed.js';
+import { FrameLoop } from '../face/FrameLoop.js';
 import { Manifest } from '../Manifest.js';
 import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
@@ -210,7 +210,8 @@ export class ViewerApp {
   };
 
   #handleTransfer = ({ detail }) => {
-    const options = detail.source === 'camera' ? { duration: CameraFeed.FOLLOW_SECONDS } : undefined;
+    // A frame of the camera or a video: about until the next one is read.
+    const options = detail.source === 'photo' ? undefined : { duration: FrameLoop.FOLLOW_SECONDS };
     for (const [character, rig] of Object.entries(detail.rigs)) {
       const panel = this.panels.get(character);
       if (panel?.state === 'ready') panel.animateTo(rig, options);
