@@ -27,8 +27,8 @@ const ANIMATION_NAME = 'exprgen take';
 export class TakeRecorder {
   /**
    * @param {{manifest: import('../Manifest.js').Manifest, photos: EventTarget}} options - The loaded manifest
-   *   (the characters' files and parameters), and the photo panel, whose `transfer` events of the camera
-   *   are the frames.
+   *   (the characters' files and parameters), and the photo panel: its `transfer` events of the camera and
+   *   of a video are the takes' frames, its `videostart` and `videoend` a video take's ends.
    */
   constructor({ manifest, photos }) {
     /**
