@@ -66,6 +66,7 @@ export class TakeRecorder {
   #container = null;
   #take = null;
   #videoTake = null;
+  #generation = 0;
   #urls = [];
 
   /**
@@ -177,14 +178,16 @@ export class TakeRecorder {
     return take;
   }
 
-  /** An empty take of every character of the manifest. */
+  /** An empty take of every character of the manifest; the downloads being made for an earlier one go. */
   #newTake() {
+    this.#generation += 1;
     const characters = this.#manifest.characters.map(({ name, parameters }) => [name, parameters.map((p) => p.name)]);
     return new Take(Object.fromEntries(characters), this.#manifest.classes);
   }
 
   /** Makes a take's downloads and puts them on the page, unless another take began meanwhile. */
   async #offer(take, title) {
+    const generation = this.#generation;
     this.#setState('working', `${title}: ${describe(take)}. Preparing the downloads…`);
     const json = new Blob([JSON.stringify(take.toJSON())], { type: 'application/json' });
     const downloads = [{ name: 'exprgen-take.json', blob: json, label: 'every character (JSON)' }];
@@ -204,7 +207,7 @@ export class TakeRecorder {
         failed.push(`${character} (${error.message})`);
       }
     }));
-    if (this.#take || this.#videoTake) return; // a new take began meanwhile; its state stands
+    if (generation !== this.#generation) return; // a new take began meanwhile; its state stands
     this.#showDownloads(downloads);
     const missing = failed.length > 0 ? ` No .glb for ${failed.join(', ')}.` : '';
     this.#setState('ready', `${title}: ${describe(take)}.${missing}`);
