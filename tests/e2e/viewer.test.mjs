@@ -404,14 +404,19 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
       canvas.width = picture.width;
       canvas.height = picture.height;
       const context = canvas.getContext('2d');
-      const recorder = new MediaRecorder(canvas.captureStream(15), { mimeType: 'video/webm;codecs=vp8' });
+      const recorder = new MediaRecorder(canvas.captureStream(30), { mimeType: 'video/webm;codecs=vp8' });
       const chunks = [];
       recorder.ondataavailable = (event) => chunks.push(event.data);
       recorder.start();
       const began = performance.now();
       await new Promise((resolve) => {
+        let drawn = 0;
         const draw = () => {
+          // A mark that changes each time: the recorder makes frames of a canvas only when it changes.
           context.drawImage(picture, 0, 0);
+          drawn += 1;
+          context.fillStyle = `rgb(${(drawn * 8) % 256}, 0, 0)`;
+          context.fillRect(0, 0, 4, 4);
           if (performance.now() - began < 2000) requestAnimationFrame(draw);
           else resolve();
         };
@@ -431,12 +436,19 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     await page.evaluate(() => {
       window.transfers = [];
       window.exprgenViewer.photos.addEventListener('transfer', ({ detail }) => window.transfers.push(detail));
+      window.videoEnds = [];
+      window.exprgenViewer.photos.addEventListener('videoend', ({ detail }) => window.videoEnds.push(detail));
     });
     await page.locator('.photo-picker input').setInputFiles(video);
     await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
     assert.equal(await page.evaluate(() => window.exprgenViewer.photos.state), 'ready');
     const frames = await page.evaluate(() => window.transfers);
-    assert.ok(frames.length >= 3, `only ${frames.length} frames read`);
+    // Most frames read: the video plays slowly and waits while one is. (How many frames Chromium's recorder
+    // made of the 2 s varies with the machine's load.)
+    const [end] = await page.evaluate(() => window.videoEnds);
+    assert.equal(end.file, 'performance.webm');
+    assert.equal(end.frames, frames.length);
+    assert.ok(frames.length >= 3 && frames.length >= end.videoFrames / 2, `read ${frames.length} of ${end.videoFrames} frames`);
     assert.ok(frames.every((frame) => frame.source === 'video' && frame.file === 'performance.webm'));
     frames.slice(1).forEach((frame, k) => assert.ok(frame.time > frames[k].time, 'frame times go back'));
     assert.ok(frames.at(-1).time <= 2.5, `a frame at ${frames.at(-1).time} s of a 2 s video`);
@@ -446,7 +458,7 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
       assert.ok(Math.abs(frames.at(-1).rigs.mira[name] - value) < 0.08, `mira.${name}: ${frames.at(-1).rigs.mira[name]} from the video, ${value} from exprgen transfer`);
     }
     // The take: one frame for each frame read, at the video's times.
-    assert.match(await page.locator('.take-status').textContent(), new RegExp(`^Take from performance\\.webm: ${frames.length} frames, `));
+    assert.match(await page.locator('.take-status').textContent(), new RegExp(`^Take from performance\\.webm \\(${frames.length} of its ${end.videoFrames} frames\\): ${frames.length} frames, `));
     const [file] = await Promise.all([page.waitForEvent('download'), page.locator('.take-downloads a', { hasText: 'exprgen-take.json' }).click()]);
     const take = JSON.parse(readFileSync(await file.path(), 'utf8'));
     assert.equal(take.times.length, frames.length);

@@ -1,8 +1,10 @@
 /**
- * The frames of a playing `<video>`, handed to a reader one at a time: frames that arrive while the reader's
- * last call is pending are skipped, so a slow reader reads the newest frame next instead of falling behind.
- * Each call gets the frame's time in the media (`requestVideoFrameCallback`'s `mediaTime`; where the browser
- * lacks it, one call per animation frame with `currentTime`).
+ * The frames of a playing `<video>`, handed to a reader one at a time. Live (a camera), frames that arrive
+ * while the reader's last call is pending are skipped, so a slow reader reads the newest frame next instead
+ * of falling behind; `everyFrame` (a file), the video is paused while each frame is read, so that only the
+ * frames shown between a frame's arrival and its callback are skipped. Each call gets the frame's time in
+ * the media (`requestVideoFrameCallback`'s `mediaTime`; where the browser lacks it, one call per animation
+ * frame with `currentTime`).
  *
  * ```js
  * const frames = new FrameLoop(video);
@@ -21,11 +23,16 @@ export class FrameLoop {
 
   /**
    * @param {HTMLVideoElement} video
+   * @param {{everyFrame?: boolean}} [options] - `everyFrame` (default false): pause the video while a frame
+   *   is read, and play on after it (for a file; a live stream cannot wait).
    */
-  constructor(video) {
+  constructor(video, { everyFrame = false } = {}) {
     /** The video whose frames are read. @type {HTMLVideoElement} */
     this.video = video;
+    this.#everyFrame = everyFrame;
   }
+
+  #everyFrame;
 
   #callback = null;
   #request = 0;
@@ -68,8 +75,11 @@ export class FrameLoop {
       if (!callback) return;
       if (!this.#busy && this.video.videoWidth > 0) {
         this.#busy = true;
+        if (this.#everyFrame) this.video.pause();
         this.#pending = Promise.resolve(callback(metadata?.mediaTime ?? this.video.currentTime)).finally(() => {
           this.#busy = false;
+          // A play() that close() or the page interrupts rejects; nothing is left to read then.
+          if (this.#everyFrame && this.#callback && !this.video.ended) this.video.play().catch(() => {});
         });
       }
       this.#next();

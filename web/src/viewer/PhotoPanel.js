@@ -34,6 +34,7 @@ const CAMERA_STOP = 'Stop the camera';
  * @typedef {Object} VideoEndDetail
  * @property {string} file - The video's name.
  * @property {number} frames - How many of its frames had a face and were read.
+ * @property {number} videoFrames - How many frames it has (as the browser decoded them).
  * @property {number} duration - The video's length in seconds.
  */
 
@@ -43,7 +44,7 @@ const CAMERA_STOP = 'Stop the camera';
  * video leaves the device. Shows the picture with the face's box, the aligned crop the networks read and the
  * expression's probabilities; a photo that cannot be read or has no face gets a message and leaves the
  * characters as they were. The camera reads one frame after another, as fast as the networks go; so does a
- * video file (a recorded performance), played through once at half speed.
+ * video file (a recorded performance), read through once, slowly, the video waiting while each frame is read.
  *
  * Dispatches `transfer` (a CustomEvent whose `detail` is a {@link PhotoTransferDetail}) for each photo or
  * frame read; `videostart` (detail: `{file, duration}`) as a video begins to play, and `videoend` (detail: a
@@ -340,6 +341,7 @@ export class PhotoPanel extends EventTarget {
       if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
       ended = false;
     }
+    const { decodedFrames: videoFrames, duration } = clip;
     if (this.#live === clip) {
       clip.close();
       this.#live = null;
@@ -351,7 +353,7 @@ export class PhotoPanel extends EventTarget {
       return null;
     }
     this.#setState('ready', '');
-    const detail = { file: name, frames, duration: clip.duration };
+    const detail = { file: name, frames, videoFrames, duration };
     this.dispatchEvent(new CustomEvent('videoend', { detail }));
     return detail;
   }

@@ -112,7 +112,7 @@ export class TakeRecorder {
   #handleVideoEnd = ({ detail }) => {
     const take = this.#videoTake;
     this.#videoTake = null;
-    if (take) this.#offer(take, `Take from ${detail.file}`);
+    if (take) this.#offer(take, `Take from ${detail.file} (${detail.frames} of its ${detail.videoFrames} frames)`);
   };
 
   /**
