@@ -306,7 +306,7 @@ export class PhotoPanel extends EventTarget {
     this.#setState(this.#caption.textContent ? 'ready' : 'empty', '');
   }
 
-  /** A video, read through at the pace its frames come (see open()). */
+  /** A video, read through frame after frame (see open()). */
   async #openVideo(file, name, token) {
     let clip;
     try {
