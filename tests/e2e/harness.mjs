@@ -72,3 +72,49 @@ export async function startServer({ env = {}, ready = '/api/health', page = 'ind
   }
   return { origin, stop: () => server.kill('SIGTERM') };
 }
+
+/**
+ * A WebM of a still picture, `seconds` long, recorded in `page` by Chromium's own encoder (VP8, up to 30
+ * frames a second): a video of a face for tests and benchmarks, with no encoder to install. How many frames
+ * the recorder makes varies with the machine's load.
+ *
+ * @param {import('playwright-core').Page} page
+ * @param {Buffer} png - The picture.
+ * @param {number} seconds
+ * @returns {Promise<Buffer>} The WebM file.
+ */
+export async function recordWebm(page, png, seconds) {
+  const base64 = await page.evaluate(async ([picturePng, duration]) => {
+    const picture = await createImageBitmap(await (await fetch(`data:image/png;base64,${picturePng}`)).blob());
+    const canvas = document.createElement('canvas');
+    canvas.width = picture.width;
+    canvas.height = picture.height;
+    const context = canvas.getContext('2d');
+    const recorder = new MediaRecorder(canvas.captureStream(30), { mimeType: 'video/webm;codecs=vp8' });
+    const chunks = [];
+    recorder.ondataavailable = (event) => chunks.push(event.data);
+    recorder.start();
+    const began = performance.now();
+    await new Promise((resolve) => {
+      let drawn = 0;
+      const draw = () => {
+        // A mark that changes each time: the recorder makes frames of a canvas only when it changes.
+        context.drawImage(picture, 0, 0);
+        drawn += 1;
+        context.fillStyle = `rgb(${(drawn * 8) % 256}, 0, 0)`;
+        context.fillRect(0, 0, 4, 4);
+        if (performance.now() - began < duration * 1000) requestAnimationFrame(draw);
+        else resolve();
+      };
+      draw();
+    });
+    const stopped = new Promise((resolve) => { recorder.onstop = resolve; });
+    recorder.stop();
+    await stopped;
+    const bytes = new Uint8Array(await new Blob(chunks).arrayBuffer());
+    let binary = '';
+    for (const byte of bytes) binary += String.fromCharCode(byte);
+    return btoa(binary);
+  }, [png.toString('base64'), seconds]);
+  return Buffer.from(base64, 'base64');
+}

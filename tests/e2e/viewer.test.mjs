@@ -11,7 +11,7 @@ import { fileURLToPath } from 'node:url';
 import { after, before, describe, test } from 'node:test';
 import { chromium } from 'playwright-core';
 
-import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, PYTHON, ROOT, freePort, startServer } from './harness.mjs';
+import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, PYTHON, ROOT, freePort, recordWebm, startServer } from './harness.mjs';
 
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
 const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
@@ -397,41 +397,9 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
     const reference = JSON.parse(transfer.stdout);
     const page = await openViewer('?characters=mira');
-    // A WebM of the test photo, 2 s, recorded in the page by Chromium's own encoder (VP8).
-    const webm = await page.evaluate(async (base64) => {
-      const picture = await createImageBitmap(await (await fetch(`data:image/png;base64,${base64}`)).blob());
-      const canvas = document.createElement('canvas');
-      canvas.width = picture.width;
-      canvas.height = picture.height;
-      const context = canvas.getContext('2d');
-      const recorder = new MediaRecorder(canvas.captureStream(30), { mimeType: 'video/webm;codecs=vp8' });
-      const chunks = [];
-      recorder.ondataavailable = (event) => chunks.push(event.data);
-      recorder.start();
-      const began = performance.now();
-      await new Promise((resolve) => {
-        let drawn = 0;
-        const draw = () => {
-          // A mark that changes each time: the recorder makes frames of a canvas only when it changes.
-          context.drawImage(picture, 0, 0);
-          drawn += 1;
-          context.fillStyle = `rgb(${(drawn * 8) % 256}, 0, 0)`;
-          context.fillRect(0, 0, 4, 4);
-          if (performance.now() - began < 2000) requestAnimationFrame(draw);
-          else resolve();
-        };
-        draw();
-      });
-      const stopped = new Promise((resolve) => { recorder.onstop = resolve; });
-      recorder.stop();
-      await stopped;
-      const bytes = new Uint8Array(await new Blob(chunks).arrayBuffer());
-      let binary = '';
-      for (const byte of bytes) binary += String.fromCharCode(byte);
-      return btoa(binary);
-    }, readFileSync(join(photos, 'one-face.png')).toString('base64'));
+    // A WebM of the test photo, 2 s.
     const video = join(photos, 'performance.webm');
-    writeFileSync(video, Buffer.from(webm, 'base64'));
+    writeFileSync(video, await recordWebm(page, readFileSync(join(photos, 'one-face.png')), 2));
 
     await page.evaluate(() => {
       window.transfers = [];
