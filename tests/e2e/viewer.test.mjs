@@ -180,6 +180,42 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
     await page.close();
   });
 
+  test('"Save picture" downloads a 1024x1024 PNG of the character as shown; the panel draws on', async () => {
+    const page = await openViewer('?characters=mira');
+    const save = async () => {
+      const [file] = await Promise.all([page.waitForEvent('download'), panel(page, 'mira').locator('.save-picture').click()]);
+      assert.equal(file.suggestedFilename(), 'exprgen-mira.png');
+      return readFileSync(await file.path());
+    };
+    const pixelsOf = (png) => page.evaluate(async (base64) => {
+      const bitmap = await createImageBitmap(await (await fetch(`data:image/png;base64,${base64}`)).blob());
+      const context = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
+      context.drawImage(bitmap, 0, 0);
+      return { width: bitmap.width, height: bitmap.height, rgba: Array.from(context.getImageData(0, 0, bitmap.width, bitmap.height).data) };
+    }, png.toString('base64'));
+    const canvasSize = () => page.evaluate(() => {
+      const { domElement } = window.exprgenViewer.panel('mira').stage.renderer;
+      return [domElement.width, domElement.height];
+    });
+    const shown = await canvasSize();
+    const rest = await pixelsOf(await save());
+    assert.deepEqual([rest.width, rest.height], [1024, 1024]);
+    const variance = luminanceVariance(rest.rgba);
+    assert.ok(variance > 100, `the picture looks blank (variance ${variance.toFixed(1)})`);
+
+    await panel(page, 'mira').locator('button[data-pose="joy-3"]').click();
+    await page.waitForFunction(() => !window.exprgenViewer.panel('mira').animator.isAnimating);
+    const joy = await pixelsOf(await save());
+    const changed = changedPixels(rest.rgba, joy.rgba);
+    assert.ok(changed > 2000, `the joyful picture differs from the rest one in only ${changed} pixels`);
+    // The panel's canvas is back at its size and still shows the character.
+    assert.deepEqual(await canvasSize(), shown);
+    await settle(page);
+    assert.ok(luminanceVariance(await canvasPixels(page, 'mira')) > 100, 'the panel is blank after the picture');
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
   test('a pose says how it reads, as `exprgen perceive` reads `exprgen render`\'s image of it', async () => {
     const scratch = mkdtempSync(join(tmpdir(), 'exprgen-viewer-reading-'));
     try {

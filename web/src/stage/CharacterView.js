@@ -1,3 +1,5 @@
+import { Vector2 } from 'three';
+
 import { CharacterModel } from './CharacterModel.js';
 import { CharacterStage } from './CharacterStage.js';
 import { RigAnimator } from './RigAnimator.js';
@@ -134,6 +136,36 @@ export class CharacterView {
    */
   requestRender() {
     if (this.#frameRequest === 0 && this.stage) this.#frameRequest = requestAnimationFrame(this.#frame);
+  }
+
+  /**
+   * A picture of what the view shows (the rig and the camera as they are), square and larger than the
+   * screen's: drawn once at `size` on the view's own canvas, copied, and the canvas put back in the same
+   * task, so the page never shows the resized frame.
+   *
+   * @param {number} [size=1024] - Width and height in pixels (64..4096).
+   * @returns {Promise<Blob>} A PNG.
+   * @throws {Error} `CharacterView: ...` with no character on screen, for a bad size, or when the browser
+   *   cannot encode the picture.
+   */
+  async snapshot(size = 1024) {
+    if (!this.stage) throw new Error('CharacterView: no character on screen to take a picture of');
+    if (!Number.isInteger(size) || size < 64 || size > 4096) {
+      throw new Error(`CharacterView: a picture's size is a whole number of pixels in 64..4096, not ${size}`);
+    }
+    const { stage } = this;
+    const { renderer } = stage;
+    const pixelRatio = renderer.getPixelRatio();
+    const shown = renderer.getSize(new Vector2());
+    stage.setSize(size, size, 1);
+    stage.render();
+    // toBlob copies the canvas now: the drawing buffer is still this frame's within the task.
+    const encoded = new Promise((resolve) => renderer.domElement.toBlob(resolve, 'image/png'));
+    stage.setSize(shown.x, shown.y, pixelRatio);
+    stage.render();
+    const blob = await encoded;
+    if (!blob) throw new Error('CharacterView: the browser could not encode the picture');
+    return blob;
   }
 
   /**

@@ -4,9 +4,14 @@ import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { KeyPoseButtons } from './KeyPoseButtons.js';
 import { RigSliders } from './RigSliders.js';
 
+/** Side in pixels of the picture "Save picture" makes: sharper than the panel, small enough to share. */
+const PICTURE_SIZE = 1024;
+
+const SAVE = 'Save picture';
+
 /**
  * One character in the viewer: its canvas with an orbit camera, a slider per control, a button per key
- * pose and a reset button. Every way loading can fail ends in a message in the panel, never a blank
+ * pose, a reset button and a button that saves a picture of what the panel shows. Every way loading can fail ends in a message in the panel, never a blank
  * canvas.
  *
  * The panel's element carries `data-state` (`loading`, `ready` or `error`) for styling and for tests.
@@ -51,7 +56,14 @@ export class CharacterPanel {
 
     this.#controls = document.createElement('div');
     this.#controls.className = 'panel-controls';
-    this.element.append(header, this.#viewport, this.#reading, this.#controls);
+    this.#saveButton = document.createElement('button');
+    this.#saveButton.type = 'button';
+    this.#saveButton.className = 'save-picture';
+    this.#saveButton.textContent = SAVE;
+    this.#saveButton.title = `A ${PICTURE_SIZE}x${PICTURE_SIZE} PNG of the character as shown`;
+    this.#saveButton.hidden = true;
+    this.#key = key;
+    this.element.append(header, this.#viewport, this.#reading, this.#saveButton, this.#controls);
 
     this.#onRigChange = onRigChange;
     this.#view = new CharacterView(this.#viewport, {
@@ -68,6 +80,8 @@ export class CharacterPanel {
   }
 
   #viewport;
+  #saveButton;
+  #key;
   #message;
   #reading;
   #onRigChange;
@@ -232,6 +246,34 @@ export class CharacterPanel {
   }
 
   /**
+   * A picture of the character as the panel shows it (rig and camera), square.
+   *
+   * @param {number} [size] - Side in pixels (default 1024).
+   * @returns {Promise<Blob>} A PNG.
+   * @throws {Error} `CharacterView: ...` before the character has loaded.
+   */
+  snapshot(size = PICTURE_SIZE) {
+    return this.#view.snapshot(size);
+  }
+
+  #handleSave = async () => {
+    let picture;
+    try {
+      picture = await this.snapshot();
+    } catch (error) {
+      this.#saveButton.textContent = `Could not save the picture: ${error.message}`;
+      return;
+    }
+    this.#saveButton.textContent = SAVE;
+    const link = document.createElement('a');
+    link.href = URL.createObjectURL(picture);
+    link.download = `exprgen-${this.#key}.png`;
+    link.click();
+    // The download has its own copy once it starts.
+    setTimeout(() => URL.revokeObjectURL(link.href), 60_000);
+  };
+
+  /**
    * Frees the character, the WebGL context and the listeners, and removes the panel from the page.
    */
   dispose() {
@@ -257,6 +299,7 @@ export class CharacterPanel {
       onReset: () => this.reset(),
     });
     this.#controls.append(this.#poses.element, this.#sliders.element);
+    this.#saveButton.hidden = false;
     if (this.#connected) this.#listen();
     this.#setState('ready', '');
     this.#message.setAttribute('role', 'status');
@@ -268,6 +311,7 @@ export class CharacterPanel {
     this.#orbit.addEventListener('change', this.#handleOrbit);
     this.#sliders.connect();
     this.#poses.connect();
+    this.#saveButton.addEventListener('click', this.#handleSave);
   }
 
   #unlisten() {
@@ -276,6 +320,7 @@ export class CharacterPanel {
     this.#orbit.disconnect();
     this.#sliders.disconnect();
     this.#poses.disconnect();
+    this.#saveButton.removeEventListener('click', this.#handleSave);
   }
 
   #releaseControls() {
@@ -284,6 +329,7 @@ export class CharacterPanel {
     this.#orbit.dispose();
     this.#sliders.dispose();
     this.#poses.dispose();
+    this.#saveButton.hidden = true;
     this.#orbit = this.#sliders = this.#poses = null;
   }
 
