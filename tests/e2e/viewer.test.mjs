@@ -816,6 +816,15 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     const [loaded] = await eventsOf(page, 'robot');
     assert.deepEqual(loaded.detail.parameters, ['Angry', 'Surprised', 'Sad']);
     assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 1, Sad: 0 });
+    // A picture of it, for the page to share: a PNG of the size asked for; a bad size is refused.
+    const picture = await page.evaluate(async () => {
+      const blob = await document.getElementById('robot').snapshot(256);
+      const bitmap = await createImageBitmap(blob);
+      let refused = '';
+      await document.getElementById('robot').snapshot(10).catch((error) => { refused = error.message; });
+      return { type: blob.type, width: bitmap.width, height: bitmap.height, refused };
+    });
+    assert.deepEqual(picture, { type: 'image/png', width: 256, height: 256, refused: 'CharacterView: a picture\'s size is a whole number of pixels in 64..4096, not 10' });
     // It has no key poses, so an expression is refused with the reason.
     await page.evaluate(() => {
       const element = document.getElementById('robot');

@@ -185,6 +185,17 @@ export class CharacterElement extends HTMLElement {
     return this.model?.getRig() ?? null;
   }
 
+  /**
+   * A picture of the character as the element shows it (rig and camera), square.
+   *
+   * @param {number} [size=1024] - Side in pixels (64..4096).
+   * @returns {Promise<Blob>} A PNG.
+   * @throws {Error} `CharacterView: ...` before a character has loaded, or for a bad size.
+   */
+  snapshot(size) {
+    return this.#view.snapshot(size);
+  }
+
   /** Draws a frame soon (once per animation frame however often it is asked). */
   requestRender() {
     this.#view.requestRender();
