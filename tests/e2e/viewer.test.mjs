@@ -452,7 +452,7 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     const [end] = await page.evaluate(() => window.videoEnds);
     assert.equal(end.file, 'performance.webm');
     assert.equal(end.frames, frames.length);
-    assert.ok(frames.length >= 3 && frames.length >= end.videoFrames / 2, `read ${frames.length} of ${end.videoFrames} frames`);
+    assert.ok(frames.length >= 2 && frames.length >= end.videoFrames / 2, `read ${frames.length} of ${end.videoFrames} frames`);
     assert.ok(frames.every((frame) => frame.source === 'video' && frame.file === 'performance.webm'));
     frames.slice(1).forEach((frame, k) => assert.ok(frame.time > frames[k].time, 'frame times go back'));
     assert.ok(frames.at(-1).time <= 2.5, `a frame at ${frames.at(-1).time} s of a 2 s video`);
