@@ -1,8 +1,9 @@
 // How fast the viewer reads a face in Chromium (software WebGL, onnxruntime-web's WASM on one thread): the
 // milliseconds from a photo handed to the photo panel to its `transfer` event (face pipeline with landmarks
 // and the transfer network; the first photo also loads the networks, about 20 MB from the local server, as
-// the widget's first picture does), and the camera's frames read a second (Chromium's fake camera playing the same
-// photo), with one character on the page and with all of them.
+// the widget's first picture does), the camera's frames read a second (Chromium's fake camera playing the
+// same photo), and how long a video of the photo takes to read through and how many of its frames are read
+// (a WebM Chromium records in the page), with one character on the page and with all of them.
 //
 //     node benchmarks/browser_transfer.mjs [--rounds 20] [--seconds 10]
 //
@@ -15,7 +16,7 @@ import { join } from 'node:path';
 import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
-import { CHROMIUM, CHROMIUM_ARGS, PYTHON, ROOT, startServer } from '../tests/e2e/harness.mjs';
+import { CHROMIUM, CHROMIUM_ARGS, PYTHON, ROOT, recordWebm, startServer } from '../tests/e2e/harness.mjs';
 
 const { values } = parseArgs({ options: { rounds: { type: 'string', default: '20' }, seconds: { type: 'string', default: '10' } } });
 const rounds = Number(values.rounds);
@@ -68,9 +69,18 @@ try {
       panel.stopCamera();
       return count - before;
     }, seconds);
+    const webm = await recordWebm(page, readFileSync(join(photos, 'one-face.png')), seconds);
+    const video = await page.evaluate(async (base64) => {
+      const file = new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], 'face.webm', { type: 'video/webm' });
+      const began = performance.now();
+      const end = await window.exprgenViewer.photos.open(file);
+      return { ...end, ms: performance.now() - began };
+    }, webm.toString('base64'));
     const characters = query ? 'one character' : 'every character';
     console.log(`  ${characters}: the first photo ${first.toFixed(0)} ms, then a photo ${median(times).toFixed(0)} ms `
-      + `(median; fastest ${Math.min(...times).toFixed(0)}), camera ${(frames / seconds).toFixed(1)} frames read a second`);
+      + `(median; fastest ${Math.min(...times).toFixed(0)}), camera ${(frames / seconds).toFixed(1)} frames read a second; `
+      + `a ${video.duration.toFixed(1)} s video read in ${(video.ms / 1000).toFixed(1)} s, ${video.frames} of its `
+      + `${video.videoFrames} frames`);
     await context.close();
   }
 } finally {
