@@ -391,6 +391,35 @@ describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
     assert.ok(weight > 0.1, `the photo left Mira near rest (strongest control ${strongest} ${weight})`);
     assert.ok(Math.abs(await morphWeight(page, 'mira', strongest) - weight) < 1e-6, strongest);
 
+    // The expressiveness slider shows the same photo again at its strength, as `exprgen transfer
+    // --expressiveness` gives it; then back to the trained strength.
+    const bolder = spawnSync(EXPRGEN, ['transfer', '--json', '--expressiveness', '1.5', files[0]], { encoding: 'utf8' });
+    assert.equal(bolder.status, 0, `exprgen transfer --expressiveness failed: ${bolder.stderr}`);
+    const bolderRigs = JSON.parse(bolder.stdout).rigs;
+    const slide = (value) => page.locator('.photo-expressiveness input').evaluate((input, wanted) => {
+      input.value = wanted;
+      input.dispatchEvent(new Event('input', { bubbles: true }));
+    }, value);
+    const miraRig = () => page.evaluate(() => window.exprgenViewer.panels.get('mira').model.getRig());
+    await slide('1.5');
+    await page.waitForFunction((before) => {
+      const rig = window.exprgenViewer.panels.get('mira').model.getRig();
+      return Object.keys(rig).some((name) => Math.abs(rig[name] - before[name]) > 1e-3);
+    }, shown.mira, { timeout: LOAD_TIMEOUT_MS });
+    await settled();
+    assert.equal(await page.locator('.photo-expressiveness output').textContent(), '1.50');
+    const bolderShown = await rigs();
+    for (const [character, rig] of Object.entries(bolderRigs)) {
+      for (const [name, value] of Object.entries(rig)) {
+        assert.ok(Math.abs(bolderShown[character][name] - value) < 2e-3, `${character}.${name} at 1.5: ${bolderShown[character][name]} in the page, ${value} from exprgen transfer`);
+      }
+    }
+    await slide('1');
+    await settled();
+    for (const [name, value] of Object.entries(twoFaces.rigs.mira)) {
+      assert.ok(Math.abs((await miraRig())[name] - value) < 2e-3, `mira.${name} back at 1`);
+    }
+
     // No face, then a file that is no image: a message each, and the characters keep the last photo's rigs.
     await page.locator('.photo-picker input').setInputFiles(join(photos, 'no-face.png'));
     await photoState('error');
@@ -879,6 +908,23 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     assert.equal(second.detail.face.count, 2);
     assertNear(await rigOf(page, 'finn'), twoFaces.rigs.finn, 'rig after the picker');
 
+    // `expressiveness` reads the `photo` attribute's picture again at its strength, as `exprgen transfer
+    // --expressiveness` does; a value out of range is refused with its notice, and the character stays.
+    const subtler = spawnSync(EXPRGEN, ['transfer', '--json', '--expressiveness', '0.5', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    assert.equal(subtler.status, 0, `exprgen transfer --expressiveness failed: ${subtler.stderr}`);
+    await page.locator('#finn').evaluate((element) => element.setAttribute('expressiveness', '0.5'));
+    await nextTransfer(3);
+    await settledWidget(page, 'finn');
+    assertNear(await rigOf(page, 'finn'), JSON.parse(subtler.stdout).rigs.finn, 'rig at expressiveness 0.5');
+    const subtlerShown = await rigOf(page, 'finn');
+    await page.locator('#finn').evaluate((element) => element.setAttribute('expressiveness', '5'));
+    await page.waitForFunction(() => window.widgetEvents.some((event) => event.id === 'finn' && event.type === 'error'
+      && event.detail.message.includes('expressiveness must be a number from 0 to 2')), null, { timeout: LOAD_TIMEOUT_MS });
+    assert.deepEqual(await rigOf(page, 'finn'), subtlerShown);
+    await page.locator('#finn').evaluate((element) => element.removeAttribute('expressiveness'));
+    await nextTransfer(4);
+    await settledWidget(page, 'finn');
+
     // Pictures it cannot use: a notice and an `error` event each, and Finn keeps the expression.
     const kept = await rigOf(page, 'finn');
     const notice = page.locator('#finn').locator('.notice');
@@ -911,7 +957,7 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
       element.dispatchEvent(new DragEvent('dragover', { dataTransfer: data, bubbles: true, cancelable: true }));
       element.dispatchEvent(new DragEvent('drop', { dataTransfer: data, bubbles: true, cancelable: true }));
     });
-    await nextTransfer(3);
+    await nextTransfer(5);
     await settledWidget(page, 'finn');
     assertNear(await rigOf(page, 'finn'), oneFace.rigs.finn, 'rig after the drop');
     assert.equal(await notice.isVisible(), false);

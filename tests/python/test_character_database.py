@@ -21,6 +21,7 @@ from exprgen.errors import UserError
 from exprgen.face.align import LUMA, TEMPLATE
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.features import FEATURES
+from exprgen.geometry.visibility import VISIBLE_PIXELS, PoseVisibility
 from exprgen.manifest import read_manifest
 from exprgen.render.renderer import CharacterRenderer
 
@@ -182,14 +183,25 @@ def test_sampling_is_balanced_reproducible_and_in_range():
 
 
 @pytest.mark.parametrize("name", ENTRIES)
-def test_neutral_samples_stay_near_the_rest_pose(geometries, name):
-    rigs, labels = sample_rigs(ENTRIES[name], 700, np.random.default_rng(0))
+def test_expressive_samples_are_visible_and_neutral_ones_are_not(geometries, name):
+    visibility = PoseVisibility.load(ENTRIES[name])
+    rigs, labels = sample_rigs(ENTRIES[name], 700, np.random.default_rng(0), visibility=visibility)
     neutral = labels == CLASSES.index("neutral")
-    assert rigs[neutral].max() < 0.3
+    pixels = visibility.pixels(rigs)
+    assert pixels[~neutral].min() >= VISIBLE_PIXELS
+    assert pixels[neutral].max() < VISIBLE_PIXELS
     features = geometries[name].features(rigs)
     rest = geometries[name].features(np.zeros((1, rigs.shape[1])))
     distance = np.linalg.norm(features - rest, axis=1)
-    assert np.quantile(distance[neutral], 0.95) < np.quantile(distance[~neutral], 0.1)
+    assert np.quantile(distance[neutral], 0.9) < np.quantile(distance[~neutral], 0.1)
+
+
+def test_a_class_whose_poses_cannot_be_seen_is_refused():
+    entry = ENTRIES["mira"]
+    faint = [{**pose, "rig": {k: v * 0.05 for k, v in pose["rig"].items()}} if pose["class"] == "joy" else pose
+             for pose in entry["keyPoses"]]
+    with pytest.raises(UserError, match="no joy pose drawn from its key poses moves 6 px in a 256 px render"):
+        sample_rigs({**entry, "keyPoses": faint}, 70, np.random.default_rng(0))
 
 
 @pytest.mark.parametrize("name", ENTRIES)
@@ -266,3 +278,9 @@ def test_the_cache_key_changes_with_what_the_images_depend_on():
     assert key != database_module._cache_key({**entry, "sha256": "0" * 64}, config, CLASSES)
     assert key != database_module._cache_key({**entry, "view": {**entry["view"], "fov": 31.0}}, config, CLASSES)
     assert key != database_module._cache_key(entry, CharacterDatabaseConfig(images_per_character=71), CLASSES)
+
+
+@pytest.mark.parametrize("name", ENTRIES)
+def test_every_sample_stays_in_the_rigs_range(name):
+    rigs, _ = sample_rigs(ENTRIES[name], 2000, np.random.default_rng(3))
+    assert rigs.min() >= 0.0 and rigs.max() <= 1.0

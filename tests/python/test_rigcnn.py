@@ -11,6 +11,7 @@ from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.space import GeometrySpace
 from exprgen.manifest import read_manifest
 from exprgen.networks.cmlp import Cmlp, CmlpConfig
+from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
 from exprgen.networks.follow import FollowConfig, GeometricFollow, linear_features
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
@@ -135,20 +136,30 @@ def test_the_transfer_graph_refuses_a_3d_cnn_of_another_hcnn():
         FacePass(Hcnn(SMALL), model)
 
 
-def test_the_transfer_graph_follows_the_expert_of_the_hcnns_class(mira):
+def unmoving_follow(parameters: int) -> GeometricFollow:
+    """A following so stiff that it keeps the rig it is given."""
+    follow = GeometricFollow(FollowConfig(stiffness=1e6), parameters, 9, 7)
+    follow.solve.copy_(torch.eye(parameters) / 1e6)
+    return follow
+
+
+def test_the_transfer_graph_gives_the_primary_rig_of_the_experts_and_the_hcnns_logits(mira):
     hcnn = Hcnn(SMALL).eval()
     parameters = ("jawOpen", "smile_L", "smile_R")
     rigcnn = RigCnn.from_hcnn(hcnn, "mira", parameters, seed=0).eval()
-    follow = GeometricFollow(FollowConfig(stiffness=1e6), 3, 9, 7)  # the expert's rig, unmoved
-    follow.solve.copy_(torch.eye(3) / 1e6)
+    primary_rig = ExpressiveRig(ExpressiveConfig(), unmoving_follow(3), torch.linspace(0.5, 1.5, 7), neutral=4)
     cmlp = Cmlp(CmlpConfig("mira", "bruno", parameters, ("x",))).eval()
-    graph = TransferGraph(hcnn, rigcnn, follow, {"bruno": cmlp}).eval()
+    graph = TransferGraph(hcnn, rigcnn, primary_rig, {"bruno": cmlp}).eval()
     images = torch.rand(5, 1, 48, 48)
+    geometry = torch.randn(5, 9)
     with torch.no_grad():
-        expression, primary, secondary = graph(images, torch.zeros(5, 9))
+        expression, primary, secondary = graph(images, geometry, torch.ones(5, 1))
+        _, bolder, bolder_secondary = graph(images, geometry, torch.full((5, 1), 1.5))
         logits = (hcnn(images) + hcnn(images.flip(-1))) / 2
         mirrored = rigcnn(images.flip(-1))[:, :, [0, 2, 1]]  # left and right swapped
         experts = (rigcnn(images) + mirrored) / 2
-    assert torch.allclose(expression, torch.softmax(logits, 1), atol=1e-6)
-    assert torch.allclose(primary, RigCnn.select(experts, logits.argmax(1)), atol=1e-5)
-    assert torch.allclose(secondary, cmlp(primary), atol=1e-6)
+        assert torch.allclose(expression, torch.softmax(logits, 1), atol=1e-6)
+        assert torch.allclose(primary, primary_rig(experts, logits, geometry), atol=1e-5)
+        assert torch.allclose(secondary, cmlp(primary), atol=1e-6)
+        assert torch.allclose(bolder, (1.5 * primary).clamp(0, 1), atol=1e-6)
+        assert torch.allclose(bolder_secondary, cmlp(bolder), atol=1e-6)

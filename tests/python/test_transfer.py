@@ -203,6 +203,31 @@ def test_transfer_prints_every_characters_rig(quick_pipeline, photos, exprgen_co
 
 
 @needs_data
+def test_expressiveness_scales_every_characters_rig_and_is_refused_out_of_range(quick_pipeline, photos,
+                                                                                exprgen_command):
+    def rigs(expressiveness: str) -> dict:
+        result = run_cli(exprgen_command, "transfer", str(photos / "one.jpg"), "--json", "--expressiveness",
+                         expressiveness, models=quick_pipeline["models"])
+        assert result.returncode == 0, result.stderr
+        return json.loads(result.stdout)["rigs"]
+
+    trained, bolder, none = rigs("1"), rigs("1.8"), rigs("0")
+    manifest = json.loads((quick_pipeline["models"] / "manifest.json").read_text())
+    primary = next(c["name"] for c in manifest["characters"] if c["role"] == "primary")
+    # The primary's rig is scaled and clipped; 0 is its rest pose.
+    for name, value in trained[primary].items():
+        assert abs(bolder[primary][name] - min(1.0, 1.8 * value)) < 1e-3, name
+    assert all(value == 0 for value in none[primary].values())
+    assert sum(bolder[primary].values()) > sum(trained[primary].values())
+    # The secondaries follow the primary through their C-MLPs.
+    assert any(bolder[name] != trained[name] for name in trained if name != primary)
+    refused = run_cli(exprgen_command, "transfer", str(photos / "one.jpg"), "--expressiveness", "3",
+                      models=quick_pipeline["models"])
+    assert refused.returncode != 0 and "expressiveness must be from 0 to 2 (1 is the trained strength), not 3" \
+        in refused.stderr
+
+
+@needs_data
 def test_transfer_reports_no_face_and_bad_files_and_fails_for_them(quick_pipeline, photos, exprgen_command):
     result = run_cli(exprgen_command, "transfer", str(photos / "empty.png"), str(photos / "broken.jpg"),
                      str(photos / "missing.png"), "--json", models=quick_pipeline["models"])

@@ -7,7 +7,7 @@ import numpy as np
 from exprgen.geometry.features import FEATURES
 from exprgen.transfer import evaluate  # its TestSet by module, or pytest would collect it as a test class
 from exprgen.transfer.evaluate import (MethodResult, SetResult, TransferEvaluation, agreement, class_mean,
-                                       geometric_correlation)
+                                       geometric_correlation, rig_strength)
 from exprgen.transfer.report import summarise, write_report
 
 CLASSES = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
@@ -34,7 +34,7 @@ def made_up_evaluation() -> TransferEvaluation:
     }
     test_set = evaluate.TestSet("made-up", "none", None, "made up")
     result = SetResult(test_set, hcnn, one_hot(hcnn), human, mirror, methods)
-    return TransferEvaluation(CLASSES, "mira", None, ["mira"], [result])
+    return TransferEvaluation(CLASSES, "mira", None, ["mira"], [result], {"mira": np.full(len(CLASSES), 0.5)})
 
 
 def test_agreement_is_per_class_then_averaged():
@@ -80,3 +80,26 @@ def test_the_report_says_which_targets_are_met(tmp_path):
     assert "| mira: mean geometric correlation at least 0.6 | yes | 1.00 |" in readme
     assert "exprgen (mirror measurement)" in readme
     assert json.loads((tmp_path / "results.json").read_text())["characters"]["mira"]["exprgen"]["readers"]
+
+
+def test_rig_strength_is_measured_on_clearly_read_faces_against_their_classes_middle_pose():
+    human = one_hot(np.array([3, 3, 3, 3, 0, 4]))
+    human[3] = 0.5 * human[3] + 0.5 / len(CLASSES)  # a face read as joy with 0.57 only: left out
+    rigs = np.array([[0.5, 0.5], [0.2, 0.2], [1.0, 0.0], [0.0, 0.0], [0.3, 0.3], [0.0, 0.0]])
+    middle = np.array([1.0, 1, 1, 1.0, 0.3, 1, 1])
+    strength = rig_strength(rigs, human, middle, neutral=4)
+    joy = strength["per_class"][3]
+    assert joy == {"faces": 3, "median": 1.0, "at_least_0_8": 2 / 3}
+    assert strength["per_class"][0] == {"faces": 1, "median": 0.6, "at_least_0_8": 0.0}
+    assert strength["per_class"][4] is None and strength["per_class"][1] is None
+
+
+def test_the_report_checks_every_characters_rig_strength(tmp_path):
+    write_report(made_up_evaluation(), tmp_path)
+    readme = (tmp_path / "README.md").read_text()
+    summary = json.loads((tmp_path / "results.json").read_text())
+    medians = [v["median"] for v in summary["characters"]["mira"]["exprgen"]["strength"]["per_class"] if v]
+    met = "yes" if min(medians) >= 0.9 else "**no**"
+    assert f"| mira: rig strength, every class: median at least 0.9 of its middle key pose | {met} | " \
+           f"lowest {min(medians):.2f} |" in readme
+    assert "## Rig strength" in readme

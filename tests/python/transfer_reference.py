@@ -42,6 +42,10 @@ def crops() -> list[tuple[str, np.ndarray, np.ndarray]]:
             ("photo-crop", face.crop, face.landmarks)]
 
 
+BOLDER = 1.5
+"""An expressiveness past the trained strength, for the rigs under "bolder"."""
+
+
 def main(out_dir: Path, models_dir: Path) -> None:
     torch.set_num_threads(1)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -50,6 +54,7 @@ def main(out_dir: Path, models_dir: Path) -> None:
     batch = np.stack([crop for _, crop, _ in cases])  # (N, 48, 48)
     geometry = np.concatenate([face_geometry(landmarks) for _, _, landmarks in cases])  # (N, features)
     transfer = networks.transfer(batch, geometry)
+    bolder = networks.transfer(batch, geometry, BOLDER)
     perceived = networks.perceive(batch, networks.primary)  # read against the primary's rest pose
     written = []
     for index, (name, crop, landmarks) in enumerate(cases):
@@ -66,6 +71,8 @@ def main(out_dir: Path, models_dir: Path) -> None:
                 "rigs": {character: dict(zip(networks.parameters[character], rig[index].tolist()))
                          for character, rig in transfer.rigs.items()},
             },
+            "bolder": {character: dict(zip(networks.parameters[character], rig[index].tolist()))
+                       for character, rig in bolder.rigs.items()},
             "perceive": {"expression": dict(zip(networks.classes, perceived[index].tolist()))},
         })
     (out_dir / "cases.json").write_text(json.dumps(written))

@@ -96,6 +96,19 @@ describe('ExpressionTransfer (JS) against Python', () => {
     }
   }, 60_000);
 
+  it("gives Python's rigs at another expressiveness, stronger than at the trained one", async () => {
+    expect(transfer.expressivenessRange).toEqual([0, 2]);
+    for (const testCase of cases) {
+      const { rigs } = await transfer.transfer(cropOf(testCase), testCase.landmarks, { expressiveness: 1.5 });
+      for (const [character, rig] of Object.entries(testCase.bolder)) {
+        expect(maxDifference(rigs[character], rig), `${testCase.name} ${character}`).toBeLessThan(TOLERANCE);
+      }
+      const primary = manifestJson.characters[0].name;
+      const strength = (rig) => Object.values(rig).reduce((sum, value) => sum + value, 0);
+      expect(strength(rigs[primary])).toBeGreaterThan(strength(testCase.transfer.rigs[primary]));
+    }
+  }, 60_000);
+
   it("gives Python's SCNN probabilities, read against the primary's rest crop", async () => {
     for (const testCase of cases) {
       const { expression } = await transfer.perceive(cropOf(testCase), manifestJson.characters[0].name);
@@ -209,11 +222,28 @@ describe('ExpressionTransfer refuses', () => {
     );
   });
 
-  it('a transfer network without its geometry input', async () => {
+  it('a transfer network without its expressiveness input', async () => {
     const json = withTransferEntry((entry) => entry.inputs.pop());
     await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
-      'ExpressionTransfer: the transfer network must have 2 inputs, the first of (batch, 1, size, size) gray crops',
+      'ExpressionTransfer: the transfer network must have 3 inputs, the first of (batch, 1, size, size) gray crops',
     );
+  });
+
+  it('an expressiveness input without its range', async () => {
+    const json = withTransferEntry((entry) => {
+      delete entry.inputs[2].range;
+    });
+    await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
+      'ExpressionTransfer: the transfer network\'s input "expressiveness" must be the expressiveness, (batch, 1) '
+      + 'with a range around 1',
+    );
+  });
+
+  it('an expressiveness out of range, naming the range', async () => {
+    for (const value of [-0.5, 2.5, Number.NaN, '1']) {
+      await expect(transfer.transfer(cropOf(cases[0]), cases[0].landmarks, { expressiveness: value }))
+        .rejects.toThrow('ExpressionTransfer: expressiveness must be a number from 0 to 2 (1 is the trained strength)');
+    }
   });
 
   it('a face without its face-mesh landmarks, naming the option that gives them', async () => {

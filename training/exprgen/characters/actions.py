@@ -140,8 +140,9 @@ class ActionField:
         travel = self.model.spec.brow_travel
         d = self.zeros()
         index, s = self._brow(side)
-        d[index, 1] += -0.12 * travel * (1.0 - 0.65 * s)
-        d[index, 0] += -side * 0.06 * travel * (1.0 - s)
+        # Inner ends down far more than outer ones: the slant, not the height, is what reads as a frown.
+        d[index, 1] += -0.19 * travel * (1.0 - 0.8 * s)
+        d[index, 0] += -side * 0.08 * travel * (1.0 - s)
         d[index, 2] += 0.02 * travel
         inner = self._anchor("brow_inner", side)
         glabella = inner * np.array([0.4, 1.0, 1.0])

@@ -32,23 +32,23 @@ def pose(intensity: float, actions: dict[str, float]) -> dict:
 
 PROTOTYPES: dict[str, list[dict]] = {
     "anger": [
-        pose(0.35, both(AU4=0.45, AU7=0.35, AU24=0.35)),
-        pose(0.65, both(AU4=0.75, AU5=0.3, AU7=0.5, AU24=0.7)),
-        pose(1.0, both(AU4=1.0, AU5=0.45, AU7=0.55, AU10=0.65, AU20=0.35, AU26=0.45, AU9=0.25)),
+        pose(0.35, both(AU4=0.75, AU7=0.5, AU24=0.5)),
+        pose(0.65, both(AU4=0.95, AU5=0.3, AU7=0.6, AU24=0.8, AU9=0.15)),
+        pose(1.0, both(AU4=1.0, AU5=0.45, AU7=0.6, AU10=0.65, AU20=0.35, AU26=0.45, AU9=0.25)),
     ],
     "disgust": [
-        pose(0.35, {**both(AU9=0.35, AU15=0.2), "AU10_L": 0.45, "AU10_R": 0.25}),
-        pose(0.65, {**both(AU15=0.4, AU17=0.35), "AU9_L": 0.8, "AU9_R": 0.55, "AU10_L": 0.75, "AU10_R": 0.4}),
+        pose(0.35, {**both(AU9=0.6, AU15=0.3), "AU10_L": 0.7, "AU10_R": 0.45}),
+        pose(0.65, {**both(AU15=0.5, AU17=0.4), "AU9_L": 0.9, "AU9_R": 0.7, "AU10_L": 0.9, "AU10_R": 0.6}),
         pose(1.0, {**both(AU9=1.0, AU15=0.6, AU16=0.4, AU26=0.12), "AU10_L": 1.0, "AU10_R": 0.7}),
     ],
     "fear": [
-        pose(0.35, both(AU1=0.5, AU2=0.2, AU4=0.3, AU5=0.45, AU20=0.45)),
-        pose(0.65, both(AU1=0.85, AU2=0.45, AU4=0.5, AU5=0.8, AU20=0.75, AU26=0.25)),
+        pose(0.35, both(AU1=0.85, AU2=0.5, AU4=0.5, AU5=0.85, AU20=0.75, AU26=0.2)),
+        pose(0.65, both(AU1=0.9, AU2=0.55, AU4=0.55, AU5=0.9, AU20=0.85, AU26=0.35)),
         pose(1.0, both(AU1=1.0, AU2=0.6, AU4=0.6, AU5=1.0, AU20=1.0, AU26=0.5, AU16=0.35)),
     ],
     "joy": [
-        pose(0.35, both(AU12=0.45, AU6=0.35)),
-        pose(0.65, both(AU12=0.8, AU6=0.65, AU26=0.12)),
+        pose(0.35, both(AU12=0.7, AU6=0.55)),
+        pose(0.65, both(AU12=0.9, AU6=0.8, AU26=0.2)),
         pose(1.0, both(AU12=1.0, AU6=1.0, AU26=0.5, AU10=0.25)),
     ],
     "neutral": [
@@ -57,13 +57,13 @@ PROTOTYPES: dict[str, list[dict]] = {
         pose(0.2, both(AU43=0.08, AU24=0.12, AU26=0.05)),
     ],
     "sadness": [
-        pose(0.35, both(AU1=0.6, AU4=0.2, AU15=0.35)),
-        pose(0.65, both(AU1=0.85, AU4=0.4, AU15=0.65, AU17=0.4, AU43=0.2)),
+        pose(0.35, both(AU1=0.95, AU4=0.4, AU15=0.75, AU17=0.4, AU43=0.15)),
+        pose(0.65, both(AU1=1.0, AU4=0.45, AU15=0.9, AU17=0.55, AU43=0.25)),
         pose(1.0, both(AU1=1.0, AU4=0.5, AU15=1.0, AU17=0.7, AU43=0.35, AU20=0.2)),
     ],
     "surprise": [
-        pose(0.35, both(AU1=0.4, AU2=0.4, AU5=0.4, AU26=0.22)),
-        pose(0.65, both(AU1=0.75, AU2=0.75, AU5=0.7, AU26=0.55)),
+        pose(0.35, both(AU1=0.65, AU2=0.65, AU5=0.6, AU26=0.4)),
+        pose(0.65, both(AU1=0.85, AU2=0.85, AU5=0.8, AU26=0.7)),
         pose(1.0, both(AU1=1.0, AU2=1.0, AU5=1.0, AU26=0.95)),
     ],
 }

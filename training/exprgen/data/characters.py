@@ -31,6 +31,7 @@ from exprgen.data.expressions import IMAGE_SIZE, expression_classes
 from exprgen.errors import UserError
 from exprgen.face.align import aligned_crop, crop_matrix
 from exprgen.geometry.character import CharacterGeometry
+from exprgen.geometry.visibility import VISIBILITY_RENDER_SIZE, VISIBLE_PIXELS, PoseVisibility
 from exprgen.manifest import read_manifest, write_atomically
 from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH, MODELS_DIR
 from exprgen.render.rigs import character_entry
@@ -38,7 +39,7 @@ from exprgen.render.rigs import character_entry
 CACHE_DIR = DATA_CACHE_DIR / "characters"
 # Bump when sampling, rendering or cropping changes in a way the config does not show, so stale caches are
 # rebuilt rather than read.
-CACHE_VERSION = 2  # 2: the rest pose's crop
+CACHE_VERSION = 3  # 2: the rest pose's crop; 3: visible expressive samples, faint ones neutral
 # Rigs per render_frames call: one progress-bar step, a few seconds of rendering.
 RENDER_CHUNK = 256
 NEUTRAL = "neutral"
@@ -49,10 +50,8 @@ class RigSampling:
     """How rigs are drawn around the key-pose library (see sample_rigs)."""
 
     # Scale applied to a key pose's rig: below 1 a fainter version of it, above 1 a stronger one (clipped).
+    # A scaled pose a person would not see (exprgen.geometry.visibility) is drawn again.
     intensity: tuple[float, float] = (0.4, 1.3)
-    # Lowest key-pose intensity times scale: the faint poses (0.35) are not scaled down to where they no
-    # longer read as their class (0.4 x 0.35 = 0.14 would be a twitch).
-    min_intensity: float = 0.25
     # Chance of mixing in another key pose of the same class, and its largest weight (label unchanged).
     same_class_blend: float = 0.3
     same_class_weight: float = 0.5
@@ -65,6 +64,12 @@ class RigSampling:
     noise_used: float = 0.08
     noise_unused: float = 0.025
     noise_neutral: float = 0.025
+    # Share of the neutral samples that are an expressive pose too faint to see, scaled to between these
+    # fractions of the visibility threshold: what a person calls neutral, so the SCNN learns to call it so.
+    faint_neutral: float = 0.35
+    faint_visibility: tuple[float, float] = (0.3, 0.9)
+    # Draws of an expressive sample before giving up on a class none of whose poses can be seen.
+    visible_tries: int = 100
 
 
 @dataclass(frozen=True)
@@ -112,7 +117,6 @@ class KeyPoseLibrary:
 
     rigs: np.ndarray  # (K, P) float64, in parameter order
     labels: np.ndarray  # (K,) int64 class indices
-    intensities: np.ndarray  # (K,) float64, as the expression sheet rates them
 
     @classmethod
     def from_entry(cls, entry: dict, classes: tuple[str, ...]) -> "KeyPoseLibrary":
@@ -126,42 +130,67 @@ class KeyPoseLibrary:
         return cls(
             np.array([[pose["rig"].get(name, 0.0) for name in parameters] for pose in poses], dtype=np.float64),
             np.array([classes.index(pose["class"]) for pose in poses], dtype=np.int64),
-            np.array([pose["intensity"] for pose in poses], dtype=np.float64),
         )
 
 
 def sample_rigs(
-    entry: dict, count: int, rng: np.random.Generator, sampling: RigSampling = RigSampling()
+    entry: dict, count: int, rng: np.random.Generator, sampling: RigSampling = RigSampling(),
+    visibility: PoseVisibility | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """`count` rigs around the key poses of a manifest character entry: (count, P) float32 in [0, 1], in
     parameter order, and their (count,) int64 labels, indices into expression_classes().
 
     Classes are balanced (their counts differ by at most one), in random order. A sample of an expressive
     class is one of the class's key poses, maybe blended with another pose, scaled and noised (see
-    RigSampling); a neutral one is a neutral key pose (the rest pose, a slight blink, lips barely pressed)
-    with small noise only, as a face at rest is never exactly still.
+    RigSampling), drawn again until a person would see it (`visibility`, default: the entry's face mesh
+    from models/); a neutral one is a neutral key pose (the rest pose, a slight blink, lips barely pressed)
+    with small noise only, as a face at rest is never exactly still, or an expressive pose too faint to see.
+
+    UserError when no draw of an expressive class is visible (its key poses are too faint).
     """
     classes = expression_classes()
     library = KeyPoseLibrary.from_entry(entry, classes)
+    visibility = visibility if visibility is not None else PoseVisibility.load(entry)
     neutral = classes.index(NEUTRAL)
     labels = rng.permutation(np.arange(count) % len(classes))
     rigs = np.empty((count, library.rigs.shape[1]), dtype=np.float32)
     for i, label in enumerate(labels):
         if label == neutral:
-            rigs[i] = _neutral_rig(library, neutral, rng, sampling)
+            rigs[i] = _neutral_rig(library, neutral, rng, sampling, visibility)
         else:
-            rigs[i] = _expressive_rig(library, label, neutral, rng, sampling)
+            rigs[i] = _visible_rig(library, label, neutral, rng, sampling, visibility, entry["name"])
     return rigs, labels.astype(np.int64)
 
 
-def _neutral_rig(
-    library: KeyPoseLibrary, neutral: int, rng: np.random.Generator, sampling: RigSampling
-) -> np.ndarray:
+def _neutral_rig(library: KeyPoseLibrary, neutral: int, rng: np.random.Generator, sampling: RigSampling,
+                 visibility: PoseVisibility) -> np.ndarray:
+    if rng.random() < sampling.faint_neutral:
+        expressive = np.setdiff1d(np.unique(library.labels), [neutral])
+        rig = _expressive_rig(library, rng.choice(expressive), neutral, rng, sampling)
+        low, high = sampling.faint_visibility
+        pixels = visibility.pixels(rig)[0]
+        if pixels > 0:  # scaled down to its target, never up: a draw fainter already stays as it is
+            rig = rig * min(1.0, rng.uniform(low, high) * VISIBLE_PIXELS / pixels)
+        # The projection is not quite linear in the rig: shrink until the pose is surely not seen.
+        while visibility.pixels(rig)[0] >= high * VISIBLE_PIXELS:
+            rig = rig * 0.9
+        return rig.astype(np.float32)
     # Neither scaled (its poses are already within 0.15 of rest) nor blended (any expressive pose mixed in
     # would make it read as that pose's class).
     pose = rng.choice(np.flatnonzero(library.labels == neutral))
     rig = library.rigs[pose] + rng.normal(0.0, sampling.noise_neutral, library.rigs.shape[1])
     return np.clip(rig, 0.0, 1.0)
+
+
+def _visible_rig(library: KeyPoseLibrary, label: int, neutral: int, rng: np.random.Generator,
+                 sampling: RigSampling, visibility: PoseVisibility, name: str) -> np.ndarray:
+    for _ in range(sampling.visible_tries):
+        rig = _expressive_rig(library, label, neutral, rng, sampling)
+        if visibility.visible(rig)[0]:
+            return rig
+    raise UserError(f"character {name!r}: no {expression_classes()[label]} pose drawn from its key poses moves "
+                    f"{VISIBLE_PIXELS:g} px in a {VISIBILITY_RENDER_SIZE} px render; strengthen its key poses "
+                    "(exprgen.characters.poses) and run `exprgen characters build`")
 
 
 def _expressive_rig(
@@ -182,8 +211,7 @@ def _expressive_rig(
         others = np.flatnonzero((library.labels != label) & (library.labels != neutral))
         weight = rng.uniform(0.0, sampling.other_class_weight)
         base = (1 - weight) * base + weight * library.rigs[rng.choice(others)]
-    low, high = sampling.intensity
-    scale = rng.uniform(max(low, sampling.min_intensity / library.intensities[pose]), high)
+    scale = rng.uniform(*sampling.intensity)
     sigma = np.where(base > 0, sampling.noise_used, sampling.noise_unused)
     return np.clip(scale * base + rng.normal(0.0, sigma), 0.0, 1.0)
 
@@ -243,7 +271,8 @@ def _render_character(renderer, entry: dict, config: CharacterDatabaseConfig, mo
     name = entry["name"]
     # A generator of its own per character, so a character's samples do not depend on which others are built.
     rng = np.random.default_rng([config.seed, *name.encode()])
-    rigs, labels = sample_rigs(entry, config.images_per_character, rng, config.sampling)
+    rigs, labels = sample_rigs(entry, config.images_per_character, rng, config.sampling,
+                               PoseVisibility.load(entry, models_dir))
     geometry = CharacterGeometry.load(entry, models_dir)
     matrix = character_crop(geometry, config.render_size)
     parameters = geometry.parameters

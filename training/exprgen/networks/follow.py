@@ -107,7 +107,16 @@ class GeometricFollow(nn.Module):
         return ((human_features - self.human_neutral) / self.human_scale).clamp(-GEOMETRY_CLIP, GEOMETRY_CLIP)
 
     def forward(self, rigs: torch.Tensor, classes: torch.Tensor, human_features: torch.Tensor) -> torch.Tensor:
+        """(N, P) rigs of (N,) classes' experts and (N, F) raw human features -> (N, P) followed rigs."""
+        weights = nn.functional.one_hot(classes, len(self.character_means)).to(rigs.dtype)
+        return self.blended(rigs, weights, human_features)
+
+    def blended(self, rigs: torch.Tensor, weights: torch.Tensor, human_features: torch.Tensor) -> torch.Tensor:
+        """The same for rigs blended from several classes' experts by (N, classes) weights summing to 1: the
+        class means are blended by the same weights (one-hot weights are `forward`)."""
         human = self.human_deviations(human_features)
-        target = self.character_means[classes] + self.config.follow * (human - self.human_means[classes])  # (N, F)
+        character_mean = weights @ self.character_means  # (N, F)
+        human_mean = weights @ self.human_means  # (N, F)
+        target = character_mean + self.config.follow * (human - human_mean)  # (N, F)
         pulled = (target - self.bias) @ self.weight.T + self.config.stiffness * rigs  # (N, P)
         return (pulled @ self.solve).clamp(0.0, 1.0)

@@ -6,6 +6,7 @@
     exprgen transfer photo.jpg --method geometric
     exprgen perceive render.png --json      # the SCNN's reading of a character render
     exprgen evaluate transfer               # reports/transfer/
+    exprgen evaluate readability            # reports/readability/: blind sheets, dissolves (--score: names)
 """
 
 import argparse
@@ -35,6 +36,9 @@ def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
     transfer.add_argument("--method", choices=METHODS, default="exprgen",
                           help="exprgen: the networks (default); geometric: the least-squares baseline that only "
                           "matches the face's shape")
+    transfer.add_argument("--expressiveness", type=float, default=1.0,
+                          help="how strongly the characters show the expression: 1 (default) the trained "
+                          "strength, 0.5 half as strong, 2 twice (clipped to each rig's range); exprgen method only")
     transfer.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
     transfer.set_defaults(run=_transfer)
 
@@ -72,6 +76,42 @@ def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
     parser.add_argument("--per-set", type=int, default=600,
                         help="human test images per data set, drawn at random (default: %(default)s)")
     parser.set_defaults(run=_evaluate_transfer)
+
+    readability = evaluate.add_parser(
+        "readability", help="blind sheets for a person to name, and rig continuity on cross-dissolves",
+        description="Without --score: cross-dissolves of CK+ sequences through the networks (the largest rig "
+        "change from one step to the next) and blind sheets (faces' characters and key poses, shuffled and "
+        "numbered, the key apart in key/), with a names file beside each sheet. With --score: the names a "
+        "person wrote, scored against the key.")
+    readability.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
+    readability.add_argument("--out", type=Path, default=REPORTS_DIR / "readability", help="default: %(default)s")
+    readability.add_argument("--per-class", type=int, default=4, help="faces per true class on each face sheet "
+                             "(default: %(default)s)")
+    readability.add_argument("--score", action="store_true",
+                             help="score the names files (`NUMBER CLASS` a line) against the key")
+    readability.add_argument("--named-by", help="with --score: who named the sheets, for the report")
+    readability.set_defaults(run=_evaluate_readability)
+
+
+def _evaluate_readability(args: argparse.Namespace) -> int:
+    from exprgen.transfer.readability import (dissolve_pairs, load_sequences, measure_dissolves,
+                                              measure_faint_readings, score_sheets, write_results, write_sheets)
+    from exprgen.transfer.runtime import TransferNetworks
+
+    if args.score:
+        manifest_classes = TransferNetworks.load(args.models_dir).classes
+        written = write_results(args.out, scores=score_sheets(args.out, manifest_classes), named_by=args.named_by)
+    else:
+        if args.per_class < 1:
+            raise UserError(f"--per-class must be at least 1, not {args.per_class}")
+        networks = TransferNetworks.load(args.models_dir)
+        sequences = load_sequences()
+        written = write_sheets(networks, sequences, args.out, args.per_class)
+        written += write_results(args.out, dissolves=measure_dissolves(networks, dissolve_pairs(sequences)),
+                                 faint=measure_faint_readings(networks))
+    for path in written:
+        print(f"wrote {path}")
+    return 0
 
 
 def _train_all(args: argparse.Namespace) -> int:
@@ -119,6 +159,7 @@ def _transfer(args: argparse.Namespace) -> int:
 
     geometric = args.method == "geometric"
     networks = TransferNetworks.load(args.models_dir)
+    networks.check_expressiveness(args.expressiveness)
     retargeters = geometric_baseline(networks.manifest, args.models_dir) if geometric else None
     # Landmarks for both methods: each follows the face's geometry.
     detector = None if args.face_crop else FacePipeline(FacePipelineOptions(landmarks=True,
@@ -150,7 +191,7 @@ def _transfer(args: argparse.Namespace) -> int:
                 continue
             crop, summary, landmarks = face.crop, face.summary(), face.landmarks
         geometry = face_geometry(landmarks)
-        result = networks.transfer(crop[None], geometry)
+        result = networks.transfer(crop[None], geometry, args.expressiveness)
         expression = {name: round(float(p), 4) for name, p in zip(networks.classes, result.expression[0])}
         rigs = geometric_rigs(networks, retargeters, geometry) if geometric else network_rigs(networks, result)
         if args.json:

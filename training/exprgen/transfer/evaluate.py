@@ -20,6 +20,7 @@ from exprgen.data.characters import character_crop, crop_renders
 from exprgen.data.expressions import load_faces
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.features import FEATURES, geometric_features
+from exprgen.networks.expressive import middle_strengths
 from exprgen.geometry.human import crop_points
 from exprgen.transfer.baseline import geometric_baseline
 from exprgen.transfer.runtime import TransferNetworks
@@ -71,6 +72,9 @@ class TransferEvaluation:
     held_out: str | None
     characters: list[str]
     sets: list[SetResult]
+    middle_strengths: dict[str, np.ndarray]
+    """Each character's (classes,) strength of its classes' middle key poses: what a rig's strength is
+    measured against."""
 
 
 def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> TransferEvaluation:
@@ -117,8 +121,10 @@ def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> Transfer
             results.append(result)
     trained_on = next(e["trainedOn"] for e in networks.manifest["networks"] if e["name"] == "scnn")
     unseen = [name for name in characters if name not in trained_on]
+    middle = {name: middle_strengths(entries[name]["keyPoses"], networks.parameters[name], networks.classes).numpy()
+              for name in characters}
     return TransferEvaluation(networks.classes, networks.primary, unseen[0] if unseen else None, characters,
-                              results)
+                              results, middle)
 
 
 def agreement(reference: np.ndarray, readings: np.ndarray, classes: int) -> tuple[float, list[float | None],
@@ -130,6 +136,25 @@ def agreement(reference: np.ndarray, readings: np.ndarray, classes: int) -> tupl
     np.add.at(confusion, (reference, read), 1)
     per_class = [float(confusion[c, c] / confusion[c].sum()) if confusion[c].sum() else None for c in range(classes)]
     return float((read == reference).mean()), per_class, confusion
+
+
+def rig_strength(rigs: np.ndarray, human: np.ndarray, middle: np.ndarray, neutral: int,
+                 confidence: float = 0.6) -> dict:
+    """How strong the rigs of clearly read faces are: over the faces whose HCNN probability (N, classes)
+    `human` is at least `confidence` for a class other than neutral, each rig's strength (the sum of its
+    parameters) over the strength of the HCNN class's middle key pose (`middle`, (classes,)); per class the
+    face count, the median ratio and the share of faces at 0.8 or more."""
+    top, sure = human.argmax(1), human.max(1) >= confidence
+    ratio = rigs.sum(1) / middle[top]
+    per_class = []
+    for c in range(len(middle)):
+        members = sure & (top == c)
+        if c == neutral or not members.any():
+            per_class.append(None)
+            continue
+        per_class.append({"faces": int(members.sum()), "median": float(np.median(ratio[members])),
+                          "at_least_0_8": float(np.mean(ratio[members] >= 0.8))})
+    return {"confidence": confidence, "per_class": per_class}
 
 
 def class_mean(per_class: list[float | None]) -> float:

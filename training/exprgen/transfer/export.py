@@ -6,10 +6,14 @@ onnxruntime call:
     input       (N, 1, 48, 48)  the HCNN's preprocessing
     geometry    (N, F)          the face's geometric features (exprgen.geometry.features, FEATURES order)
                                 from its face-mesh landmarks
+    expressiveness (N, 1)       how far past the recipe's own strength the characters go: the primary's rig
+                                is multiplied by it (clipped to [0, 1]) before the C-MLPs read it; 1 is
+                                the recipe (exprgen.networks.expressive's gain), 0 rest
     expression  (N, 7)          probabilities in `classes` order (the HCNN, mirror-averaged)
-    rig_<name>  (N, P)          each character's rig in its parameter order: the primary's from the 3D-CNN
-                                expert of the HCNN's class (mirror-averaged, left and right swapped for the
-                                mirror), moved to follow the face's geometry (exprgen.networks.follow); each
+    rig_<name>  (N, P)          each character's rig in its parameter order: the primary's from the 3D-CNN's
+                                class experts (mirror-averaged, left and right swapped for the mirror),
+                                blended by the HCNN's tempered logits, moved to follow the face's geometry and
+                                made as strong as the expression (exprgen.networks.expressive); each
                                 secondary's from its C-MLP on the primary's
 
 The 3D-CNN's convolutions are the HCNN's (frozen in its training), so the graph runs them once per view.
@@ -36,7 +40,7 @@ from exprgen.manifest import read_manifest, update_manifest
 from exprgen.render.rigs import character_entry
 from exprgen.networks.cmlp import Cmlp
 from exprgen.networks.export import HCNN_VIEW_MIRROR, HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked
-from exprgen.networks.follow import GeometricFollow
+from exprgen.networks.expressive import ExpressiveRig
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
 from exprgen.networks.rigcnn import RigCnn, mirror_permutation
@@ -48,6 +52,9 @@ SCNN_FILE = "scnn.onnx"
 JUDGE_FILE = "judge.onnx"
 EXPRESSION_OUTPUT = "expression"
 GEOMETRY_INPUT = "geometry"
+EXPRESSIVENESS_INPUT = "expressiveness"
+MAX_EXPRESSIVENESS = 2.0
+"""The most a user may ask for: past twice the recipe's strength every rig is at its range's end."""
 
 
 def rig_output(character: str) -> str:
@@ -81,30 +88,30 @@ class FacePass(nn.Module):
 
 
 class TransferGraph(nn.Module):
-    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, follow: GeometricFollow, cmlps: dict[str, Cmlp]) -> None:
+    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, primary_rig: ExpressiveRig, cmlps: dict[str, Cmlp]) -> None:
         super().__init__()
         face_pass = FacePass(hcnn, rigcnn)
         self.faces = ViewAveraged(face_pass, HCNN_VIEW_ZOOMS, face_pass.mirror_permutation(), hcnn.config.image_size,
                                   HCNN_VIEW_MIRROR)
         self.classes = rigcnn.config.classes
         self.parameters = len(rigcnn.config.parameters)
-        self.follow = follow
+        self.primary_rig = primary_rig
         self.secondaries = list(cmlps)
         self.cmlps = nn.ModuleList(cmlps.values())
 
-    def forward(self, images: torch.Tensor, geometry: torch.Tensor) -> tuple[torch.Tensor, ...]:
+    def forward(self, images: torch.Tensor, geometry: torch.Tensor,
+                expressiveness: torch.Tensor) -> tuple[torch.Tensor, ...]:
         both = self.faces(images)  # (N, classes + classes * parameters), averaged over the views
         logits = both[:, :self.classes]
         experts = both[:, self.classes:].reshape(-1, self.classes, self.parameters)  # (N, classes, parameters)
-        classes = logits.argmax(1)
-        primary = self.follow(RigCnn.select(experts, classes), classes, geometry)  # (N, parameters)
+        primary = (self.primary_rig(experts, logits, geometry) * expressiveness).clamp(0.0, 1.0)  # (N, parameters)
         return (torch.softmax(logits, dim=1), primary, *(cmlp(primary) for cmlp in self.cmlps))
 
 
 def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[dict]:
     """Write transfer.onnx, scnn.onnx and judge.onnx (each checked against torch) and their manifest entries;
     also the geometric baseline's calibration. Returns the entries."""
-    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.follow, trained.cmlps)
+    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.primary_rig, trained.cmlps)
     primary = trained.rigcnn.config.character
     characters = [primary, *graph.secondaries]
     outputs = [EXPRESSION_OUTPUT, *(rig_output(name) for name in characters)]
@@ -116,8 +123,12 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
         spread = torch.randn(size, len(FEATURES), generator=generator)
         return torch.from_numpy(space.neutral).float() + spread * torch.from_numpy(space.scale).float()
 
+    def plausible_expressiveness(size: int, generator: torch.Generator) -> torch.Tensor:
+        return torch.rand(size, 1, generator=generator) * 2
+
     transfer_bytes = export_checked(graph, models_dir / TRANSFER_FILE, shape, outputs,
-                                    extra_inputs={GEOMETRY_INPUT: plausible_geometry})
+                                    extra_inputs={GEOMETRY_INPUT: plausible_geometry,
+                                                  EXPRESSIVENESS_INPUT: plausible_expressiveness})
     pair_shape = (2, c.image_size, c.image_size)
     scnn_bytes = export_checked(ViewAveraged(trained.scnn), models_dir / SCNN_FILE, pair_shape, [OUTPUT_NAME])
     judge_bytes = export_checked(ViewAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
@@ -136,6 +147,11 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
             "meaning": "the face's geometric features (exprgen.geometry.features), in `features` order, from "
                        "the face-mesh landmarks that `landmarks` names (their indices among the mesh's 468), in "
                        "any one pixel frame: the features are measured in the face's own frame",
+        }, {
+            "name": EXPRESSIVENESS_INPUT, "shape": ["batch", 1], "dtype": "float32", "default": 1.0,
+            "range": [0.0, MAX_EXPRESSIVENESS],
+            "meaning": "multiplies the primary's rig (clipped to [0, 1]) before the secondaries' C-MLPs read it: "
+                       "1 is the recipe's own exaggeration, below it subtler characters, above it bolder ones",
         }],
         "outputs": [{"name": EXPRESSION_OUTPUT, "shape": ["batch", len(classes)], "dtype": "float32",
                      "meaning": "expression probabilities in `classes` order"}]

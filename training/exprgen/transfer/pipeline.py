@@ -30,6 +30,7 @@ from exprgen.geometry.human import crop_points, face_set_points
 from exprgen.geometry.space import GeometrySpace
 from exprgen.manifest import read_manifest
 from exprgen.networks.cmlp import Cmlp, CmlpConfig
+from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, middle_strengths
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
 from exprgen.networks.follow import FollowConfig, GeometricFollow
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
@@ -69,6 +70,9 @@ class PipelineConfig:
     fcnn: FcnnTrainConfig = field(default_factory=FcnnTrainConfig)
     rigcnn: RigTrainConfig = field(default_factory=RigTrainConfig)
     cmlp: CmlpTrainConfig = field(default_factory=CmlpTrainConfig)
+    expressive: ExpressiveConfig = field(default_factory=ExpressiveConfig)
+    """How the primary's rig is made from the 3D-CNN's experts (exprgen.networks.expressive): the graph's, and
+    the C-MLPs' human examples'."""
     seed: int = 0
 
     @classmethod
@@ -97,7 +101,8 @@ class TrainedPipeline:
     judge: Hcnn
     fcnn: FusedSimilarity
     rigcnn: RigCnn
-    follow: GeometricFollow
+    primary_rig: ExpressiveRig
+    """The primary's rig from the experts, the HCNN's logits and the face's geometry."""
     cmlps: dict[str, Cmlp]
     scnn_characters: list[str]
     scnn_variants: list[str]
@@ -232,6 +237,9 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
     follow = GeometricFollow(FollowConfig(**rig_checkpoint["train_config"]["follow"]), len(primary_images.parameters),
                              len(FEATURES), len(classes))
     follow.load_state_dict(rig_checkpoint["follow"])
+    primary_rig = ExpressiveRig(config.expressive, follow,
+                                middle_strengths(entries[primary]["keyPoses"], list(primary_images.parameters), classes),
+                                classes.index("neutral"))
 
     held_out = config.scnn.held_out
 
@@ -241,7 +249,7 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
         also learns from the f-CNN's humans: each human's followed 3D-CNN rig, paired as its best-matching
         primary image is. As many humans per HCNN class as the database has images per class (with repeats
         where a class has fewer: the HCNN rarely answers disgust), so no class's pairs outweigh another's."""
-        rigs, matches = _primary_rigs(rigcnn, follow, fcnn, geometry_side, target_side,
+        rigs, matches = _primary_rigs(hcnn, rigcnn, primary_rig, fcnn, geometry_side, target_side,
                                       torch.from_numpy(geometry_humans.features).float())
         drawn = balanced_draw(geometry_side.classes.numpy(), len(primary_images) // len(classes), config.seed)
         return rigs[drawn], matches[drawn]
@@ -264,11 +272,12 @@ def train_all(config: PipelineConfig, runs_dir: Path, hcnn_run: Path, command: s
             model_config = CmlpConfig(primary, name, primary_images.parameters, database[name].parameters)
             return train_cmlp(config.cmlp, model_config, inputs, targets, path, command)[1]
 
-        checkpoint, _ = stage(f"cmlp-{name}", config.cmlp, [scnn_key, database_key, rig_key], keyed(train_pair))
+        checkpoint, _ = stage(f"cmlp-{name}", config.cmlp,
+                              [scnn_key, database_key, rig_key, config.expressive.as_dict()], keyed(train_pair))
         cmlps[name] = Cmlp(CmlpConfig.from_dict(checkpoint["model_config"]))
         cmlps[name].load_state_dict(checkpoint["model"])
         cmlps[name].eval()
-    return TrainedPipeline(hcnn.eval(), scnn, judge, fcnn, rigcnn, follow, cmlps, scnn_checkpoint["characters"],
+    return TrainedPipeline(hcnn.eval(), scnn, judge, fcnn, rigcnn, primary_rig, cmlps, scnn_checkpoint["characters"],
                            scnn_checkpoint["variants"], {name: images.rest for name, images in database.items()},
                            held_out, human_space, history)
 
@@ -347,12 +356,12 @@ def _rig_examples(hcnn: Hcnn, fcnn: FusedSimilarity, inputs: torch.Tensor, geome
 
 
 @torch.no_grad()
-def _primary_rigs(rigcnn: RigCnn, follow: GeometricFollow, fcnn: FusedSimilarity, humans: Side, characters: Side,
-                  geometry: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    """The (N, P) primary rigs the 3D-CNN gives `humans` (their class's expert, followed by their (N, F) raw
-    `geometry`) and the (N,) index of the primary image the f-CNN matches best to each within its class (the
-    expert's training target)."""
-    rigs = follow(RigCnn.select(rigcnn.forward_head(humans.features), humans.classes), humans.classes, geometry)
+def _primary_rigs(hcnn: Hcnn, rigcnn: RigCnn, primary_rig: ExpressiveRig, fcnn: FusedSimilarity, humans: Side,
+                  characters: Side, geometry: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    """The (N, P) primary rigs the transfer graph gives `humans` (their experts, blended, followed by their
+    (N, F) raw `geometry` and intensified) and the (N,) index of the primary image the f-CNN matches best to
+    each within its class (the expert's training target)."""
+    rigs = primary_rig(rigcnn.forward_head(humans.features), hcnn.forward_head(humans.features), geometry)
     matches = best_matches(fcnn, humans.features, characters.features, (humans.classes, characters.classes))
     return rigs.numpy(), matches.numpy()
 

@@ -10,10 +10,10 @@ import numpy as np
 from exprgen.geometry.features import FEATURES
 from exprgen.networks.report import SHORT_NAMES, draw_bars, draw_matrix
 from exprgen.transfer.evaluate import (METHODS, READERS, TransferEvaluation, agreement, class_mean, consistency,
-                                       correlation_mean, geometric_correlation)
+                                       correlation_mean, geometric_correlation, rig_strength)
 
 TARGETS = {"primary": 0.90, "secondary": 0.85, "true_label_gap": 0.05, "over_baseline": 0.10,
-           "geometric_correlation": 0.6}
+           "geometric_correlation": 0.6, "strength_median": 0.9, "strength_share": 0.8}
 
 
 def summarise(evaluation: TransferEvaluation) -> dict:
@@ -57,6 +57,8 @@ def summarise(evaluation: TransferEvaluation) -> dict:
                 "geometric_correlation_mirror": mirror_correlation,
                 "geometric_correlation_mirror_mean": correlation_mean(mirror_correlation),
                 "consistency": consistency(rigs, hcnn_class, k),
+                "strength": rig_strength(rigs, pooled["human"], evaluation.middle_strengths[name],
+                                         evaluation.classes.index("neutral")),
             }
     return out
 
@@ -141,6 +143,14 @@ def markdown(evaluation: TransferEvaluation, summary: dict) -> str:
     value = exprgen[primary]["geometric_correlation_mean"]
     checks.append((f"{primary}: mean geometric correlation at least 0.6",
                    value is not None and value >= TARGETS["geometric_correlation"], f"{value:.2f}" if value else "–"))
+    for name, m in exprgen.items():
+        strength = [v for v in m["strength"]["per_class"] if v is not None]
+        lowest_median = min(v["median"] for v in strength)
+        lowest_share = min(v["at_least_0_8"] for v in strength)
+        checks.append((f"{name}: rig strength, every class: median at least 0.9 of its middle key pose",
+                       lowest_median >= TARGETS["strength_median"], f"lowest {lowest_median:.2f}"))
+        checks.append((f"{name}: rig strength, every class: at least 80% of faces at 0.8 of it",
+                       lowest_share >= TARGETS["strength_share"], f"lowest {_pct(lowest_share)}%"))
     lines += ["| target | met | measured |", "|---|---|---:|"]
     lines += [f"| {text} | {'yes' if met else '**no**'} | {measured} |" for text, met, measured in checks]
     lines += ["", "## Agreement per class (SCNN)", "", "| character | method | " + " | ".join(short) + " |",
@@ -171,6 +181,19 @@ def markdown(evaluation: TransferEvaluation, summary: dict) -> str:
                   for key in keys for method in METHODS]
         label = feature or "**mean**"
         lines.append(f"| {label} | " + " | ".join("–" if v is None else f"{v:.2f}" for v in values) + " |")
+    confidence = c[primary]["exprgen"]["strength"]["confidence"]
+    lines += ["", "## Rig strength", "",
+              f"For the faces the HCNN reads as an expression with probability at least {confidence}: each rig's "
+              "strength (the sum of its parameters) over that of the class's middle key pose (`<class>-2`), median "
+              "and share of faces at 0.8 or more (neutral left out: its middle pose is a slight blink a neutral "
+              "face need not show). Faces per class in brackets.", "",
+              "| character | method | " + " | ".join(s for s, cl in zip(short, classes) if cl != "neutral") + " |",
+              "|---|---|" + "---:|" * (len(classes) - 1)]
+    for name in evaluation.characters:
+        for method in METHODS:
+            cells = [f"{v['median']:.2f} / {_pct(v['at_least_0_8'])}% ({v['faces']})" if v else "–"
+                     for v, cl in zip(c[name][method]["strength"]["per_class"], classes) if cl != "neutral"]
+            lines.append(f"| {name} | {method} | " + " | ".join(cells) + " |")
     lines += ["", f"## Consistency across people (Fig. 7, {primary})", "",
               "Mean distance between the rigs of two people the HCNN gives the same class, beside the mean distance "
               "between rigs of different classes: the lower the first against the second, the more alike one "

@@ -41,6 +41,7 @@ class TransferNetworks:
     def __init__(self, models_dir: Path = MODELS_DIR, threads: int = 1) -> None:
         import onnxruntime
 
+        self.models_dir = models_dir
         self.manifest = read_manifest(models_dir / "manifest.json")
         self.classes = tuple(self.manifest["classes"])
         self.entries = {entry["name"]: entry for entry in self.manifest.get("networks", [])}
@@ -61,6 +62,11 @@ class TransferNetworks:
         self.rig_outputs = {o["character"]: o["name"] for o in outputs if "character" in o}
         self.parameters = {o["character"]: o["parameters"] for o in outputs if "character" in o}
         self.primary = self.entries["transfer"]["primary"]
+        expressiveness = next((i for i in self.entries["transfer"]["inputs"] if i["name"] == "expressiveness"), None)
+        if expressiveness is None:
+            raise UserError(f"{models_dir}/manifest.json's transfer network takes no expressiveness; run "
+                            "`exprgen train all` to export it again")
+        self.expressiveness_range = tuple(expressiveness["range"])
         size = self.entries["scnn"]["inputs"][0]["shape"][-1]
         self.rest_crops = {name: np.frombuffer(base64.b64decode(data), dtype=np.uint8).reshape(size, size)
                            for name, data in self.entries["scnn"].get("restCrops", {}).items()}
@@ -76,18 +82,28 @@ class TransferNetworks:
                  for i in range(0, len(images), BATCH)]
         return [np.concatenate([part[k] for part in parts]) for k in range(len(outputs))]
 
-    def transfer(self, crops: np.ndarray, geometry: np.ndarray) -> TransferResult:
+    def transfer(self, crops: np.ndarray, geometry: np.ndarray, expressiveness: float = 1.0) -> TransferResult:
         """(N, 48, 48) uint8 aligned face crops (not equalized) and the faces' (N, F) geometric features
         (exprgen.geometry.features, from their face-mesh landmarks) -> expression probabilities and every
-        rig."""
+        rig. `expressiveness` multiplies the primary's rig before the secondaries are made from it (1: the
+        recipe's strength; from 0 to the manifest's range)."""
         geometry = np.asarray(geometry, dtype=np.float32)
         if geometry.shape != (len(crops), len(FEATURES)):
             raise ValueError(f"TransferNetworks.transfer: geometry must be ({len(crops)}, {len(FEATURES)}), one "
                              f"row of features per crop, not {geometry.shape}")
+        self.check_expressiveness(expressiveness)
         names = list(self.rig_outputs)
         expression, *rigs = self._run("transfer", network_input(crops).numpy(),
-                                      ["expression", *(self.rig_outputs[n] for n in names)], geometry=geometry)
+                                      ["expression", *(self.rig_outputs[n] for n in names)], geometry=geometry,
+                                      expressiveness=np.full((len(crops), 1), expressiveness, dtype=np.float32))
         return TransferResult(expression, dict(zip(names, rigs)))
+
+    def check_expressiveness(self, value: float) -> None:
+        """UserError unless `value` is in the transfer network's expressiveness range."""
+        low, high = self.expressiveness_range
+        if not low <= value <= high:
+            raise UserError(f"expressiveness must be from {low:g} to {high:g} (1 is the trained strength), not "
+                            f"{value:g}")
 
     def perceive(self, crops: np.ndarray, rest: str | np.ndarray, reader: str = "scnn") -> np.ndarray:
         """(N, 48, 48) uint8 aligned crops of one character -> (N, classes) probabilities of `reader`.

@@ -37,6 +37,8 @@ const KEEPS = 'The character keeps its expression.';
  * - `photo-input` (boolean, property `photoInput`): a "Your face" button over the character that opens a
  *   picture of the visitor's; a picture dropped on the character is read too.
  * - `camera-input` (boolean, property `cameraInput`): a "Camera" button that starts and stops the camera.
+ * - `expressiveness` (a number from 0 to 2, default 1): how strongly the character shows the face's
+ *   expression; a value out of range is refused at the next picture, with its notice.
  * - `showPhoto(source)`, `startCamera()`, `stopCamera()`: the same from the page's code.
  *
  * Each picture or camera frame read dispatches `transfer` (a CustomEvent whose `detail` is a
@@ -50,7 +52,7 @@ const KEEPS = 'The character keeps its expression.';
 export const FaceFeature = (Base) => class extends Base {
   /** @returns {string[]} */
   static get observedAttributes() {
-    return [...super.observedAttributes, 'photo', 'photo-input', 'camera-input'];
+    return [...super.observedAttributes, 'photo', 'photo-input', 'camera-input', 'expressiveness'];
   }
 
   constructor() {
@@ -106,6 +108,21 @@ export const FaceFeature = (Base) => class extends Base {
     this.toggleAttribute('photo-input', Boolean(value));
   }
 
+  /**
+   * How strongly the character shows the face's expression: 1 (the default) the trained strength, 0.5 half
+   * as strong, 2 twice (clipped to the rig's range). Read at each picture or frame.
+   *
+   * @type {number}
+   */
+  get expressiveness() {
+    const value = this.getAttribute('expressiveness');
+    return value === null || value.trim() === '' ? 1 : Number(value);
+  }
+
+  set expressiveness(value) {
+    this.setAttribute('expressiveness', String(value));
+  }
+
   /** @type {boolean} */
   get cameraInput() {
     return this.hasAttribute('camera-input');
@@ -146,7 +163,7 @@ export const FaceFeature = (Base) => class extends Base {
         readPixels(typeof source === 'string' ? await fetchPicture(source) : source),
         this.#networks(),
       ]);
-      const reading = await photos.read(pixels);
+      const reading = await photos.read(pixels, { expressiveness: this.#expressivenessFor(photos) });
       if (token !== this.#token || model !== this.model) return null;
       if (reading === null) {
         this.showNotice(`No face found in ${name}. Use a photo of a face seen from the front and well lit; ${
@@ -195,7 +212,8 @@ export const FaceFeature = (Base) => class extends Base {
     this.showNotice('Looking for a face…', { isError: false });
     camera.onFrame(async () => {
       try {
-        const frame = await photos.read(await readPixels(camera.video));
+        const frame = await photos.read(await readPixels(camera.video),
+          { expressiveness: this.#expressivenessFor(photos) });
         if (token !== this.#token) return;
         if (frame === null) {
           this.showNotice('No face in view: face the camera, in good light.', { isError: false });
@@ -244,6 +262,11 @@ export const FaceFeature = (Base) => class extends Base {
       if (previous !== value && this.model && value) this.#showPhotoAttribute();
       return;
     }
+    if (name === 'expressiveness') {
+      // Shown from the next picture or frame on; a picture already shown is read again at the new strength.
+      if (previous !== value && this.model && this.photo) this.#showPhotoAttribute();
+      return;
+    }
     if (name === 'photo-input' || name === 'camera-input') {
       this.#picker.hidden = !this.photoInput;
       this.#cameraButton.hidden = !this.cameraInput;
@@ -273,6 +296,17 @@ export const FaceFeature = (Base) => class extends Base {
         + 'own (`src`); set `character` instead');
     }
     return model;
+  }
+
+  /** The `expressiveness` attribute, checked against the networks' range. */
+  #expressivenessFor(photos) {
+    const value = this.expressiveness;
+    const [low, high] = photos.transfer.expressivenessRange;
+    if (!(Number.isFinite(value) && value >= low && value <= high)) {
+      throw new Error(`exprgen-character: expressiveness must be a number from ${low} to ${high} (1 is the trained `
+        + `strength), not ${JSON.stringify(this.getAttribute('expressiveness'))}`);
+    }
+    return value;
   }
 
   /** The face and transfer networks, in a module of their own that is imported at the first picture. */

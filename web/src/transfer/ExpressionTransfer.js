@@ -117,6 +117,10 @@ export class ExpressionTransfer {
     this.cropSize = transfer.size;
     /** The characters the transfer network drives, in its output order. @type {string[]} */
     this.characters = transfer.rigs.map((rig) => rig.character);
+    /**
+     * The expressiveness transfer() takes, `[lowest, highest]` (1 is the trained strength). @type {number[]}
+     */
+    this.expressivenessRange = [...transfer.expressiveness.range];
     this.#transfer = transfer;
     this.#scnn = scnn;
   }
@@ -131,15 +135,26 @@ export class ExpressionTransfer {
    *   equalized (FacePipeline's defaults).
    * @param {number[][]} landmarks - The same face's 468 face-mesh landmarks, `[x, y, z]` in any one pixel
    *   frame (FacePipeline's with its `landmarks` option).
+   * @param {{expressiveness?: number}} [options] - `expressiveness` (default 1, the trained strength):
+   *   multiplies the primary's rig, clipped to its range, before the secondaries are made from it; within
+   *   expressivenessRange.
    * @returns {Promise<Transfer>}
    * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, landmarks that are not
-   *   the face mesh's, or after close().
+   *   the face mesh's, an expressiveness out of range, or after close().
    */
-  async transfer(crop, landmarks) {
+  async transfer(crop, landmarks, { expressiveness = 1 } = {}) {
     const { session, input, geometry, rigs } = this.#open(this.#transfer, 'transfer');
+    const [low, high] = this.expressivenessRange;
+    if (!(typeof expressiveness === 'number' && expressiveness >= low && expressiveness <= high)) {
+      throw new Error(
+        `ExpressionTransfer: expressiveness must be a number from ${low} to ${high} (1 is the trained strength), `
+        + `not ${JSON.stringify(expressiveness)}`,
+      );
+    }
     const outputs = await session.run({
       [input]: this.#tensor(crop, 'transfer'),
       [geometry.input]: geometryTensor(landmarks, geometry.landmarks),
+      [this.#transfer.expressiveness.input]: new ort.Tensor('float32', new Float32Array([expressiveness]), [1, 1]),
     });
     return {
       expression: this.#probabilities(outputs.expression.data),
@@ -271,8 +286,9 @@ export class ExpressionTransfer {
  */
 function describeTransfer(manifest) {
   const entry = findNetwork(manifest, 'transfer');
-  const { input, size } = describeInput(entry, 2);
+  const { input, size } = describeInput(entry, 3);
   const geometry = describeGeometry(entry);
+  const expressiveness = describeExpressiveness(entry);
   expectClassOutput(manifest, entry, 'expression');
   const rigs = entry.outputs.filter((output) => 'character' in output).map((output) => {
     const { name, character, parameters, shape } = output;
@@ -296,7 +312,7 @@ function describeTransfer(manifest) {
   if (rigs.length === 0) {
     throw new Error(`ExpressionTransfer: the transfer network has no rig outputs (with a character); ${RETRAIN}`);
   }
-  return { entry, input, size, geometry, rigs };
+  return { entry, input, size, geometry, expressiveness, rigs };
 }
 
 /**
@@ -348,6 +364,20 @@ function describeInput(entry, count, channels = 1) {
     );
   }
   return { input: entry.inputs[0].name, size: shape[2] };
+}
+
+/** The transfer network's third input: one number a face, with its range. */
+function describeExpressiveness(entry) {
+  const { name, shape, range } = entry.inputs[2];
+  const valid = Array.isArray(shape) && shape.length === 2 && shape[1] === 1 && Array.isArray(range)
+    && range.length === 2 && range.every(Number.isFinite) && range[0] < 1 && range[1] > 1;
+  if (!valid) {
+    throw new Error(
+      `ExpressionTransfer: the transfer network's input "${name}" must be the expressiveness, (batch, 1) with a `
+      + `range around 1, not ${JSON.stringify(entry.inputs[2])}; ${RETRAIN}`,
+    );
+  }
+  return { input: name, range };
 }
 
 /** The transfer network's second input: the features of face/geometry.js from the landmarks it names. */

@@ -76,13 +76,16 @@ export class PhotoTransfer {
    * The largest face of a picture, its expression and every character's rig.
    *
    * @param {Parameters<FacePipeline['detect']>[0]} source - A photo file, something drawable, or RGBA pixels.
+   * @param {{expressiveness?: number}} [options] - `expressiveness` (default 1): how strongly the characters
+   *   show the face's expression, as ExpressionTransfer.transfer() takes it.
    * @returns {Promise<?PhotoReading>} null when the picture has no face.
-   * @throws {Error} `pixels: ...` for a picture that cannot be read; `FacePipeline: ...` after close().
+   * @throws {Error} `pixels: ...` for a picture that cannot be read; `FacePipeline: ...` after close();
+   *   `ExpressionTransfer: ...` for an expressiveness out of range.
    */
-  async read(source) {
+  async read(source, { expressiveness = 1 } = {}) {
     const face = await this.#pipeline.detect(source);
     if (face === null) return null;
-    const { expression, rigs } = await this.transfer.transfer(face.crop, face.landmarks);
+    const { expression, rigs } = await this.transfer.transfer(face.crop, face.landmarks, { expressiveness });
     return { face, expression, rigs };
   }
 

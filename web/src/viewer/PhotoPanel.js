@@ -119,6 +119,20 @@ export class PhotoPanel extends EventTarget {
     sources.className = 'photo-sources';
     sources.append(picker, this.cameraButton);
 
+    /**
+     * How strongly the characters show the face's expression (1: the trained strength).
+     *
+     * @type {HTMLInputElement}
+     */
+    this.expressivenessInput = document.createElement('input');
+    Object.assign(this.expressivenessInput, { type: 'range', min: '0', max: '2', step: '0.05', value: '1' });
+    this.#expressivenessValue = document.createElement('output');
+    this.#expressivenessValue.textContent = '1.00';
+    const expressiveness = document.createElement('label');
+    expressiveness.className = 'photo-expressiveness';
+    expressiveness.append('Expressiveness ', this.expressivenessInput, this.#expressivenessValue);
+    sources.append(expressiveness);
+
     this.#preview = document.createElement('canvas');
     this.#preview.className = 'photo-preview';
     this.#preview.setAttribute('aria-label', 'Your photo, the face the characters follow boxed');
@@ -156,6 +170,9 @@ export class PhotoPanel extends EventTarget {
   #container = null;
   #live = null;
   #smoother = new RigSmoother();
+  #expressivenessValue;
+  /** The last photo's reading, kept (its crop and landmarks, not the photo) to show it at a new expressiveness. */
+  #lastPhoto = null;
 
   /**
    * What the panel shows: `empty`, `working`, `ready` (a face and its expression), `live` (the camera's
@@ -179,6 +196,27 @@ export class PhotoPanel extends EventTarget {
     else this.startCamera();
   };
 
+  #handleExpressiveness = () => {
+    this.#expressivenessValue.textContent = this.expressiveness.toFixed(2);
+    // The camera and a video take it at their next frame; the photo shown is transferred again.
+    if (this.#lastPhoto && this.state === 'ready') {
+      const token = this.#openToken;
+      this.#retransfer(token).catch((error) => {
+        if (token === this.#openToken) this.#setState('error', `Could not show the photo again: ${sentence(error)}`);
+      });
+    }
+  };
+
+  /**
+   * How strongly the characters show the face's expression: 1 the trained strength, 0 rest, 2 twice (each rig
+   * clipped to its range); the slider's value.
+   *
+   * @type {number}
+   */
+  get expressiveness() {
+    return Number(this.expressivenessInput.value);
+  }
+
   /**
    * Puts the panel on the page and listens to its file input.
    *
@@ -190,6 +228,7 @@ export class PhotoPanel extends EventTarget {
     container.append(this.element);
     this.input.addEventListener('change', this.#handleChange);
     this.cameraButton.addEventListener('click', this.#handleCameraClick);
+    this.expressivenessInput.addEventListener('input', this.#handleExpressiveness);
   }
 
   /**
@@ -200,6 +239,7 @@ export class PhotoPanel extends EventTarget {
     this.#stopLive();
     this.input.removeEventListener('change', this.#handleChange);
     this.cameraButton.removeEventListener('click', this.#handleCameraClick);
+    this.expressivenessInput.removeEventListener('input', this.#handleExpressiveness);
     this.element.remove();
     this.#container = null;
   }
@@ -364,12 +404,13 @@ export class PhotoPanel extends EventTarget {
    */
   async #read(pixels, name, source, token, time = 0) {
     const photos = await this.#loadNetworks();
-    const reading = await photos.read(pixels);
+    const reading = await photos.read(pixels, { expressiveness: this.expressiveness });
     if (token !== this.#openToken || reading === null) return null;
     const { face, expression } = reading;
     const rigs = source === 'photo' ? reading.rigs : this.#smoother.smooth(reading.rigs, time);
     const { box, score, count } = face;
     const detail = { file: name, source, time, face: { box, score, count }, expression, rigs };
+    this.#lastPhoto = source === 'photo' ? { detail, face } : null;
     this.#drawPreview(pixels, face.box);
     this.#drawCrop(face.crop);
     this.#drawBars(expression);
@@ -380,6 +421,15 @@ export class PhotoPanel extends EventTarget {
     this.#setState(source === 'photo' ? 'ready' : 'live', '');
     this.dispatchEvent(new CustomEvent('transfer', { detail }));
     return detail;
+  }
+
+  /** The last photo's face transferred again at the slider's expressiveness, and dispatched. */
+  async #retransfer(token) {
+    const { detail, face } = this.#lastPhoto;
+    const photos = await this.#loadNetworks();
+    const { rigs } = await photos.transfer.transfer(face.crop, face.landmarks, { expressiveness: this.expressiveness });
+    if (token !== this.#openToken) return;
+    this.dispatchEvent(new CustomEvent('transfer', { detail: { ...detail, rigs } }));
   }
 
   /** The networks, asked for at the first photo (the page does not pay for them until then). */

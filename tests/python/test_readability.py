@@ -1,0 +1,129 @@
+"""`exprgen evaluate readability`: cross-dissolves, blind sheets whose key stays apart, and the scorer of a
+person's names."""
+
+import json
+
+import numpy as np
+import pytest
+
+from exprgen.cli import main
+from exprgen.errors import UserError
+from exprgen.transfer import readability
+from exprgen.transfer.readability import (KEY_DIR, Sequence, dissolve, dissolve_pairs, load_sequences, read_names,
+                                          score_sheets, write_results)
+from exprgen.transfer.runtime import TransferNetworks
+
+CLASSES = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
+
+
+def test_a_dissolve_runs_from_one_image_to_the_other_in_even_steps():
+    start, end = np.zeros((4, 4), np.uint8), np.full((4, 4), 200, np.uint8)
+    frames = dissolve(start, end, 10)
+    assert frames.shape == (11, 4, 4) and frames.dtype == np.uint8
+    assert np.array_equal(frames[0], start) and np.array_equal(frames[-1], end)
+    assert np.array_equal(frames[:, 0, 0], np.arange(0, 201, 20))
+
+
+def test_dissolves_go_from_neutral_to_each_peak_and_between_one_subjects_classes():
+    face = np.zeros((2, 2), np.uint8)
+    sequences = [Sequence("S010", "S010_002", "surprise", face, face), Sequence("S010", "S010_004", "anger", face, face),
+                 Sequence("S011", "S011_001", "joy", face, face)]
+    names = [name for name, _, _ in dissolve_pairs(sequences)]
+    assert names == ["S010_002 neutral->surprise", "S010_004 neutral->anger", "S011_001 neutral->joy",
+                     "S010 anger->surprise"]
+
+
+def test_the_sequences_are_ckplus_peaks_with_their_neutral_first_frames():
+    sequences = load_sequences()
+    assert len(sequences) > 250
+    assert {s.label for s in sequences} == set(CLASSES) - {"neutral"}
+    s = sequences[0]
+    assert s.neutral.shape == s.peak.shape == (48, 48) and not np.array_equal(s.neutral, s.peak)
+
+
+def write_names(path, names):
+    path.write_text("".join(f"{number} {name}\n" for number, name in names.items()))
+
+
+def test_names_files_are_read_and_their_mistakes_named(tmp_path):
+    path = tmp_path / "names.txt"
+    write_names(path, {1: "joy", 2: "anger"})
+    assert read_names(path, 2, CLASSES) == {1: "joy", 2: "anger"}
+    path.write_text("1 joy\n2 happy\n")
+    with pytest.raises(UserError, match=r"names.txt:2: 'happy' is not a class"):
+        read_names(path, 2, CLASSES)
+    path.write_text("1 joy\n3 anger\n")
+    with pytest.raises(UserError, match=r"names.txt:2: write `NUMBER CLASS` with a number from 1 to 2"):
+        read_names(path, 2, CLASSES)
+    path.write_text("1 joy\n")
+    with pytest.raises(UserError, match="no name for 2; name every render on the sheet"):
+        read_names(path, 2, CLASSES)
+
+
+def test_scores_count_agreement_with_the_hcnn_the_true_class_and_each_key_pose_level(tmp_path):
+    key = {
+        "faces-mira": [{"number": 1, "face": "a", "true": "joy", "hcnn": "joy"},
+                       {"number": 2, "face": "b", "true": "fear", "hcnn": "surprise"},
+                       {"number": 3, "face": "c", "true": "anger", "hcnn": "anger"}],
+        "poses-mira": [{"number": 1, "pose": "joy-1", "true": "joy", "intensity": 0.35},
+                       {"number": 2, "pose": "anger-3", "true": "anger", "intensity": 1.0}],
+        "faces-bolt": [{"number": 1, "face": "a", "true": "joy", "hcnn": "joy"}],
+    }
+    (tmp_path / KEY_DIR).mkdir()
+    (tmp_path / KEY_DIR / "key.json").write_text(json.dumps(key))
+    write_names(tmp_path / "names-faces-mira.txt", {1: "joy", 2: "surprise", 3: "disgust"})
+    write_names(tmp_path / "names-poses-mira.txt", {1: "neutral", 2: "anger"})
+    (tmp_path / "names-faces-bolt.txt").write_text("1 \n")  # not named yet: left out
+    scores = score_sheets(tmp_path, CLASSES)
+    assert set(scores) == {"faces-mira", "poses-mira"}
+    faces = scores["faces-mira"]
+    assert (faces["agree_hcnn"], faces["agree_true"]) == (2, 1)
+    assert faces["per_hcnn_class"]["anger"] == [0, 1] and faces["per_hcnn_class"]["surprise"] == [1, 1]
+    assert scores["poses-mira"]["per_level"] == {"1": [0, 1], "3": [1, 1]}
+    readme = write_results(tmp_path, scores=scores, named_by="a tester")[1].read_text()
+    assert "Named by: a tester." in readme and "| faces-mira | 3 | 2 (67%) | 1 |" in readme
+    assert "| poses-mira | 2 | 1 | 0/1 | 0/0 | 1/1 |" in readme
+
+
+def test_scoring_before_any_sheet_is_written_or_named_says_what_to_do(tmp_path):
+    with pytest.raises(UserError, match="run `exprgen evaluate readability` first"):
+        score_sheets(tmp_path, CLASSES)
+    (tmp_path / KEY_DIR).mkdir()
+    (tmp_path / KEY_DIR / "key.json").write_text(json.dumps({"faces-mira": [{"number": 1}]}))
+    with pytest.raises(UserError, match="no sheet in .* is named yet"):
+        score_sheets(tmp_path, CLASSES)
+
+
+def test_sheets_hide_their_key_and_a_person_naming_the_hcnns_classes_agrees_fully(tmp_path, monkeypatch):
+    networks = TransferNetworks.load()
+    sequences = load_sequences()
+    written = readability.write_sheets(networks, sequences, tmp_path, per_class=1)
+    names = {path.name for path in written}
+    assert {"faces-mira.png", "poses-bolt.png", "names-faces-mira.txt"} <= names
+    key = json.loads((tmp_path / KEY_DIR / "key.json").read_text())
+    # Nothing beside the sheets gives the order away: the names files are blank, numbered lines.
+    assert (tmp_path / "names-faces-mira.txt").read_text() == "".join(f"{n} \n" for n in range(1, 8))
+    faces = key["faces-mira"]
+    assert sorted(item["true"] for item in faces) == sorted(CLASSES)
+    assert [item["number"] for item in faces] == list(range(1, 8))
+    assert len(key["poses-finn"]) == 21
+    write_names(tmp_path / "names-faces-mira.txt", {item["number"]: item["hcnn"] for item in faces})
+    monkeypatch.chdir(tmp_path)
+    assert main(["evaluate", "readability", "--score", "--out", str(tmp_path), "--named-by", "the test"]) == 0
+    results = json.loads((tmp_path / "results.json").read_text())
+    assert results["scores"]["sheets"]["faces-mira"]["agree_hcnn"] == 7
+    # A second run of the sheets keeps what a person wrote.
+    readability.write_sheets(networks, sequences, tmp_path, per_class=1)
+    assert (tmp_path / "names-faces-mira.txt").read_text() != "".join(f"{n} \n" for n in range(1, 8))
+
+
+def test_faint_readings_count_every_expressive_key_pose_of_every_character():
+    networks = TransferNetworks.load()
+    faint = readability.measure_faint_readings(networks)
+    assert faint["scale_to_pixels"] == 3.0
+    assert set(faint["characters"]) == {entry["name"] for entry in networks.manifest["characters"]}
+    for figures in faint["characters"].values():
+        assert figures["poses"] == 18
+        assert 0.0 <= figures["faint_read_as_neutral"] <= 1.0
+        # The SCNN reads the visible key poses of the characters it knows as their class, mostly.
+        assert figures["key_poses_read_as_their_class"] >= 0.5
