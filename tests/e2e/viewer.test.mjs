@@ -946,7 +946,9 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     assert.match((await failure({ url: '/photos/missing.png' })).thrown, /^exprgen-character: could not fetch \/photos\/missing\.png: HTTP 404$/);
     assert.deepEqual(await rigOf(page, 'finn'), kept);
     const errors = (await eventsOf(page, 'finn')).filter((event) => event.type === 'error').map((event) => event.detail.message);
-    assert.equal(errors.length, 3, errors.join('\n'));
+    // The refused expressiveness above, then the three pictures.
+    assert.equal(errors.length, 4, errors.join('\n'));
+    assert.match(errors[0], /expressiveness must be a number from 0 to 2/);
 
     // Dropped on the widget, a picture is read too; the next good picture clears the notice.
     await page.evaluate(async () => {
