@@ -6,7 +6,7 @@ import torch
 
 from exprgen.data.expressions import expression_classes
 from exprgen.manifest import read_manifest
-from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, middle_strengths
+from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, Intensity, middle_strengths
 from exprgen.networks.follow import FollowConfig, GeometricFollow
 
 CLASSES = expression_classes()
@@ -124,3 +124,12 @@ def test_middle_strengths_are_the_middle_key_poses_of_the_primary():
     assert float(strengths[JOY]) == pytest.approx(sum(joy_2["rig"].values()))
     with pytest.raises(ValueError, match="no key pose of class 'joy'"):
         middle_strengths([p for p in entry["keyPoses"] if p["class"] != "joy"], parameters, CLASSES)
+
+
+def test_an_intensitys_target_scales_with_the_expressiveness_it_is_given():
+    middle = torch.full((len(CLASSES),), 1.0)
+    intensity = Intensity(ExpressiveConfig(gain=1.0), middle, NEUTRAL)
+    rigs = torch.tensor([[0.2, 0.2, 0.0, 0.0]]).repeat(2, 1)
+    weights = torch.nn.functional.one_hot(torch.tensor([JOY, JOY]), len(CLASSES)).float()
+    out = intensity(rigs, weights, torch.tensor([1.0, 0.5]))
+    assert [round(float(v), 5) for v in out.sum(1)] == [1.0, 0.5]

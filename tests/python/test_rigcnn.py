@@ -11,7 +11,7 @@ from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.space import GeometrySpace
 from exprgen.manifest import read_manifest
 from exprgen.networks.cmlp import Cmlp, CmlpConfig
-from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig
+from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, Intensity
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
 from exprgen.networks.follow import FollowConfig, GeometricFollow, linear_features
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
@@ -148,8 +148,9 @@ def test_the_transfer_graph_gives_the_primary_rig_of_the_experts_and_the_hcnns_l
     parameters = ("jawOpen", "smile_L", "smile_R")
     rigcnn = RigCnn.from_hcnn(hcnn, "mira", parameters, seed=0).eval()
     primary_rig = ExpressiveRig(ExpressiveConfig(), unmoving_follow(3), torch.linspace(0.5, 1.5, 7), neutral=4)
-    cmlp = Cmlp(CmlpConfig("mira", "bruno", parameters, ("x",))).eval()
-    graph = TransferGraph(hcnn, rigcnn, primary_rig, {"bruno": cmlp}).eval()
+    cmlp = Cmlp(CmlpConfig("mira", "bruno", parameters, ("x", "y"))).eval()
+    intensity = Intensity(ExpressiveConfig(), torch.linspace(0.5, 1.0, 7), neutral=4)
+    graph = TransferGraph(hcnn, rigcnn, primary_rig, {"bruno": cmlp}, {"bruno": intensity}).eval()
     images = torch.rand(5, 1, 48, 48)
     geometry = torch.randn(5, 9)
     with torch.no_grad():
@@ -160,6 +161,9 @@ def test_the_transfer_graph_gives_the_primary_rig_of_the_experts_and_the_hcnns_l
         experts = (rigcnn(images) + mirrored) / 2
         assert torch.allclose(expression, torch.softmax(logits, 1), atol=1e-6)
         assert torch.allclose(primary, primary_rig(experts, logits, geometry), atol=1e-5)
-        assert torch.allclose(secondary, cmlp(primary), atol=1e-6)
+        weights = primary_rig.weights(logits)
+        assert torch.allclose(secondary, intensity(cmlp(primary), weights, torch.ones(5)), atol=1e-5)
         assert torch.allclose(bolder, (1.5 * primary).clamp(0, 1), atol=1e-6)
-        assert torch.allclose(bolder_secondary, cmlp(bolder), atol=1e-6)
+        assert torch.allclose(bolder_secondary, intensity(cmlp(bolder), weights, torch.full((5,), 1.5)), atol=1e-5)
+    # Each secondary's C-MLP rig is made at least as strong as its Intensity's target.
+    assert bool((secondary.sum(1) >= cmlp(primary).sum(1) - 1e-5).all())

@@ -74,11 +74,7 @@ class ExpressiveRig(nn.Module):
                              f"got {config}")
         self.config = config
         self.follow = follow
-        self.neutral = neutral
-        expressive = torch.ones(len(middle_strength))
-        expressive[neutral] = 0.0
-        self.register_buffer("middle_strength", torch.as_tensor(middle_strength, dtype=torch.float32))
-        self.register_buffer("expressive", expressive)
+        self.intensity = Intensity(config, middle_strength, neutral)
 
     def weights(self, logits: torch.Tensor) -> torch.Tensor:
         """(N, classes) logits -> (N, classes) blend weights, non-negative, summing to 1 (the top class's > 0)."""
@@ -90,14 +86,33 @@ class ExpressiveRig(nn.Module):
         weights = self.weights(logits)  # (N, classes)
         blended = torch.einsum("nc,ncp->np", weights, experts)  # (N, P)
         followed = self.follow.blended(blended, weights, geometry)  # (N, P)
-        return self.intensify(followed, weights)
+        return self.intensity(followed, weights)
 
-    def intensify(self, rigs: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-        """(N, P) followed rigs and their (N, classes) blend weights -> (N, P) rigs at least as strong as the
-        target, clipped to [0, 1]."""
+
+class Intensity(nn.Module):
+    """(N, P) rigs of one character and the (N, classes) blend weights they were made with -> (N, P) rigs at
+    least as strong as the target (gain x the blended middle key pose of the expressive classes, plus the
+    neutral share of the rig's own strength), clipped to [0, 1]. The primary's rig passes it after the
+    following; each secondary's after its C-MLP, against its own key poses (the C-MLPs regress towards the
+    mean too: about two thirds of the middle pose without it)."""
+
+    def __init__(self, config: ExpressiveConfig, middle_strength: torch.Tensor, neutral: int) -> None:
+        super().__init__()
+        self.config = config
+        self.neutral = neutral
+        expressive = torch.ones(len(middle_strength))
+        expressive[neutral] = 0.0
+        self.register_buffer("middle_strength", torch.as_tensor(middle_strength, dtype=torch.float32))
+        self.register_buffer("expressive", expressive)
+
+    def forward(self, rigs: torch.Tensor, weights: torch.Tensor, target_scale: torch.Tensor | None = None
+                ) -> torch.Tensor:
+        """`target_scale`: (N,) multiplies the expressive part of the target (an expressiveness)."""
         strength = rigs.sum(1)  # (N,)
-        target = (self.config.gain * (weights * self.expressive) @ self.middle_strength
-                  + weights[:, self.neutral] * strength)
+        expressive = self.config.gain * (weights * self.expressive) @ self.middle_strength
+        if target_scale is not None:
+            expressive = expressive * target_scale
+        target = expressive + weights[:, self.neutral] * strength
         scale = (target / strength.clamp_min(STRENGTH_EPSILON)).clamp(1.0, self.config.max_scale)
         scale = torch.where(strength > STRENGTH_EPSILON, scale, torch.ones_like(scale))
         return (rigs * scale[:, None]).clamp(0.0, 1.0)

@@ -14,7 +14,8 @@ onnxruntime call:
                                 class experts (mirror-averaged, left and right swapped for the mirror),
                                 blended by the HCNN's tempered logits, moved to follow the face's geometry and
                                 made as strong as the expression (exprgen.networks.expressive); each
-                                secondary's from its C-MLP on the primary's
+                                secondary's from its C-MLP on the primary's, made as strong against its own
+                                key poses
 
 The 3D-CNN's convolutions are the HCNN's (frozen in its training), so the graph runs them once per view.
 
@@ -40,7 +41,7 @@ from exprgen.manifest import read_manifest, update_manifest
 from exprgen.render.rigs import character_entry
 from exprgen.networks.cmlp import Cmlp
 from exprgen.networks.export import HCNN_VIEW_MIRROR, HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked
-from exprgen.networks.expressive import ExpressiveRig
+from exprgen.networks.expressive import ExpressiveRig, Intensity, middle_strengths
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
 from exprgen.networks.rigcnn import RigCnn, mirror_permutation
@@ -88,7 +89,9 @@ class FacePass(nn.Module):
 
 
 class TransferGraph(nn.Module):
-    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, primary_rig: ExpressiveRig, cmlps: dict[str, Cmlp]) -> None:
+    def __init__(self, hcnn: Hcnn, rigcnn: RigCnn, primary_rig: ExpressiveRig, cmlps: dict[str, Cmlp],
+                 intensities: dict[str, Intensity]) -> None:
+        """`intensities`: each secondary's Intensity (its key poses'), in the order of `cmlps`."""
         super().__init__()
         face_pass = FacePass(hcnn, rigcnn)
         self.faces = ViewAveraged(face_pass, HCNN_VIEW_ZOOMS, face_pass.mirror_permutation(), hcnn.config.image_size,
@@ -98,6 +101,9 @@ class TransferGraph(nn.Module):
         self.primary_rig = primary_rig
         self.secondaries = list(cmlps)
         self.cmlps = nn.ModuleList(cmlps.values())
+        if list(intensities) != self.secondaries:
+            raise ValueError("TransferGraph: give each secondary's Intensity, in the C-MLPs' order")
+        self.intensities = nn.ModuleList(intensities.values())
 
     def forward(self, images: torch.Tensor, geometry: torch.Tensor,
                 expressiveness: torch.Tensor) -> tuple[torch.Tensor, ...]:
@@ -105,13 +111,25 @@ class TransferGraph(nn.Module):
         logits = both[:, :self.classes]
         experts = both[:, self.classes:].reshape(-1, self.classes, self.parameters)  # (N, classes, parameters)
         primary = (self.primary_rig(experts, logits, geometry) * expressiveness).clamp(0.0, 1.0)  # (N, parameters)
-        return (torch.softmax(logits, dim=1), primary, *(cmlp(primary) for cmlp in self.cmlps))
+        weights = self.primary_rig.weights(logits)
+        # Each secondary's C-MLP reads the primary's rig; its rig is then intensified against its own key
+        # poses, towards the target the expressiveness scales, as the primary's was.
+        secondaries = [intensity(cmlp(primary), weights, expressiveness[:, 0])
+                       for cmlp, intensity in zip(self.cmlps, self.intensities)]
+        return (torch.softmax(logits, dim=1), primary, *secondaries)
 
 
 def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[dict]:
     """Write transfer.onnx, scnn.onnx and judge.onnx (each checked against torch) and their manifest entries;
     also the geometric baseline's calibration. Returns the entries."""
-    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.primary_rig, trained.cmlps)
+    manifest = read_manifest(models_dir / "manifest.json")
+    classes = list(expression_classes())
+    neutral = classes.index("neutral")
+    intensities = {name: Intensity(trained.primary_rig.config,
+                                   middle_strengths(character_entry(manifest, name)["keyPoses"],
+                                                    list(cmlp.config.outputs), tuple(classes)), neutral)
+                   for name, cmlp in trained.cmlps.items()}
+    graph = TransferGraph(trained.hcnn, trained.rigcnn, trained.primary_rig, trained.cmlps, intensities)
     primary = trained.rigcnn.config.character
     characters = [primary, *graph.secondaries]
     outputs = [EXPRESSION_OUTPUT, *(rig_output(name) for name in characters)]
@@ -132,7 +150,6 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
     pair_shape = (2, c.image_size, c.image_size)
     scnn_bytes = export_checked(ViewAveraged(trained.scnn), models_dir / SCNN_FILE, pair_shape, [OUTPUT_NAME])
     judge_bytes = export_checked(ViewAveraged(trained.judge), models_dir / JUDGE_FILE, shape, [OUTPUT_NAME])
-    classes = list(expression_classes())
     parameters = {primary: list(trained.rigcnn.config.parameters),
                   **{name: list(cmlp.config.outputs) for name, cmlp in trained.cmlps.items()}}
     image_input = [{"name": INPUT_NAME, "shape": ["batch", *shape], "dtype": "float32"}]
@@ -192,7 +209,6 @@ def publish(trained: TrainedPipeline, models_dir: Path, command: str) -> list[di
                               "equalized: each character's rest pose rendered and cropped as its database is")
     # What a client needs to crop a render as the SCNN's images were, without the character's mesh: the
     # alignment keypoints scale with the render's side.
-    manifest = read_manifest(models_dir / "manifest.json")
     scnn["restKeypoints"] = {
         name: CharacterGeometry.load(character_entry(manifest, name), models_dir).keypoints(1).tolist()
         for name in trained.rest_crops
