@@ -99,8 +99,10 @@ def _evaluate_readability(args: argparse.Namespace) -> int:
     from exprgen.transfer.runtime import TransferNetworks
 
     if args.score:
-        manifest_classes = TransferNetworks.load(args.models_dir).classes
-        written = write_results(args.out, scores=score_sheets(args.out, manifest_classes), named_by=args.named_by)
+        from exprgen.data.expressions import expression_classes
+
+        classes = expression_classes(args.models_dir / "manifest.json")
+        written = write_results(args.out, scores=score_sheets(args.out, classes), named_by=args.named_by)
     else:
         if args.per_class < 1:
             raise UserError(f"--per-class must be at least 1, not {args.per_class}")
