@@ -2,7 +2,8 @@
 
 Prints the median and the fastest run, for photos of a few sizes with one face: the detector network alone,
 detection (letterbox, network, decoding), detection plus alignment (what FacePipeline.detect does by
-default) and with the 468 landmarks.
+default) and with the 468 landmarks; and FacePipeline.detect on the same photo without its face, which
+runs the whole-photo pass and then every zoomed tile (the most one photo costs).
 The face is a test image of ../shared/data (research-only, read in place), pasted onto a plain photo.
 Issue 3's budget: at most 5 ms per face for the detector plus the expression network.
 
@@ -25,6 +26,7 @@ from exprgen.face.warp import as_rgb
 
 FACE_ARCHIVE = paths.SHARED_DIR / "data" / "effectnet" / "test.tar.gz"
 SIZES = ((640, 480), (1280, 720), (4032, 3024))
+BACKGROUND = (96, 112, 128)
 
 
 def test_photo(width: int, height: int) -> np.ndarray:
@@ -34,7 +36,7 @@ def test_photo(width: int, height: int) -> np.ndarray:
     with tarfile.open(FACE_ARCHIVE) as tar:
         face = Image.open(io.BytesIO(tar.extractfile("joy/0.jpg").read())).convert("RGB")
     side = int(height * 0.4)
-    canvas = Image.new("RGB", (width, height), (96, 112, 128))
+    canvas = Image.new("RGB", (width, height), BACKGROUND)
     canvas.paste(face.resize((side, side), Image.BICUBIC), (width // 2, height // 4))
     return np.asarray(canvas.convert("RGBA"))
 
@@ -61,7 +63,7 @@ def main() -> None:
         network = timing(lambda: plain.detector.session.run(None, {"input": network_input}), runs)
         print(f"ms per face, batch 1, one thread, median (fastest) of {runs} runs")
         print(f"detector network alone: {network}")
-        print(f"{'photo':>10}  {'detection':>13}  {'+ alignment':>13}  {'+ landmarks':>13}")
+        print(f"{'photo':>10}  {'detection':>13}  {'+ alignment':>13}  {'+ landmarks':>13}  {'no face, tiles':>14}")
         for width, height in SIZES:
             pixels = test_photo(width, height)
             if plain.detect(pixels) is None:
@@ -70,7 +72,10 @@ def main() -> None:
             detection = timing(lambda: plain.detector.detect(rgb), runs)
             aligned = timing(lambda: plain.detect(pixels), runs)
             landmarks = timing(lambda: full.detect(pixels), runs)
-            print(f"{width:>5}x{height:<4}  {detection:>13}  {aligned:>13}  {landmarks:>13}")
+            blank = np.full_like(pixels, 255)
+            blank[..., :3] = BACKGROUND
+            tiles = timing(lambda: plain.detect(blank), runs)
+            print(f"{width:>5}x{height:<4}  {detection:>13}  {aligned:>13}  {landmarks:>13}  {tiles:>14}")
 
 
 if __name__ == "__main__":

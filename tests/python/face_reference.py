@@ -23,18 +23,26 @@ from exprgen.face.images import load_image  # noqa: E402
 from exprgen.face.pipeline import Face, FacePipeline, FacePipelineOptions  # noqa: E402
 
 
-def cases() -> list[tuple[str, Image.Image, FacePipelineOptions]]:
+# The small face's box as pasted: the whole-photo pass misses it, the tiles find it (test_face.py).
+SMALL_FACE = (250, 225, 320, 295)
+
+
+def cases() -> list[tuple[str, Image.Image, FacePipelineOptions, tuple | None]]:
+    """(name, photo, options, the box of its face as pasted where the JS test checks it)."""
     first, second = faces(2)
     two_faces = photo([(first, 330, 110, 240, 12.0), (second, 40, 200, 150, 0.0)]).convert("RGBA")
     # Partly transparent: the pipeline composites over black in both languages.
     alpha = np.linspace(96, 255, two_faces.width).astype(np.uint8)[None, :].repeat(two_faces.height, axis=0)
     two_faces.putalpha(Image.fromarray(alpha))
     large = photo([(second, 700, 350, 800, -20.0)], size=(2000, 1500))
+    x0, y0, x1, _ = SMALL_FACE
+    small = photo([(first, x0, y0, x1 - x0, 0.0)])
     blank = Image.linear_gradient("L").resize((320, 240)).convert("RGB")
     return [
-        ("two-faces-rgba", two_faces, FacePipelineOptions(landmarks=True, equalize=True)),
-        ("large-colour", large, FacePipelineOptions(landmarks=True, crop_size=64, grayscale=False)),
-        ("no-face", blank, FacePipelineOptions()),
+        ("two-faces-rgba", two_faces, FacePipelineOptions(landmarks=True, equalize=True), None),
+        ("large-colour", large, FacePipelineOptions(landmarks=True, crop_size=64, grayscale=False), None),
+        ("small-face", small, FacePipelineOptions(landmarks=True), SMALL_FACE),
+        ("no-face", blank, FacePipelineOptions(), None),
     ]
 
 
@@ -57,13 +65,14 @@ def face_json(face: Face | None) -> dict | None:
 
 def js_options(options: FacePipelineOptions) -> dict:
     return {"cropSize": options.crop_size, "grayscale": options.grayscale, "equalize": options.equalize,
-            "landmarks": options.landmarks, "minScore": options.min_score, "nmsThreshold": options.nms_threshold}
+            "landmarks": options.landmarks, "minScore": options.min_score, "nmsThreshold": options.nms_threshold,
+            "tiles": options.tiles}
 
 
 def main(out_dir: Path) -> None:
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for name, image, options in cases():
+    for name, image, options, pasted in cases():
         with tempfile.TemporaryDirectory() as scratch:
             path = Path(scratch) / f"{name}.png"
             image.save(path)
@@ -72,7 +81,8 @@ def main(out_dir: Path) -> None:
         with FacePipeline(options) as pipeline:
             expected = face_json(pipeline.detect(pixels))
         written.append({"name": name, "width": pixels.shape[1], "height": pixels.shape[0],
-                        "pixels": f"{name}.rgba", "options": js_options(options), "expected": expected})
+                        "pixels": f"{name}.rgba", "options": js_options(options), "expected": expected,
+                        "pasted": pasted})
     (out_dir / "cases.json").write_text(json.dumps(written))
 
 

@@ -19,6 +19,7 @@ from PIL import Image, ImageOps
 from exprgen.errors import UserError
 from exprgen.face.align import ALIGN_KEYPOINTS, TEMPLATE, equalize_histogram
 from exprgen.face.convert import convert
+from exprgen.face.detector import tile_matrices
 from exprgen.face.images import MAX_BYTES, ImageError, load_image
 from exprgen.face.networks import NETWORKS
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
@@ -117,6 +118,56 @@ def test_no_face_found_is_none(pipeline):
     noise = np.random.default_rng(0).integers(0, 256, (300, 400, 3), dtype=np.uint8)
     assert pipeline.detect(blank) is None
     assert pipeline.detect(noise) is None
+
+
+# A 70 px face across tile edges (tile_matrices: 240 px squares from x = 0, 133, 267, 400 and y = 0, 120,
+# 240) and a 150 px face in a corner of a 1600x1200 photo: 12 px in the whole-photo letterbox, 32 in a tile.
+SMALL_FACES = [((640, 480), (250, 225, 70)), ((1600, 1200), (1300, 150, 150))]
+
+
+@pytest.mark.parametrize(("size", "placement"), SMALL_FACES)
+def test_a_small_face_is_found_in_the_tiles_and_only_there(pipeline, size, placement):
+    x, y, side = placement
+    pixels = np.asarray(photo([(faces(1)[0], x, y, side, 0.0)], size=size))
+    with FacePipeline(FacePipelineOptions(tiles=False)) as whole_photo_only:
+        assert whole_photo_only.detect(pixels) is None
+    face = pipeline.detect(pixels)
+    assert_same_face(face, (x, y, x + side, y + side), tolerance=0.15)
+    assert face.count == 1, "what two tiles see of one face is merged"
+    right_eye, left_eye, nose, mouth = face.keypoints[:4]
+    assert right_eye[0] < nose[0] < left_eye[0] and max(right_eye[1], left_eye[1]) < nose[1] < mouth[1]
+
+
+def test_the_tiles_leave_a_face_found_in_the_whole_photo_as_it_was(one_face):
+    image, _ = one_face
+    pixels = np.asarray(image)
+    with FacePipeline() as tiled, FacePipeline(FacePipelineOptions(tiles=False)) as whole_photo_only:
+        face, before = tiled.detect(pixels), whole_photo_only.detect(pixels)
+    assert face.box == before.box and face.score == before.score and face.count == before.count
+    assert np.array_equal(face.keypoints, before.keypoints) and np.array_equal(face.crop, before.crop)
+
+
+@pytest.mark.parametrize(("width", "height", "count"), [
+    (640, 480, 12), (480, 640, 12), (1280, 720, 15), (600, 400, 12), (1000, 1000, 9), (2000, 1000, 18),
+    (10_000, 100, 6),
+])
+def test_tiles_cover_the_photo_a_third_overlapping_and_are_few(width, height, count):
+    squares = tile_matrices(width, height)
+    assert len(squares) == count
+    side = squares[0][0, 0] * 128
+    starts = {axis: sorted({m[axis, 2] for m in squares}) for axis in (0, 1)}
+    for axis, length in ((0, width), (1, height)):
+        first, last = starts[axis][0], starts[axis][-1]
+        if side < length:
+            assert first == 0 and math.isclose(last + side, length)
+            assert np.diff(starts[axis]).max() <= side * 2 / 3 + 1e-9
+        else:
+            assert math.isclose(first, (length - side) / 2) and len(starts[axis]) == 1
+
+
+def test_no_photo_has_more_than_18_tiles():
+    counts = [len(tile_matrices(width, 1000)) for width in range(50, 20_000, 7)]
+    assert max(counts) == 18 and min(counts) == 6
 
 
 def test_landmarks_cover_the_face(pipeline, one_face):

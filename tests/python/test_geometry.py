@@ -169,7 +169,7 @@ def test_a_face_crop_must_be_square():
 def test_face_set_points_are_cached_until_the_data_changes(tmp_path, monkeypatch):
     """A small stand-in for a data set's tarball (six FER2013 test faces) under a temporary data folder."""
     classes = expression_classes()
-    tarball = tmp_path / "data" / FACE_SETS["ckplus"].tarball
+    tarball = tmp_path / "data" / FACE_SETS["fer2013-test"].tarball
     tarball.parent.mkdir(parents=True)
     images = data_images("fer2013/test.tar.gz", 6, every=101)
 
@@ -185,7 +185,7 @@ def test_face_set_points_are_cached_until_the_data_changes(tmp_path, monkeypatch
 
     write_tarball(images)
     folders = {"data_dir": tmp_path / "data", "cache_dir": tmp_path / "cache"}
-    points = face_set_points("ckplus", **folders)
+    points = face_set_points("fer2013-test", **folders)
     assert points.shape == (6, len(LANDMARKS), 2)
     expected = crop_points(np.stack([np.asarray(image.convert("L")) for image in images]))
     assert np.allclose(points, expected)
@@ -194,13 +194,13 @@ def test_face_set_points_are_cached_until_the_data_changes(tmp_path, monkeypatch
         raise AssertionError("the face mesh ran again although nothing changed")
 
     monkeypatch.setattr(human, "crop_points", no_mesh)
-    assert np.array_equal(face_set_points("ckplus", **folders), points)
+    assert np.array_equal(face_set_points("fer2013-test", **folders), points)
     stat = tarball.stat()
     os.utime(tarball, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000_000))  # a copy: same bytes, new date
-    assert np.array_equal(face_set_points("ckplus", **folders), points)
+    assert np.array_equal(face_set_points("fer2013-test", **folders), points)
     write_tarball(images[:5])
     with pytest.raises(AssertionError, match="ran again"):
-        face_set_points("ckplus", **folders)
+        face_set_points("fer2013-test", **folders)
 
 
 # ---- the geometric retargeting baseline

@@ -9,7 +9,7 @@ import pytest
 import torch
 from face_photos import needs_data
 
-from exprgen.data.expressions import expression_classes, load_faces
+from exprgen.data.expressions import CKPLUS_HOLD_OUT_EVERY, ckplus_subject, expression_classes, load_faces
 from exprgen.errors import UserError
 from exprgen.face.align import equalize_histogram
 from exprgen.networks.augment import AugmentConfig, augment, augment_with_flips
@@ -387,11 +387,21 @@ def test_train_command_refuses_contradictory_options(exprgen_command, arguments,
 
 
 @needs_data
-def test_data_sets_decode_to_seven_classes_without_contempt():
-    faces = load_faces("ckplus")
-    assert faces.images.shape[1:] == (48, 48) and faces.images.dtype == np.uint8
-    assert len(faces) == 981 - 54  # the README's count less contempt
-    assert not any("contempt" in name for name in faces.files)
-    assert set(np.unique(faces.labels)) <= set(range(len(expression_classes())))
+def test_data_sets_decode_to_seven_classes_without_contempt_and_split_ckplus_by_subject():
+    train, test = load_faces("ckplus-train"), load_faces("ckplus-test")
+    assert train.images.shape[1:] == test.images.shape[1:] == (48, 48) and train.images.dtype == np.uint8
+    assert len(train) + len(test) == 981 - 54  # the README's count less contempt
+    assert not any("contempt" in name for name in np.concatenate([train.files, test.files]))
+    assert set(np.unique(train.labels)) <= set(range(len(expression_classes())))
+
+    def subjects(faces):
+        return {ckplus_subject(file) for file in faces.files}
+
+    sequences = load_faces("ckplus-train-sequences")
+    assert subjects(test) and all(subject % CKPLUS_HOLD_OUT_EVERY == 0 for subject in subjects(test))
+    assert not subjects(test) & (subjects(train) | subjects(sequences))
+    assert expression_classes().index("neutral") in sequences.labels  # the sequences' first frames
+    with pytest.raises(UserError, match="not a CK\\+ file name"):
+        ckplus_subject("joy/PrivateTest_1.jpg")
     with pytest.raises(UserError, match="unknown data set"):
         load_faces("imagenet")

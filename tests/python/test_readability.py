@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from exprgen.cli import main
+from exprgen.data.expressions import ckplus_held_out
 from exprgen.errors import UserError
 from exprgen.transfer import readability
 from exprgen.transfer.readability import (KEY_DIR, Sequence, dissolve, dissolve_pairs, load_sequences, read_names,
@@ -33,9 +34,10 @@ def test_dissolves_go_from_neutral_to_each_peak_and_between_one_subjects_classes
                      "S010 anger->surprise"]
 
 
-def test_the_sequences_are_ckplus_peaks_with_their_neutral_first_frames():
+def test_the_sequences_are_held_out_ckplus_peaks_with_their_neutral_first_frames():
     sequences = load_sequences()
-    assert len(sequences) > 250
+    assert len(sequences) > 50
+    assert all(ckplus_held_out(s.name) for s in sequences)  # the HCNN trains on the other subjects
     assert {s.label for s in sequences} == set(CLASSES) - {"neutral"}
     s = sequences[0]
     assert s.neutral.shape == s.peak.shape == (48, 48) and not np.array_equal(s.neutral, s.peak)

@@ -11,6 +11,7 @@ import * as ort from 'onnxruntime-web';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 
 import { equalizeHistogram, similarityMatrix } from '../../web/src/face/align.js';
+import { tileMatrices } from '../../web/src/face/BlazeFace.js';
 import { FacePipeline } from '../../web/src/face/FacePipeline.js';
 import { compositeOverBlack, warpAffine } from '../../web/src/face/warp.js';
 
@@ -46,9 +47,10 @@ function pixelsOf(testCase) {
   return { data, width: testCase.width, height: testCase.height };
 }
 
-async function runJs(testCase) {
+async function runJs(testCase, options = {}) {
   const pipeline = await FacePipeline.create({
     ...testCase.options,
+    ...options,
     detectorModel: join(MODELS, 'face_detection_short_range.onnx'),
     landmarkModel: join(MODELS, 'face_landmark.onnx'),
   });
@@ -67,7 +69,7 @@ function maxDifference(a, b) {
 }
 
 describe('FacePipeline (JS) against Python', () => {
-  for (const name of ['two-faces-rgba', 'large-colour']) {
+  for (const name of ['two-faces-rgba', 'large-colour', 'small-face']) {
     it(`gives Python's detection, landmarks and crop for ${name}`, async () => {
       const testCase = cases.find((c) => c.name === name);
       const expected = testCase.expected;
@@ -75,11 +77,14 @@ describe('FacePipeline (JS) against Python', () => {
       const face = await runJs(testCase);
       expect(face).not.toBeNull();
 
-      const letterboxPixel = Math.max(testCase.width, testCase.height) / 128;
+      // Photo pixels per network input pixel: the whole-photo letterbox's, or a tile's for the small face.
+      const inputPixel = name === 'small-face'
+        ? tileMatrices(testCase.width, testCase.height)[0][0][0]
+        : Math.max(testCase.width, testCase.height) / 128;
       expect(face.count).toBe(expected.count);
       expect(Math.abs(face.score - expected.score)).toBeLessThan(OUTPUT_TOLERANCE);
-      expect(maxDifference(face.box, expected.box)).toBeLessThan(OUTPUT_TOLERANCE * letterboxPixel);
-      expect(maxDifference(face.keypoints, expected.keypoints)).toBeLessThan(OUTPUT_TOLERANCE * letterboxPixel);
+      expect(maxDifference(face.box, expected.box)).toBeLessThan(OUTPUT_TOLERANCE * inputPixel);
+      expect(maxDifference(face.keypoints, expected.keypoints)).toBeLessThan(OUTPUT_TOLERANCE * inputPixel);
 
       const roiPixel = 1.5 * Math.max(expected.box[2] - expected.box[0], expected.box[3] - expected.box[1]) / 192;
       expect(maxDifference(face.landmarks, expected.landmarks)).toBeLessThan(OUTPUT_TOLERANCE * roiPixel);
@@ -95,6 +100,15 @@ describe('FacePipeline (JS) against Python', () => {
       expect(maxDifference(face.crop.data, expected.crop.data)).toBeLessThanOrEqual(1);
     }, 60_000);
   }
+
+  it('finds a small face in the zoomed tiles and only there', async () => {
+    const testCase = cases.find((c) => c.name === 'small-face');
+    expect(await runJs(testCase, { tiles: false })).toBeNull();
+    const face = await runJs(testCase);
+    const side = testCase.pasted[2] - testCase.pasted[0];
+    expect(face.count).toBe(1);
+    expect(maxDifference(face.box, testCase.pasted)).toBeLessThan(0.15 * side);
+  }, 60_000);
 
   it('finds no face where Python finds none', async () => {
     const testCase = cases.find((c) => c.name === 'no-face');

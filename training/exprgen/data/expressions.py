@@ -8,6 +8,10 @@ gitignored and nothing here writes them anywhere else.
     faces = load_faces("fer2013-train")
     faces.images  # (N, 48, 48) uint8, as the data set has them (not yet equalized)
     faces.labels  # (N,) int64, indices into expression_classes()
+
+CK+ is split by subject (`ckplus_held_out`): its near-duplicate frames would otherwise put one person's face
+in training and in testing. Every set named `ckplus-train*` holds the training subjects only, `ckplus-test`
+the held-out ones, whichever CK+ tarball they come from.
 """
 
 import io
@@ -28,6 +32,10 @@ IMAGE_SIZE = 48
 LEFT_OUT_CLASSES = ("contempt",)
 # Bump when decoding changes, so stale caches are rebuilt rather than read.
 CACHE_VERSION = 1
+CKPLUS_HOLD_OUT_EVERY = 4
+"""CK+ subjects whose number is a multiple of this are held out for testing (24 of the 106 with one of the seven
+classes; S010, S022, ...): a rule on the subject's number, so every tarball of CK+ splits alike and a new
+cropping of the same sequences cannot leak a test subject into training."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +45,8 @@ class FaceSet:
     name: str
     tarball: str  # relative to the shared data folder
     description: str
+    subjects: str | None = None
+    """CK+ only: "train" keeps the training subjects, "test" the held-out ones (ckplus_held_out)."""
 
 
 FACE_SETS = {
@@ -46,7 +56,12 @@ FACE_SETS = {
         FaceSet("fer2013-test", "fer2013/test.tar.gz", "FER2013 PublicTest + PrivateTest, unmodified"),
         FaceSet("fer2013-test-equalized", "fer2013/test_equalized.tar.gz",
                 "FER2013 PublicTest + PrivateTest, equalized like the train split by the uploader"),
-        FaceSet("ckplus", "ckplus/ck48.tar.gz", "CK+ last three peak frames of 327 sequences (no neutral)"),
+        FaceSet("ckplus-train", "ckplus/ck48.tar.gz",
+                "CK+ last three peak frames of each sequence (no neutral), training subjects", "train"),
+        FaceSet("ckplus-train-sequences", "ckplus/peak_neutral.tar.gz",
+                "CK+ one peak frame and the first (neutral) frame of each sequence, training subjects", "train"),
+        FaceSet("ckplus-test", "ckplus/ck48.tar.gz",
+                "CK+ last three peak frames of each sequence (no neutral), held-out subjects", "test"),
         FaceSet("effectnet-train", "effectnet/train.tar.gz", "in-the-wild colour faces on black, 112x112"),
         FaceSet("effectnet-test", "effectnet/test.tar.gz", "in-the-wild colour faces on black, 112x112"),
     )
@@ -73,6 +88,19 @@ class Faces:
         return self.subset(np.flatnonzero(np.char.find(self.files.astype(str), text) >= 0))
 
 
+def ckplus_subject(file: str) -> int:
+    """The subject number of a CK+ entry ("anger/S010_004_00000017.png" -> 10)."""
+    name = file.rsplit("/", 1)[-1]
+    if not (name[:1] == "S" and name[1:4].isdigit()):
+        raise UserError(f"{file!r} is not a CK+ file name (S<subject>_<sequence>_<frame>)")
+    return int(name[1:4])
+
+
+def ckplus_held_out(file: str) -> bool:
+    """Whether a CK+ entry's subject is held out for testing (CKPLUS_HOLD_OUT_EVERY)."""
+    return ckplus_subject(file) % CKPLUS_HOLD_OUT_EVERY == 0
+
+
 def expression_classes(manifest_path: Path = MANIFEST_PATH) -> tuple[str, ...]:
     """The seven classes in the order every network and client uses: models/manifest.json `classes`."""
     try:
@@ -81,28 +109,36 @@ def expression_classes(manifest_path: Path = MANIFEST_PATH) -> tuple[str, ...]:
         raise UserError(f"{manifest_path} has no `classes` list ({error}); run `exprgen characters build`") from None
 
 
-def face_set_digest(name: str, data_dir: Path = SHARED_DATA_DIR) -> str:
-    """SHA-256 of the data set `name`'s tarball (a key of FACE_SETS): what caches of its content are keyed by."""
+def face_set_key(name: str, data_dir: Path = SHARED_DATA_DIR) -> str:
+    """What caches of the data set `name` (a key of FACE_SETS) are keyed by: its tarball's SHA-256, and for a
+    CK+ split the side and the hold-out rule."""
     if name not in FACE_SETS:
         raise UserError(f"unknown data set {name!r}; known: {', '.join(FACE_SETS)}")
-    tarball = data_dir / FACE_SETS[name].tarball
+    face_set = FACE_SETS[name]
+    tarball = data_dir / face_set.tarball
     if not tarball.is_file():
         raise UserError(f"{tarball} is missing; the data sets live in {data_dir} (see its README.md)")
-    return file_digest(tarball)
+    if face_set.subjects is None:
+        return file_digest(tarball)
+    return f"{file_digest(tarball)} {face_set.subjects} subjects of every {CKPLUS_HOLD_OUT_EVERY}"
 
 
 def load_faces(name: str, data_dir: Path = SHARED_DATA_DIR, cache_dir: Path = DATA_CACHE_DIR) -> Faces:
     """The data set `name` (a key of FACE_SETS), decoded from its tarball or read from the cache."""
-    digest = face_set_digest(name, data_dir)
+    face_set_cache_key = face_set_key(name, data_dir)
     classes = expression_classes()
-    # The cache is valid for this exact tarball (its content) and class order only.
-    key = f"v{CACHE_VERSION} {digest} {' '.join(classes)}"
+    # The cache is valid for this exact tarball (its content), split and class order only.
+    face_set = FACE_SETS[name]
+    key = f"v{CACHE_VERSION} {face_set_cache_key} {' '.join(classes)}"
     cache = cache_dir / f"{name}.npz"
     if cache.is_file():
         with np.load(cache) as cached:
             if str(cached["key"]) == key:
                 return Faces(cached["images"], cached["labels"], cached["files"])
-    faces = _decode_tarball(data_dir / FACE_SETS[name].tarball, classes)
+    faces = _decode_tarball(data_dir / face_set.tarball, classes)
+    if face_set.subjects is not None:
+        held_out = np.array([ckplus_held_out(file) for file in faces.files])
+        faces = faces.subset(np.flatnonzero(held_out == (face_set.subjects == "test")))
     save_npz(cache, key=key, images=faces.images, labels=faces.labels, files=faces.files)
     return faces
 

@@ -1,10 +1,12 @@
 """BlazeFace short-range: every face in a photo, with its box, score and six keypoints, in image pixels.
 
 The steps follow MediaPipe's face_detection_short_range graph: letterbox to 128x128, run the network,
-decode the 896 anchors, keep scores over the threshold, merge overlapping boxes by weighted NMS.
+decode the 896 anchors, keep scores over the threshold, merge overlapping boxes by weighted NMS. The same
+steps run on zoomed squares of the photo (tile_matrices) for faces too small for the whole-photo letterbox.
 web/src/face/BlazeFace.js is the browser's twin.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +18,9 @@ INPUT_SIZE = 128
 ANCHOR_LAYERS = ((8, 2), (16, 6))
 # MediaPipe clips logits at +-100; 80 keeps exp() inside float32 as well as float64.
 LOGIT_LIMIT = 80.0
+# The second pass's tiles (tile_matrices) start every 1 / 1.5 = 2/3 of their side: neighbours overlap by a
+# third. 1.5 is exact in binary, so a 3:2 photo's (length - side) / side = 2 gives its count without rounding.
+STEPS_PER_TILE = 1.5
 
 
 @dataclass(frozen=True)
@@ -42,13 +47,40 @@ def anchor_centres() -> np.ndarray:
     return np.concatenate(centres)
 
 
+def square_matrix(x: float, y: float, side: float) -> np.ndarray:
+    """Maps the 128x128 network input to the square of `side` pixels whose top left corner is (x, y) in the
+    image (scale and offset only, as decode() needs)."""
+    scale = side / INPUT_SIZE
+    return np.array([[scale, 0.0, x], [0.0, scale, y]])
+
+
 def letterbox_matrix(width: int, height: int) -> np.ndarray:
     """Maps the 128x128 letterbox to the image: the image fills it along its longer side, centred."""
-    scale = max(width, height) / INPUT_SIZE
-    return np.array([
-        [scale, 0.0, (width - INPUT_SIZE * scale) / 2],
-        [0.0, scale, (height - INPUT_SIZE * scale) / 2],
-    ])
+    side = max(width, height)
+    return square_matrix((width - side) / 2, (height - side) / 2, side)
+
+
+def tile_matrices(width: int, height: int) -> list[np.ndarray]:
+    """The zoomed squares of the second pass (square_matrix each), row by row: their side is half the
+    photo's shorter side, or a quarter of its longer side if that is more; neighbours overlap by a third.
+
+    The whole-photo letterbox shrinks a 640x480 photo 5 times, so a 60 px face reaches the network at
+    12 px, smaller than the faces short-range BlazeFace was trained on (faces filling much of a selfie); a
+    240 px tile shows it at 32 px. Overlapping by a third, some tile holds whole every face up to a third of
+    its side; the NMS merges what two tiles see of one face. The quarter of the longer side bounds the cost
+    on a panorama: at most 6 x 3 = 18 squares (12 for 4:3, 15 for 16:9, 9 for a square photo).
+    """
+    side = max(min(width, height) / 2, max(width, height) / 4)
+    return [square_matrix(x, y, side) for y in _tile_starts(height, side) for x in _tile_starts(width, side)]
+
+
+def _tile_starts(length: int, side: float) -> list[float]:
+    """Where tiles of `side` begin along an edge of `length`: the fewest whose starts are at most
+    side / STEPS_PER_TILE apart, the first and last flush with the ends."""
+    if side >= length:
+        return [(length - side) / 2]
+    steps = math.ceil(STEPS_PER_TILE * (length - side) / side)
+    return [i * (length - side) / steps for i in range(steps + 1)]
 
 
 class BlazeFace:
@@ -60,29 +92,37 @@ class BlazeFace:
         self.nms_threshold = nms_threshold
         self.anchors = anchor_centres()
 
-    def detect(self, rgb: np.ndarray) -> list[Detection]:
-        matrix = letterbox_matrix(rgb.shape[1], rgb.shape[0])
+    def detect(self, rgb: np.ndarray, squares: list[np.ndarray] | None = None) -> list[Detection]:
+        """Every face in rgb (as_rgb), strongest first. `squares`: where to look, each a square_matrix (the
+        network runs once a square); the whole image letterboxed when None. The candidates of all squares
+        are merged by one weighted NMS, so a face two overlapping squares see is one detection."""
+        if squares is None:
+            squares = [letterbox_matrix(rgb.shape[1], rgb.shape[0])]
+        return weighted_nms([found for matrix in squares for found in self.candidates(rgb, matrix)],
+                            self.nms_threshold)
+
+    def candidates(self, rgb: np.ndarray, matrix: np.ndarray) -> list[Detection]:
+        """The network on the square `matrix` maps to; its candidates before NMS, in image pixels."""
         tensor = to_tensor(warp_affine(rgb, matrix, INPUT_SIZE, INPUT_SIZE), -1.0, 1.0)
         regressors, classificators = self.session.run(None, {"input": tensor})
         return self.decode(regressors[0], classificators[0, :, 0], matrix)
 
     def decode(self, regressors: np.ndarray, logits: np.ndarray, matrix: np.ndarray) -> list[Detection]:
-        """Raw outputs to detections in image pixels; `matrix` maps letterbox pixels to the image."""
+        """Raw outputs to candidates in image pixels, before NMS; `matrix` maps input pixels to the image."""
         scores = 1.0 / (1.0 + np.exp(-np.clip(logits.astype(np.float64), -LOGIT_LIMIT, LOGIT_LIMIT)))
         keep = np.flatnonzero(scores >= self.min_score)
         raw = regressors[keep].astype(np.float64) / INPUT_SIZE
         anchors = self.anchors[keep]
         centres, sizes = anchors + raw[:, 0:2], raw[:, 2:4]
         points = anchors[:, None, :] + raw[:, 4:16].reshape(-1, 6, 2)
-        # Box corners then keypoints, in letterbox pixels, mapped to the image (scale and offset only).
+        # Box corners then keypoints, in input pixels, mapped to the image (scale and offset only).
         corners = np.concatenate([centres - sizes / 2, centres + sizes / 2], axis=1).reshape(-1, 2, 2)
         mapped = np.concatenate([corners, points], axis=1) * INPUT_SIZE * matrix[0, 0] + matrix[:, 2]
-        candidates = [
+        return [
             Detection(mapped[i, :2].ravel(), float(scores[index]), mapped[i, 2:])
             for i, index in enumerate(keep)
             if sizes[i, 0] > 0 and sizes[i, 1] > 0
         ]
-        return weighted_nms(candidates, self.nms_threshold)
 
 
 def weighted_nms(candidates: list[Detection], threshold: float) -> list[Detection]:

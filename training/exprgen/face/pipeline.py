@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from exprgen.face.align import aligned_crop, crop_matrix
-from exprgen.face.detector import BlazeFace
+from exprgen.face.detector import BlazeFace, tile_matrices
 from exprgen.face.landmarks import FaceMesh
 from exprgen.face.networks import DETECTOR, LANDMARKER, Network
 from exprgen.face.warp import as_rgb
@@ -36,6 +36,9 @@ class FacePipelineOptions:
     """Detections scoring lower are dropped (MediaPipe's default)."""
     nms_threshold: float = 0.3
     """Detections overlapping a stronger one by at least this IoU are merged into it (MediaPipe's default)."""
+    tiles: bool = True
+    """When the whole photo shows no face, look again in zoomed tiles (detector.tile_matrices): faces under
+    100 px in a 640x480 photo are too small for the whole-photo pass. Up to 18 more detector runs."""
     threads: int = 1
     """onnxruntime intra-op threads; 1 matches the browser and the benchmark."""
     models_dir: Path = field(default=MODELS_DIR)
@@ -99,6 +102,8 @@ class FacePipeline:
             raise RuntimeError("FacePipeline: detect() after close()")
         rgb = as_rgb(pixels)
         detections = self.detector.detect(rgb)
+        if not detections and self.options.tiles:
+            detections = self.detector.detect(rgb, tile_matrices(rgb.shape[1], rgb.shape[0]))
         if not detections:
             return None
         largest = max(detections, key=lambda detection: detection.area)

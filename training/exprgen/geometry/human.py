@@ -18,7 +18,7 @@ from tqdm import tqdm
 from exprgen.caches import file_digest, save_npz
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import CACHE_VERSION as FACES_CACHE_VERSION
-from exprgen.data.expressions import expression_classes, face_set_digest, load_faces
+from exprgen.data.expressions import expression_classes, face_set_key, load_faces
 from exprgen.errors import UserError
 from exprgen.face.align import TEMPLATE
 from exprgen.face.detector import Detection
@@ -121,7 +121,7 @@ def face_set_points(
     DATA_CACHE_DIR/<name>.points.npz, rebuilt when the tarball's content (not its date: copies keep the cache),
     the class order or the landmark model changes."""
     model = file_digest(LANDMARKER.path(models_dir))
-    key = (f"points v{POINTS_CACHE_VERSION} faces v{FACES_CACHE_VERSION} {face_set_digest(name, data_dir)} "
+    key = (f"points v{POINTS_CACHE_VERSION} faces v{FACES_CACHE_VERSION} {face_set_key(name, data_dir)} "
            f"{' '.join(expression_classes())} {model} box {BOX_CENTRE_ALONG} {BOX_SIDE} passes {PASSES}")
     cache = cache_dir / f"{name}.points.npz"
     if cache.is_file():

@@ -34,11 +34,12 @@ EVALUATION_SETS = (
                   "FER2013 PublicTest only (the validation split watched while training)"),
     EvaluationSet("fer2013-test-raw", "fer2013-test", None,
                   "FER2013 PublicTest + PrivateTest as published, equalized by ExprGen's preprocessing"),
-    EvaluationSet("ckplus", "ckplus", None,
-                  "CK+ (ck48: three peak frames of 327 sequences, no neutral), never trained on: cross-data-set"),
+    EvaluationSet("ckplus-test", "ckplus-test", None,
+                  "CK+ held-out subjects (ck48: three peak frames a sequence, no neutral); the other subjects "
+                  "are trained on"),
     EvaluationSet("effectnet-test", "effectnet-test", None,
-                  "in-the-wild colour faces on black (AffectNet-like), gray 48x48, never trained on: "
-                  "cross-data-set, framed unlike FER2013"),
+                  "in-the-wild colour faces on black (AffectNet-like), gray 48x48: the test split of the set "
+                  "whose train split is trained on, framed unlike FER2013"),
 )
 
 

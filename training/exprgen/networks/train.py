@@ -57,6 +57,9 @@ class TrainConfig:
     the CPU has it natively (AMX or AVX512-BF16: about 1.5x faster there); elsewhere in float32, since
     emulated bfloat16 is ten times slower (exprgen.networks.fit.training_dtype)."""
     train_sets: tuple[str, ...] = ("fer2013-train",)
+    """What the HCNN learns from (keys of exprgen.data.expressions.FACE_SETS). Also there: the colour set's
+    train split ("effectnet-train") and CK+'s training subjects ("ckplus-train", "ckplus-train-sequences"),
+    which the next recipe trains on (models/MODEL_CARD.md, "Tried")."""
     train_limit: int | None = None
     """Train on this many images only, drawn at random: the quick mode."""
     validation_limit: int | None = None

@@ -42,7 +42,7 @@ TEST_SETS = (
     TestSet("fer2013-private", "fer2013-test-equalized", "PrivateTest_",
             "FER2013 PrivateTest (no stage trained or validated on it)"),
     TestSet("effectnet-test", "effectnet-test", None, "the in-the-wild colour test split (gray 48x48)"),
-    TestSet("ckplus", "ckplus", None, "CK+, every subject (no stage trained on CK+)"),
+    TestSet("ckplus-test", "ckplus-test", None, "CK+ held-out subjects (the HCNN trains on the others)"),
 )
 
 

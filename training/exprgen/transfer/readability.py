@@ -2,7 +2,8 @@
 cannot tell (the SCNN sees differences no person notices at a glance).
 
 Two measures, on CK+'s sequences (`ckplus/peak_neutral.tar.gz`: each sequence's first, neutral frame and its
-peak frame; no stage trains on CK+):
+peak frame), of the subjects CK+'s split holds out (`exprgen.data.expressions.ckplus_held_out`; the HCNN
+trains on the others):
 
 - **Cross-dissolves.** A face's neutral frame dissolved into its peak, and one subject's peak of one class
   into their peak of another, in ten steps, each step through `exprgen transfer --face-crop`'s networks: the
@@ -25,6 +26,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 from tqdm import tqdm
 
+from exprgen.data.expressions import ckplus_held_out
 from exprgen.errors import UserError
 from exprgen.geometry.features import geometric_features
 from exprgen.geometry.human import crop_points
@@ -54,15 +56,15 @@ class Sequence:
 
 
 def load_sequences(data_dir: Path = SHARED_DATA_DIR) -> list[Sequence]:
-    """Every sequence of `peak_neutral.tar.gz` with both a peak of one of the seven classes and its first
-    frame, sorted by name."""
+    """Every sequence of `peak_neutral.tar.gz` of a held-out subject with both a peak of one of the seven classes
+    and its first frame, sorted by name."""
     tarball = data_dir / SEQUENCES_TARBALL
     if not tarball.is_file():
         raise UserError(f"{tarball} is missing; the data sets live in {data_dir} (see its README.md)")
     frames: dict[str, tuple[str, np.ndarray]] = {}
     with tarfile.open(tarball, "r:gz") as archive:
         for member in archive:
-            if member.isfile() and member.name.endswith(".png"):
+            if member.isfile() and member.name.endswith(".png") and ckplus_held_out(member.name):
                 label, file = member.name.split("/")
                 image = Image.open(io.BytesIO(archive.extractfile(member).read())).convert("L")
                 frames[file] = (label, np.asarray(image))
@@ -282,8 +284,8 @@ def write_results(out_dir: Path, dissolves: dict | None = None, faint: dict | No
 def markdown(results: dict) -> str:
     lines = ["# Readability: what a person sees", "",
              "Written by `exprgen evaluate readability` (sheets and dissolves) and `exprgen evaluate readability "
-             "--score` (a person's names); every number is also in `results.json`. Faces: CK+'s sequences "
-             f"(`{SEQUENCES_TARBALL}`), which no stage trains on.", ""]
+             "--score` (a person's names); every number is also in `results.json`. Faces: the sequences of CK+'s "
+             f"held-out subjects (`{SEQUENCES_TARBALL}`); no stage trains on them.", ""]
     dissolves = results.get("dissolves")
     if dissolves:
         lines += ["## Cross-dissolves", "",

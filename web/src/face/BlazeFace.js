@@ -7,6 +7,9 @@ const INPUT_SIZE = 128;
 const ANCHOR_LAYERS = [[8, 2], [16, 6]];
 // MediaPipe clips logits at +-100; 80 keeps exp() finite in float32 as well.
 const LOGIT_LIMIT = 80;
+// The second pass's tiles (tileMatrices) start every 1 / 1.5 = 2/3 of their side: neighbours overlap by a
+// third. 1.5 is exact in binary, so a 3:2 photo's (length - side) / side = 2 gives its count without rounding.
+const STEPS_PER_TILE = 1.5;
 
 /**
  * @typedef {Object} Detection
@@ -18,7 +21,9 @@ const LOGIT_LIMIT = 80;
 
 /**
  * BlazeFace short-range, MediaPipe's face detector, in an onnxruntime-web session: letterbox to 128x128,
- * run, decode the 896 anchors, merge overlaps by weighted NMS. The twin of training/exprgen/face/detector.py.
+ * run, decode the 896 anchors, merge overlaps by weighted NMS; the same on zoomed squares of the photo
+ * (tileMatrices) for faces too small for the whole-photo letterbox. The twin of
+ * training/exprgen/face/detector.py.
  */
 export class BlazeFace {
   /**
@@ -54,13 +59,30 @@ export class BlazeFace {
   }
 
   /**
-   * Every face in an RGB image, strongest first.
+   * Every face in an RGB image, strongest first. The candidates of all squares are merged by one weighted
+   * NMS, so a face two overlapping squares see is one detection.
    *
    * @param {import('./warp.js').RGBImage} image
+   * @param {number[][][]|null} [squares] - Where to look, each a squareMatrix (the network runs once a
+   *   square); the whole image letterboxed when null.
    * @returns {Promise<Detection[]>}
    */
-  async detect(image) {
-    const matrix = letterboxMatrix(image.width, image.height);
+  async detect(image, squares = null) {
+    const candidates = [];
+    for (const matrix of squares ?? [letterboxMatrix(image.width, image.height)]) {
+      candidates.push(...await this.candidates(image, matrix));
+    }
+    return weightedNms(candidates, this.nmsThreshold);
+  }
+
+  /**
+   * The network on the square `matrix` maps to.
+   *
+   * @param {import('./warp.js').RGBImage} image
+   * @param {number[][]} matrix - A squareMatrix.
+   * @returns {Promise<Detection[]>} Its candidates before NMS, in image pixels.
+   */
+  async candidates(image, matrix) {
     const samples = warpAffine(image, matrix, INPUT_SIZE, INPUT_SIZE);
     const input = new ort.Tensor('float32', toTensorData(samples, INPUT_SIZE, -1, 1), [1, 3, INPUT_SIZE, INPUT_SIZE]);
     const outputs = await this.session.run({ input });
@@ -68,11 +90,11 @@ export class BlazeFace {
   }
 
   /**
-   * Raw outputs to detections in image pixels.
+   * Raw outputs to candidates in image pixels, before NMS.
    *
    * @param {Float32Array} regressors - 896 x 16.
    * @param {Float32Array} logits - 896.
-   * @param {number[][]} matrix - Maps letterbox pixels to the image (scale and offset only).
+   * @param {number[][]} matrix - Maps input pixels to the image (scale and offset only).
    * @returns {Detection[]}
    */
   decode(regressors, logits, matrix) {
@@ -98,7 +120,7 @@ export class BlazeFace {
       }
       candidates.push({ box, score, keypoints });
     });
-    return weightedNms(candidates, this.nmsThreshold);
+    return candidates;
   }
 
   /**
@@ -128,16 +150,55 @@ function anchorCentres() {
 }
 
 /**
+ * Maps the 128x128 network input to the square of `side` pixels whose top left corner is (x, y) in the
+ * image (scale and offset only, as decode() needs).
+ *
+ * @returns {number[][]}
+ */
+function squareMatrix(x, y, side) {
+  const scale = side / INPUT_SIZE;
+  return [[scale, 0, x], [0, scale, y]];
+}
+
+/**
  * Maps the 128x128 letterbox to the image: the image fills it along its longer side, centred.
  *
  * @returns {number[][]}
  */
 function letterboxMatrix(width, height) {
-  const scale = Math.max(width, height) / INPUT_SIZE;
-  return [
-    [scale, 0, (width - INPUT_SIZE * scale) / 2],
-    [0, scale, (height - INPUT_SIZE * scale) / 2],
-  ];
+  const side = Math.max(width, height);
+  return squareMatrix((width - side) / 2, (height - side) / 2, side);
+}
+
+/**
+ * The zoomed squares of the second pass (squareMatrix each), row by row: their side is half the photo's
+ * shorter side, or a quarter of its longer side if that is more; neighbours overlap by a third.
+ *
+ * The whole-photo letterbox shrinks a 640x480 photo 5 times, so a 60 px face reaches the network at 12 px,
+ * smaller than the faces short-range BlazeFace was trained on (faces filling much of a selfie); a 240 px
+ * tile shows it at 32 px. Overlapping by a third, some tile holds whole every face up to a third of its
+ * side; the NMS merges what two tiles see of one face. The quarter of the longer side bounds the cost on a
+ * panorama: at most 6 x 3 = 18 squares (12 for 4:3, 15 for 16:9, 9 for a square photo).
+ *
+ * @param {number} width
+ * @param {number} height
+ * @returns {number[][][]}
+ */
+export function tileMatrices(width, height) {
+  const side = Math.max(Math.min(width, height) / 2, Math.max(width, height) / 4);
+  return tileStarts(height, side).flatMap((y) => tileStarts(width, side).map((x) => squareMatrix(x, y, side)));
+}
+
+/**
+ * Where tiles of `side` begin along an edge of `length`: the fewest whose starts are at most
+ * side / STEPS_PER_TILE apart, the first and last flush with the ends.
+ *
+ * @returns {number[]}
+ */
+function tileStarts(length, side) {
+  if (side >= length) return [(length - side) / 2];
+  const steps = Math.ceil(STEPS_PER_TILE * (length - side) / side);
+  return Array.from({ length: steps + 1 }, (_, i) => i * (length - side) / steps);
 }
 
 /**

@@ -1,5 +1,5 @@
 import { alignedCrop, cropMatrix } from './align.js';
-import { BlazeFace } from './BlazeFace.js';
+import { BlazeFace, tileMatrices } from './BlazeFace.js';
 import { FaceMesh } from './FaceMesh.js';
 import { readPixels } from './pixels.js';
 import { compositeOverBlack } from './warp.js';
@@ -16,6 +16,9 @@ import { compositeOverBlack } from './warp.js';
  * @property {boolean} [landmarks=false] - Also run the face mesh for 468 landmarks.
  * @property {number} [minScore=0.5] - Detections scoring lower are dropped.
  * @property {number} [nmsThreshold=0.3] - Detections overlapping a stronger one by this IoU are merged.
+ * @property {boolean} [tiles=true] - When the whole photo shows no face, look again in zoomed tiles
+ *   (BlazeFace.js tileMatrices): faces under 100 px in a 640x480 photo are too small for the whole-photo
+ *   pass. Up to 18 more detector runs.
  */
 
 /**
@@ -38,6 +41,7 @@ const DEFAULTS = {
   landmarks: false,
   minScore: 0.5,
   nmsThreshold: 0.3,
+  tiles: true,
 };
 
 /**
@@ -107,7 +111,10 @@ export class FacePipeline {
   async detect(source) {
     if (!this.detector) throw new Error('FacePipeline: detect() after close()');
     const image = compositeOverBlack(await readPixels(source));
-    const detections = await this.detector.detect(image);
+    let detections = await this.detector.detect(image);
+    if (detections.length === 0 && this.options.tiles) {
+      detections = await this.detector.detect(image, tileMatrices(image.width, image.height));
+    }
     if (detections.length === 0) return null;
     const area = ({ box }) => (box[2] - box[0]) * (box[3] - box[1]);
     const largest = detections.reduce((best, detection) => (area(detection) > area(best) ? detection : best));
