@@ -121,22 +121,22 @@ def reference_keypoints(pipeline: FacePipeline, face: Image.Image) -> np.ndarray
     return None if found is None else (found.keypoints - side) / 2
 
 
-def exprgen_photos(jpegs: list[bytes], stagings: list[StagedPhoto], references: list, model: Path) -> dict:
-    """ExprGen's pipeline on the staged photos: predicted class (-1 without a face) and alignment error."""
-    predicted, errors = [], []
-    with FacePipeline(FacePipelineOptions()) as pipeline:
-        crops = []
-        for jpeg, staging, reference in zip(jpegs, stagings, references):
-            face = pipeline.detect(np.asarray(Image.open(io.BytesIO(jpeg)).convert("RGB")))
-            crops.append(None if face is None else face.crop)
-            if face is None or reference is None:
-                errors.append(None)
-                continue
-            matrix = staging.matrix(112)
-            expected = reference @ matrix[:, :2].T + matrix[:, 2]  # (6, 2) photo pixels
-            eyes = np.linalg.norm(expected[0] - expected[1])
-            errors.append(float(np.linalg.norm(face.keypoints[[0, 1, 3]] - expected[[0, 1, 3]], axis=1).mean()
-                                / eyes))
+def exprgen_photos(pipeline: FacePipeline, jpegs: list[bytes], stagings: list[StagedPhoto],
+                   sources: list[Image.Image], model: Path) -> dict:
+    """ExprGen's pipeline on the staged photos of the faces `sources`: predicted class (-1 without a face) and
+    alignment error."""
+    errors, crops = [], []
+    for jpeg, staging, source in zip(jpegs, stagings, sources):
+        face = pipeline.detect(np.asarray(Image.open(io.BytesIO(jpeg)).convert("RGB")))
+        crops.append(None if face is None else face.crop)
+        reference = None if face is None else reference_keypoints(pipeline, source)
+        if reference is None:
+            errors.append(None)
+            continue
+        matrix = staging.matrix(source.width)
+        expected = reference @ matrix[:, :2].T + matrix[:, 2]  # (6, 2) photo pixels
+        eyes = np.linalg.norm(expected[0] - expected[1])
+        errors.append(float(np.linalg.norm(face.keypoints[[0, 1, 3]] - expected[[0, 1, 3]], axis=1).mean() / eyes))
     found = [i for i, crop in enumerate(crops) if crop is not None]
     classes = np.full(len(jpegs), -1)
     if found:
@@ -242,9 +242,6 @@ def main() -> None:
     backgrounds = [tuple(int(v) for v in rng.integers(40, 220, 3)) for _ in chosen]
     faces = [Image.open(io.BytesIO(original)) for original in effectnet_originals(every_effectnet.files[chosen])]
     jpegs = [staging.render(face, background) for staging, face, background in zip(stagings, faces, backgrounds)]
-    with FacePipeline(FacePipelineOptions()) as pipeline:
-        references = [reference_keypoints(pipeline, face) for face in faces]
-
     with tempfile.TemporaryDirectory(prefix="exprgen-peer-") as temporary:
         folder = Path(temporary)
         items = []
@@ -273,7 +270,8 @@ def main() -> None:
         probabilities = [peer["predictions"][f"{set_name}/{i}"] for i in range(count)]
         return np.array([-1 if p is None else int(np.argmax(p)) for p in probabilities])
 
-    photos = exprgen_photos(jpegs, stagings, references, model)
+    with FacePipeline(FacePipelineOptions()) as pipeline:
+        photos = exprgen_photos(pipeline, jpegs, stagings, faces, model)
     photo_labels = every_effectnet.labels[chosen]
     print(f"ExprGen {model.name} (onnxruntime) beside {peer['peer']} ({peer['backend']} in Chromium)")
     results = {"peer": peer["peer"], "backend": peer["backend"], "sets": {}}
