@@ -322,17 +322,17 @@ def test_configs_saved_before_read_size_read_their_crops_as_they_are():
 
 
 def test_multiply_adds_count_every_convolution_and_fc_layer():
-    # Per 48x48 image: the stem 48*48*1*32*9, then at 24, 12 and 6 pixels a 2x2 stride-2 convolution
-    # (side^2 * in * out * 4) and a 3x3 one (side^2 * width^2 * 9), then FC 192*128 and 128*7.
+    # Per 48x48 image, one 3x3 convolution a stage: the stem 48*48*1*32*9, then at 24, 12 and 6 pixels a 2x2
+    # stride-2 convolution (side^2 * in * out * 4) and a 3x3 one (side^2 * width^2 * 9), then FC 192*128 and 128*7.
     stem = 48 * 48 * 32 * 9
     stages = sum(side * side * (previous * width * 4 + width * width * 9)
                  for side, previous, width in [(24, 32, 64), (12, 64, 128), (6, 128, 192)])
     fc = 192 * 128 + 128 * 7
-    model = Hcnn(HcnnConfig(read_size=None))
+    model = Hcnn(HcnnConfig(depths=(1, 1, 1, 1), read_size=None))
     assert model.multiply_adds() == stem + stages + fc == 68_076_416
     assert model.training  # counting leaves the mode as it was
     assert model.multiply_adds(24) == (stem + stages) // 4 + fc  # the convolutions follow the pixels
-    deeper = Hcnn(HcnnConfig(depths=(1, 1, 2, 2), read_size=None)).multiply_adds()
+    deeper = Hcnn(HcnnConfig(read_size=None)).multiply_adds()  # the default: two 3x3 convolutions at 12 and 6
     assert deeper - model.multiply_adds() == 12 * 12 * 128 * 128 * 9 + 6 * 6 * 192 * 192 * 9
 
 

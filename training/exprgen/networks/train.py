@@ -34,7 +34,7 @@ EVAL_BATCH = 500
 class TrainConfig:
     """How to train; the default is the CPU recipe (see models/MODEL_CARD.md), TrainConfig.paper() the paper's."""
 
-    epochs: int = 38
+    epochs: int = 30
     batch_size: int = 50
     lr: float = 0.05
     momentum: float = 0.9
@@ -46,7 +46,7 @@ class TrainConfig:
     warmup_epochs: float = 1.0
     label_smoothing: float = 0.0
     small_size: int | None = 32
-    small_epochs: int = 38
+    small_epochs: int = 30
     """Progressive resizing: the first `small_epochs` epochs train on crops scaled to small_size x small_size,
     the rest at the model's 48x48. The network is convolutional up to its global average pool, so the same
     weights read either size, and a step costs about (small_size / 48)^2 of a full one. The recipe trains
@@ -56,10 +56,9 @@ class TrainConfig:
     """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32) where
     the CPU has it natively (AMX or AVX512-BF16: about 1.5x faster there); elsewhere in float32, since
     emulated bfloat16 is ten times slower (exprgen.networks.fit.training_dtype)."""
-    train_sets: tuple[str, ...] = ("fer2013-train",)
-    """What the HCNN learns from (keys of exprgen.data.expressions.FACE_SETS). Also there: the colour set's
-    train split ("effectnet-train") and CK+'s training subjects ("ckplus-train", "ckplus-train-sequences"),
-    which the next recipe trains on (models/MODEL_CARD.md, "Tried")."""
+    train_sets: tuple[str, ...] = ("fer2013-train", "effectnet-train", "ckplus-train", "ckplus-train-sequences")
+    """What the HCNN learns from (keys of exprgen.data.expressions.FACE_SETS): web faces (FER2013), in-the-wild
+    colour faces read in gray (the effectnet set), and posed lab faces of CK+'s training subjects."""
     train_limit: int | None = None
     """Train on this many images only, drawn at random: the quick mode."""
     validation_limit: int | None = None
@@ -85,7 +84,8 @@ class TrainConfig:
         """A small subset for the test suite, at the recipe's 32x32: well above chance (34% on PublicTest,
         where the commonest class is 25%) in 90 seconds on one thread of an AMD EPYC without native bfloat16
         (`exprgen train hcnn --quick`, the whole command; at 48x48 it took 2.8 minutes there)."""
-        return cls(epochs=6, small_epochs=6, lr=0.05, train_limit=4000, validation_limit=1000)
+        return cls(epochs=6, small_epochs=6, lr=0.05, train_sets=("fer2013-train",), train_limit=4000,
+                   validation_limit=1000)
 
     def learning_rate(self, epoch: float) -> float:
         """The learning rate at a fractional epoch (epoch 2.5 = halfway through the third epoch)."""
