@@ -35,10 +35,10 @@ an expression: it is clipped so that no face pulls a rig to the edge of its rang
 
 @dataclass(frozen=True)
 class FollowConfig:
-    follow: float = 0.55
-    """Character spreads per human spread of departure from the class's mean geometry: 0.4 until the rigs
-    were intensified (exprgen.networks.expressive), whose scaling weakened the correlation with the face's
-    shape (Mira 0.54 on the evaluation); docs/transfer.md has the measured trade-off."""
+    follow: float = 0.64
+    """Character spreads per human spread of departure from the class's mean geometry. More follows the
+    face's shape more closely and reads as the class less often; docs/transfer.md has the measured trade-off
+    and why this value."""
     stiffness: float = 1.0
     """Weight of staying at the expert's rig against reaching the target geometry."""
 
