@@ -20,7 +20,7 @@ import time
 import numpy as np
 from PIL import Image
 
-from exprgen import paths
+from exprgen_core import paths
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.face.warp import as_rgb
 

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import onnxruntime
 
-from exprgen import paths
+from exprgen_core import paths
 from exprgen.data.expressions import load_faces
 from exprgen.face.networks import DETECTOR
 from exprgen.networks.export import INPUT_NAME, NETWORK_NAME, OUTPUT_NAME

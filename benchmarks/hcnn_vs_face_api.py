@@ -41,8 +41,9 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageEnhance
 
-from exprgen import paths
-from exprgen.data.expressions import Faces, expression_classes, load_faces
+from exprgen_core import paths
+from exprgen_core.manifest import expression_classes
+from exprgen.data.expressions import Faces, load_faces
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.networks.evaluate import onnx_logits
 

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from exprgen import paths
+from exprgen_core import paths
 from exprgen.render.renderer import CharacterRenderer
 
 

@@ -13,7 +13,7 @@ import time
 from exprgen.data.expressions import load_faces
 from exprgen.geometry.features import geometric_features
 from exprgen.geometry.human import crop_points
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 from exprgen.transfer.baseline import geometric_baseline
 from exprgen.transfer.runtime import TransferNetworks
 # benchmarks/ is on sys.path when this runs as a script.

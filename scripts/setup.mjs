@@ -4,7 +4,8 @@
 //
 // Each install step runs only when its output is missing or its inputs changed since it last succeeded:
 // a stamp file holds a hash of the inputs and is written after the step succeeds.
-//   Python env   .venv/.exprgen-stamp          <- requirements.lock, pyproject.toml
+//   Python env   .venv/.exprgen-stamp          <- requirements-serve.lock (start) or requirements.lock (test),
+//                                                pyproject.toml; a full install serves start too
 //   npm packages node_modules/.exprgen-stamp   <- package-lock.json
 //   web build    web/dist/.exprgen-stamp       <- every file under web/ (but web/dist), package-lock.json
 // `test` also makes sure Debian's chromium is at /usr/bin/chromium (the browser tests drive it) and Debian's
@@ -92,11 +93,23 @@ function writeStamp(folder, hash) {
 
 // ---- steps
 
-function ensurePython() {
-  const hash = hashFiles([join(ROOT, 'requirements.lock'), join(ROOT, 'pyproject.toml')]);
+/**
+ * The Python environment. `start` needs only the thin install (requirements-serve.lock: the server, the core,
+ * onnxruntime); `test` needs everything (requirements.lock: torch, playwright, pytest too). A full install
+ * serves `start` as well, so `npm start` after `npm test` installs nothing.
+ */
+function ensurePython({ full }) {
+  const serveLock = join(ROOT, 'requirements-serve.lock');
+  const fullLock = join(ROOT, 'requirements.lock');
+  const pyproject = join(ROOT, 'pyproject.toml');
+  const stamps = {
+    serve: `serve ${hashFiles([serveLock, pyproject])}`,
+    full: `full ${hashFiles([serveLock, fullLock, pyproject])}`,
+  };
   const healthy = existsSync(EXPRGEN) && pythonWorks(VENV_PYTHON);
-  if (healthy && stampMatches(VENV, hash)) return;
-  log('installing the Python environment in .venv (pip install -r requirements.lock, then the project)...');
+  if (healthy && (stampMatches(VENV, stamps.full) || (!full && stampMatches(VENV, stamps.serve)))) return;
+  const lock = full ? fullLock : serveLock;
+  log(`installing the Python environment in .venv (pip install -r ${relative(ROOT, lock)}, then the project)...`);
   if (!pythonWorks(VENV_PYTHON)) {
     const python = process.env.PYTHON || 'python3';
     const fix = 'Install Python 3.11 or newer with its venv module (Debian: apt-get install -y python3 python3-venv), '
@@ -107,11 +120,11 @@ function ensurePython() {
     }
     must(python, ['-m', 'venv', VENV], { fix });
   }
-  const fix = 'Check the network to PyPI and requirements.lock; delete .venv to start over.';
+  const fix = `Check the network to PyPI and ${relative(ROOT, lock)}; delete .venv to start over.`;
   const env = { PIP_DISABLE_PIP_VERSION_CHECK: '1' };
-  must(VENV_PYTHON, ['-m', 'pip', 'install', '-r', join(ROOT, 'requirements.lock')], { env, fix });
+  must(VENV_PYTHON, ['-m', 'pip', 'install', '-r', lock], { env, fix });
   must(VENV_PYTHON, ['-m', 'pip', 'install', '--no-deps', '-e', ROOT], { env, fix });
-  writeStamp(VENV, hash);
+  writeStamp(VENV, full ? stamps.full : stamps.serve);
 }
 
 function ensureNodeModules() {
@@ -178,7 +191,7 @@ function checkNode() {
 
 function install({ forTests }) {
   checkNode();
-  ensurePython();
+  ensurePython({ full: forTests });
   ensureNodeModules();
   ensureWebBuild();
   if (forTests) {

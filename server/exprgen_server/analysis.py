@@ -15,55 +15,80 @@ import math
 from collections import Counter, defaultdict
 from collections.abc import Hashable, Iterable
 
-from scipy.stats import t as student_t
+import krippendorff
+import numpy as np
+from statistics import NormalDist
 
-from exprgen_server.models import EXPRESSIONS, METHODS
+from exprgen_core.vocabulary import EXPRESSIONS, METHODS
 
 CONFIDENCE = 0.95
 
 
 def krippendorff_alpha(units: Iterable[Iterable[Hashable]], level: str) -> float | None:
-    """Krippendorff's alpha of the values each unit got (one list per unit, one value per rater).
+    """Krippendorff's alpha of the values each unit got (one list per unit, one value per rater), by the
+    `krippendorff` package.
 
-    `level` is "nominal" (any two different values disagree equally) or "ordinal" (values are ranks: the
-    disagreement of c and k grows with how many values lie between them). Units with fewer than two values
-    are not pairable and are left out. None when there is no expected disagreement (fewer than two values
-    in all, or every value the same), where alpha is undefined.
+    `level` is "nominal" (any two different values disagree equally) or "ordinal" (values are ranks in their
+    sorted order: the disagreement of c and k grows with how many values lie between them). Units with fewer
+    than two values are not pairable and are left out. None when there is no expected disagreement (fewer than
+    two values in all, or every value the same), where alpha is undefined.
     """
     if level not in ("nominal", "ordinal"):
         raise ValueError(f"krippendorff_alpha: level must be nominal or ordinal, not {level!r}")
-    coincidences: Counter = Counter()
-    for unit in units:
-        values = list(unit)
-        m = len(values)
-        if m < 2:
-            continue
-        for i, c in enumerate(values):
-            for j, k in enumerate(values):
-                if i != j:
-                    coincidences[c, k] += 1 / (m - 1)
-    totals: Counter = Counter()
-    for (c, _k), weight in coincidences.items():
-        totals[c] += weight
-    n = sum(totals.values())
-    values = sorted(totals)
-    if n <= 1 or len(values) < 2:
+    pairable = [values for values in map(list, units) if len(values) >= 2]
+    domain = sorted({value for values in pairable for value in values})
+    if len(domain) < 2:
         return None
+    index = {value: position for position, value in enumerate(domain)}
+    counts = np.zeros((len(pairable), len(domain)))  # (units, values): how many raters gave each value
+    for row, values in enumerate(pairable):
+        for value in values:
+            counts[row, index[value]] += 1
+    # The domain by rank: the ordinal metric reads only the order of the values and how often each was given.
+    return float(krippendorff.alpha(value_counts=counts, value_domain=np.arange(len(domain)),
+                                    level_of_measurement=level))
 
-    if level == "nominal":
-        def delta(c, k):
-            return 0.0 if c == k else 1.0
-    else:
-        rank = {value: index for index, value in enumerate(values)}
 
-        def delta(c, k):
-            low, high = sorted((rank[c], rank[k]))
-            between = sum(totals[values[g]] for g in range(low, high + 1))
-            return (between - (totals[c] + totals[k]) / 2) ** 2
+def student_t_quantile(p: float, df: int) -> float:
+    """The `p` quantile (0.5 <= p < 1) of Student's t with `df` (a positive integer) degrees of freedom.
 
-    observed = sum(weight * delta(c, k) for (c, k), weight in coincidences.items()) / n
-    expected = sum(totals[c] * totals[k] * delta(c, k) for c in values for k in values) / (n * (n - 1))
-    return 1.0 - observed / expected
+    Written here rather than taken from SciPy, which would be 140 MB of the thin install for this one number.
+    Newton's method on `_t_within`, from the normal quantile: that function is concave for t > 0, so every step
+    stays below the root and the steps shrink to it. tests/python/test_analysis.py checks it against
+    scipy.stats.t.ppf.
+    """
+    if not (0.5 <= p < 1 and df >= 1 and df == int(df)):
+        raise ValueError(f"student_t_quantile: needs 0.5 <= p < 1 and a positive integer df, not {p}, {df}")
+    target = 2 * p - 1
+    log_scale = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+    t = NormalDist().inv_cdf(p)
+    for _ in range(200):
+        density = math.exp(log_scale - (df + 1) / 2 * math.log1p(t * t / df))
+        step = (target - _t_within(t, df)) / (2 * density)
+        t += step
+        if abs(step) <= 1e-11 * max(t, 1.0):
+            return t
+    raise ArithmeticError(f"student_t_quantile({p}, {df}) did not converge")
+
+
+def _t_within(t: float, df: int) -> float:
+    """P(|T| <= t) for Student's t with an integer `df`: the finite series of Abramowitz and Stegun 26.7.3 (odd
+    df) and 26.7.4 (even df), in theta = atan(t / sqrt(df))."""
+    theta = math.atan(t / math.sqrt(df))
+    cos2 = math.cos(theta) ** 2
+    if df % 2:  # (2/pi) (theta + sin(theta) (cos + 2/3 cos^3 + 2*4/(3*5) cos^5 + ... up to cos^(df-2)))
+        if df == 1:
+            return 2 / math.pi * theta
+        term = total = math.cos(theta)
+        for j in range(1, (df - 3) // 2 + 1):
+            term *= cos2 * (2 * j) / (2 * j + 1)
+            total += term
+        return 2 / math.pi * (theta + math.sin(theta) * total)
+    term = total = 1.0  # sin(theta) (1 + 1/2 cos^2 + 1*3/(2*4) cos^4 + ... up to cos^(df-2))
+    for j in range(1, (df - 2) // 2 + 1):
+        term *= cos2 * (2 * j - 1) / (2 * j)
+        total += term
+    return math.sin(theta) * total
 
 
 def mean_with_interval(scores: list[int]) -> dict:
@@ -72,7 +97,7 @@ def mean_with_interval(scores: list[int]) -> dict:
     if n < 2:
         return {"n": n, "mean": mean, "sd": None, "ci_low": None, "ci_high": None}
     sd = math.sqrt(sum((s - mean) ** 2 for s in scores) / (n - 1))
-    half = student_t.ppf(0.5 + CONFIDENCE / 2, n - 1) * sd / math.sqrt(n)
+    half = student_t_quantile(0.5 + CONFIDENCE / 2, n - 1) * sd / math.sqrt(n)
     return {"n": n, "mean": mean, "sd": sd, "ci_low": mean - half, "ci_high": mean + half}
 
 

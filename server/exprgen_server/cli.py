@@ -10,12 +10,18 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 
 if TYPE_CHECKING:
     from sqlalchemy import Engine
 
     from exprgen_server.config import Settings
+
+
+def add_commands(commands: argparse._SubParsersAction) -> None:
+    """Register `serve` and `db` (the `exprgen.commands` entry point that exprgen_core.cli loads)."""
+    add_serve_command(commands)
+    add_db_command(commands)
 
 
 def add_serve_command(subparsers) -> None:

@@ -7,7 +7,7 @@ from typing import Literal
 from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
-from exprgen.paths import MODELS_DIR, REPO_ROOT, WEB_DIST_DIR
+from exprgen_core.paths import MODELS_DIR, REPO_ROOT, WEB_DIST_DIR
 
 DEFAULT_DATABASE_PATH = REPO_ROOT / "var" / "exprgen.sqlite3"
 MIN_ADMIN_TOKEN_LENGTH = 24

@@ -24,8 +24,6 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
-EXPRESSIONS = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
-METHODS = ("exprgen", "geometric")
 RATER_STATUSES = ("active", "completed", "screened_out", "expired")
 QUESTIONS = ("character_label", "human_label", "closeness")
 """Asked in this order per assignment: the character's expression first, while the human face is not in view

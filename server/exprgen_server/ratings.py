@@ -43,9 +43,9 @@ from sqlalchemy import (
 )
 from sqlalchemy.orm import Session
 
+from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.db import begin_write
 from exprgen_server.models import (
-    EXPRESSIONS,
     QUESTIONS,
     Assignment,
     AttentionCheckOutcome,

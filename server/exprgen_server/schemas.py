@@ -6,7 +6,7 @@ from typing import Annotated, Literal
 from fastapi.responses import Response
 from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
-from exprgen_server.models import EXPRESSIONS, METHODS
+from exprgen_core.vocabulary import EXPRESSIONS, METHODS
 
 Expression = Literal[EXPRESSIONS]  # type: ignore[valid-type]
 Method = Literal[METHODS]  # type: ignore[valid-type]

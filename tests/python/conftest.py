@@ -28,7 +28,7 @@ def exprgen_command() -> list[str]:
     if script.exists():
         return [str(script)]
     found = shutil.which("exprgen")
-    return [found] if found else [sys.executable, "-m", "exprgen.cli"]
+    return [found] if found else [sys.executable, "-m", "exprgen_core.cli"]
 
 
 @pytest.fixture(scope="session")

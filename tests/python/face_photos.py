@@ -15,7 +15,7 @@ import pytest
 from PIL import Image
 
 from exprgen.data.expressions import FACE_SETS
-from exprgen.paths import SHARED_DATA_DIR, SHARED_DIR
+from exprgen_core.paths import SHARED_DATA_DIR, SHARED_DIR
 
 DATA_DIR = SHARED_DIR / "data"
 BACKGROUND = (96, 112, 128)

@@ -11,7 +11,7 @@ from fastapi.testclient import TestClient
 from PIL import Image
 from sqlalchemy import func, select
 
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 from exprgen_server.config import Settings
 from exprgen_server.main import create_app
 

@@ -4,8 +4,9 @@ results endpoint over a study run through the API, on SQLite and PostgreSQL."""
 import pytest
 from sqlalchemy import select
 
-from exprgen_server.analysis import analyse, krippendorff_alpha
-from exprgen_server.models import EXPRESSIONS, Assignment
+from exprgen_server.analysis import analyse, krippendorff_alpha, student_t_quantile
+from exprgen_core.vocabulary import EXPRESSIONS
+from exprgen_server.models import Assignment
 
 from study_client import ADMIN, answer_for, app_client, join, make_settings, study_body, upload
 
@@ -86,7 +87,19 @@ def test_tables_of_the_known_study():
     check_tables(analyse(rows()))
 
 
+def test_student_t_quantile_agrees_with_scipy():
+    from scipy.stats import t  # the full install has SciPy; the server's thin one does not
+
+    for df in [*range(1, 120), 999, 1000, 20_000]:
+        for p in (0.5, 0.9, 0.975, 0.995):
+            assert student_t_quantile(p, df) == pytest.approx(t.ppf(p, df), rel=1e-10, abs=1e-12), (p, df)
+    for p, df in ((0.975, 0), (0.975, 2.5), (1.0, 3), (0.4, 3)):
+        with pytest.raises(ValueError, match="positive integer df"):
+            student_t_quantile(p, df)
+
+
 def test_alpha_by_hand():
+    # The `krippendorff` package's alpha, against the definition worked through by hand.
     # Nominal: o_aa = 2, o_ab = o_ba = 1, o_bb = 2; n_a = n_b = 3, n = 6.
     # D_o = 2/6, D_e = 2*3*3/(6*5) = 0.6, alpha = 1 - (1/3)/0.6 = 4/9.
     assert krippendorff_alpha([["a", "a"], ["a", "b"], ["b", "b"]], "nominal") == pytest.approx(4 / 9)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.optimize import nnls
 
-from exprgen import paths
+from exprgen_core import paths
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data import characters as database_module
 from exprgen.data.characters import (
@@ -16,13 +16,13 @@ from exprgen.data.characters import (
     crop_renders,
     sample_rigs,
 )
-from exprgen.data.expressions import expression_classes
-from exprgen.errors import UserError
+from exprgen_core.manifest import expression_classes
+from exprgen_core.errors import UserError
 from exprgen.face.align import LUMA, TEMPLATE
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.features import FEATURES
 from exprgen.geometry.visibility import VISIBLE_PIXELS, PoseVisibility
-from exprgen.manifest import read_manifest
+from exprgen_core.manifest import read_manifest
 from exprgen.render.renderer import CharacterRenderer
 
 MANIFEST = read_manifest()

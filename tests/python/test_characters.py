@@ -10,9 +10,9 @@ from exprgen.characters.build import MAX_GLB_BYTES, build_character, write_chara
 from exprgen.characters.face import Region
 from exprgen.characters.glb import FLOAT, NOISE_FLOOR, read_accessor, read_face_mesh, read_glb
 from exprgen.characters.landmarks import LANDMARKS
-from exprgen.characters.poses import CLASSES
+from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen.characters.specs import CHARACTERS, MIRA
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 NAMES = [spec.name for spec in CHARACTERS]
 MOVED = 1e-5
@@ -56,7 +56,7 @@ def test_committed_characters_are_what_the_generator_writes(rebuilt, manifest):
     assert reference == (MODELS_DIR / "characters" / "README.md").read_text()
     fresh = json.loads((rebuilt / "manifest.json").read_text())
     assert fresh["characters"] == manifest["characters"]
-    assert fresh["classes"] == manifest["classes"] == list(CLASSES)
+    assert fresh["classes"] == manifest["classes"] == list(EXPRESSIONS)
 
 
 def test_no_written_value_is_rounding_noise():
@@ -159,7 +159,7 @@ def test_key_poses_cover_every_class_at_three_intensities(character):
     _, _, _, face = character
     names = set(face.target_names)
     poses = face.description["keyPoses"]
-    for expression in CLASSES:
+    for expression in EXPRESSIONS:
         of_class = [p for p in poses if p["class"] == expression]
         assert len(of_class) >= 3
         assert len({p["intensity"] for p in of_class}) == len(of_class)

@@ -4,8 +4,8 @@ HCNN's logits, a clear expression its own class's expert, and rigs as strong as 
 import pytest
 import torch
 
-from exprgen.data.expressions import expression_classes
-from exprgen.manifest import read_manifest
+from exprgen_core.manifest import expression_classes
+from exprgen_core.manifest import read_manifest
 from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, Intensity, middle_strengths
 from exprgen.networks.follow import FollowConfig, GeometricFollow
 

@@ -16,7 +16,7 @@ import pytest
 from face_photos import BACKGROUND, data_images, faces, photo, png, png_16bit_rgb
 from PIL import Image, ImageOps
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.face.align import ALIGN_KEYPOINTS, TEMPLATE, equalize_histogram
 from exprgen.face.convert import convert
 from exprgen.face.detector import tile_matrices
@@ -24,7 +24,7 @@ from exprgen.face.images import MAX_BYTES, ImageError, load_image
 from exprgen.face.networks import NETWORKS
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.face.warp import box_average, warp_affine
-from exprgen.paths import MANIFEST_PATH, MODELS_DIR
+from exprgen_core.paths import MANIFEST_PATH, MODELS_DIR
 
 
 pytestmark = pytest.mark.usefixtures("face_data")

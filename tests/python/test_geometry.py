@@ -17,8 +17,9 @@ from PIL import Image
 
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.characters import KeyPoseLibrary
-from exprgen.data.expressions import FACE_SETS, expression_classes
-from exprgen.errors import UserError
+from exprgen_core.manifest import expression_classes
+from exprgen.data.expressions import FACE_SETS
+from exprgen_core.errors import UserError
 from exprgen.face.align import ALIGN_KEYPOINTS, TEMPLATE, similarity_matrix
 from exprgen.geometry import human
 from exprgen.geometry.character import CharacterGeometry
@@ -26,7 +27,7 @@ from exprgen.geometry.features import FEATURES, eye_centres, geometric_features,
 from exprgen.geometry.human import CropLandmarker, crop_detection, crop_points, face_set_points
 from exprgen.geometry.retarget import GeometricRetargeter
 from exprgen.geometry.space import GeometrySpace
-from exprgen.paths import MANIFEST_PATH
+from exprgen_core.paths import MANIFEST_PATH
 
 PER_CLASS = 40
 # Where test photos get their face: X, Y and side in a 640x480 photo.

@@ -9,8 +9,9 @@ import pytest
 import torch
 from face_photos import needs_data
 
-from exprgen.data.expressions import CKPLUS_HOLD_OUT_EVERY, ckplus_subject, expression_classes, load_faces
-from exprgen.errors import UserError
+from exprgen_core.manifest import expression_classes
+from exprgen.data.expressions import CKPLUS_HOLD_OUT_EVERY, ckplus_subject, load_faces
+from exprgen_core.errors import UserError
 from exprgen.face.align import equalize_histogram
 from exprgen.networks.augment import AugmentConfig, augment, augment_with_flips
 from exprgen.networks.export import export_checked, export_onnx, publish
@@ -20,7 +21,7 @@ from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
 from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict, train_hcnn
 from exprgen.networks.views import ViewAveraged, zoom_matrix
-from exprgen.paths import MANIFEST_PATH
+from exprgen_core.paths import MANIFEST_PATH
 
 # A network small enough for whole training loops in milliseconds; it reads its 16x16 crops as they are.
 TINY = HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8, read_size=None)

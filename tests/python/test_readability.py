@@ -6,15 +6,15 @@ import json
 import numpy as np
 import pytest
 
-from exprgen.cli import main
+from exprgen_core.vocabulary import EXPRESSIONS
+from exprgen_core.cli import main
 from exprgen.data.expressions import ckplus_held_out
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.transfer import readability
 from exprgen.transfer.readability import (KEY_DIR, Sequence, dissolve, dissolve_pairs, load_sequences, read_names,
                                           score_sheets, write_results)
 from exprgen.transfer.runtime import TransferNetworks
 
-CLASSES = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
 
 
 def test_a_dissolve_runs_from_one_image_to_the_other_in_even_steps():
@@ -38,7 +38,7 @@ def test_the_sequences_are_held_out_ckplus_peaks_with_their_neutral_first_frames
     sequences = load_sequences()
     assert len(sequences) > 50
     assert all(ckplus_held_out(s.name) for s in sequences)  # the HCNN trains on the other subjects
-    assert {s.label for s in sequences} == set(CLASSES) - {"neutral"}
+    assert {s.label for s in sequences} == set(EXPRESSIONS) - {"neutral"}
     s = sequences[0]
     assert s.neutral.shape == s.peak.shape == (48, 48) and not np.array_equal(s.neutral, s.peak)
 
@@ -50,16 +50,16 @@ def write_names(path, names):
 def test_names_files_are_read_and_their_mistakes_named(tmp_path):
     path = tmp_path / "names.txt"
     write_names(path, {1: "joy", 2: "anger"})
-    assert read_names(path, 2, CLASSES) == {1: "joy", 2: "anger"}
+    assert read_names(path, 2, EXPRESSIONS) == {1: "joy", 2: "anger"}
     path.write_text("1 joy\n2 happy\n")
     with pytest.raises(UserError, match=r"names.txt:2: 'happy' is not a class"):
-        read_names(path, 2, CLASSES)
+        read_names(path, 2, EXPRESSIONS)
     path.write_text("1 joy\n3 anger\n")
     with pytest.raises(UserError, match=r"names.txt:2: write `NUMBER CLASS` with a number from 1 to 2"):
-        read_names(path, 2, CLASSES)
+        read_names(path, 2, EXPRESSIONS)
     path.write_text("1 joy\n")
     with pytest.raises(UserError, match="no name for 2; name every render on the sheet"):
-        read_names(path, 2, CLASSES)
+        read_names(path, 2, EXPRESSIONS)
 
 
 def test_scores_count_agreement_with_the_hcnn_the_true_class_and_each_key_pose_level(tmp_path):
@@ -76,7 +76,7 @@ def test_scores_count_agreement_with_the_hcnn_the_true_class_and_each_key_pose_l
     write_names(tmp_path / "names-faces-mira.txt", {1: "joy", 2: "surprise", 3: "disgust"})
     write_names(tmp_path / "names-poses-mira.txt", {1: "neutral", 2: "anger"})
     (tmp_path / "names-faces-bolt.txt").write_text("1 \n")  # not named yet: left out
-    scores = score_sheets(tmp_path, CLASSES)
+    scores = score_sheets(tmp_path, EXPRESSIONS)
     assert set(scores) == {"faces-mira", "poses-mira"}
     faces = scores["faces-mira"]
     assert (faces["agree_hcnn"], faces["agree_true"]) == (2, 1)
@@ -89,11 +89,11 @@ def test_scores_count_agreement_with_the_hcnn_the_true_class_and_each_key_pose_l
 
 def test_scoring_before_any_sheet_is_written_or_named_says_what_to_do(tmp_path):
     with pytest.raises(UserError, match="run `exprgen evaluate readability` first"):
-        score_sheets(tmp_path, CLASSES)
+        score_sheets(tmp_path, EXPRESSIONS)
     (tmp_path / KEY_DIR).mkdir()
     (tmp_path / KEY_DIR / "key.json").write_text(json.dumps({"faces-mira": [{"number": 1}]}))
     with pytest.raises(UserError, match="no sheet in .* is named yet"):
-        score_sheets(tmp_path, CLASSES)
+        score_sheets(tmp_path, EXPRESSIONS)
 
 
 def test_sheets_hide_their_key_and_a_person_naming_the_hcnns_classes_agrees_fully(tmp_path, monkeypatch):
@@ -106,7 +106,7 @@ def test_sheets_hide_their_key_and_a_person_naming_the_hcnns_classes_agrees_full
     # Nothing beside the sheets gives the order away: the names files are blank, numbered lines.
     assert (tmp_path / "names-faces-mira.txt").read_text() == "".join(f"{n} \n" for n in range(1, 8))
     faces = key["faces-mira"]
-    assert sorted(item["true"] for item in faces) == sorted(CLASSES)
+    assert sorted(item["true"] for item in faces) == sorted(EXPRESSIONS)
     assert [item["number"] for item in faces] == list(range(1, 8))
     assert len(key["poses-finn"]) == 21
     write_names(tmp_path / "names-faces-mira.txt", {item["number"]: item["hcnn"] for item in faces})

@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from exprgen import paths
-from exprgen.cli import main
-from exprgen.errors import UserError
+from exprgen_core import paths
+from exprgen_core.cli import main
+from exprgen_core.errors import UserError
 from exprgen.render.renderer import CharacterRenderer
 
 MANIFEST = json.loads(paths.MANIFEST_PATH.read_text())

@@ -6,17 +6,17 @@ import pytest
 import torch
 
 from exprgen.data.characters import KeyPoseLibrary
-from exprgen.data.expressions import expression_classes
+from exprgen_core.manifest import expression_classes
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.space import GeometrySpace
-from exprgen.manifest import read_manifest
+from exprgen_core.manifest import read_manifest
 from exprgen.networks.cmlp import Cmlp, CmlpConfig
 from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, Intensity
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
 from exprgen.networks.follow import FollowConfig, GeometricFollow, linear_features
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.rigcnn import RigCnn
-from exprgen.paths import MANIFEST_PATH, MODELS_DIR
+from exprgen_core.paths import MANIFEST_PATH, MODELS_DIR
 from exprgen.transfer.export import FacePass, TransferGraph
 from exprgen.transfer.fcnn_stage import best_matches
 

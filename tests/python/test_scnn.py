@@ -11,11 +11,11 @@ import torch
 from exprgen.characters.specs import BOLT, BRUNO, FINN, MIRA
 from exprgen.characters.variants import PROPORTIONS, VariantConfig, variant_specs, write_variants
 from exprgen.data.characters import CharacterImages
-from exprgen.manifest import read_manifest
+from exprgen_core.manifest import read_manifest
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.scnn import RestRelative
 from exprgen.networks.views import ViewAveraged
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 from exprgen.transfer.data import pair_input
 from exprgen.transfer.runtime import TransferNetworks
 from exprgen.transfer.scnn_stage import ScnnTrainConfig, load_reader, reader_input

@@ -19,6 +19,7 @@ from sqlalchemy import text
 from exprgen_server.config import Settings
 from exprgen_server.db import create_db_engine
 from exprgen_server.main import create_app
+from thin_install import thin_python
 
 SECRET = "top secret, outside every served folder"
 IMMUTABLE = "public, max-age=31536000, immutable"
@@ -543,8 +544,20 @@ def child_processes(pid: int) -> list[int]:
     return children
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_exprgen_serve(site, free_port, exprgen_command, workers):
+# The server's own commands and nothing else, for the thin install without the training package.
+SERVER_COMMANDS = """
+import argparse, sys
+from exprgen_server.cli import add_commands
+parser = argparse.ArgumentParser(prog="exprgen")
+add_commands(parser.add_subparsers(dest="command", required=True))
+arguments = parser.parse_args(sys.argv[1:])
+sys.exit(arguments.run(arguments))
+"""
+
+
+@pytest.mark.parametrize("install, workers", [("full", 1), ("full", 2), ("thin", 1)])
+def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
+    """`thin`: only what requirements-serve.lock installs can be imported, and no training code."""
     env = {
         **os.environ,
         "HOST": "127.0.0.2",  # --host wins over HOST
@@ -553,7 +566,8 @@ def test_exprgen_serve(site, free_port, exprgen_command, workers):
         "EXPRGEN_WEB_DIST_DIR": str(site.dist),
         "DATABASE_URL": f"sqlite:///{site.root / 'serve' / 'db.sqlite3'}",
     }
-    command = [*exprgen_command, "serve", "--host", "127.0.0.1", "--port", str(free_port), "--workers", str(workers)]
+    exprgen = exprgen_command if install == "full" else thin_python(SERVER_COMMANDS, without_training=True)
+    command = [*exprgen, "serve", "--host", "127.0.0.1", "--port", str(free_port), "--workers", str(workers)]
     server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         def get(path, headers=None):

@@ -15,7 +15,8 @@ from sqlalchemy import inspect, select
 from exprgen_server.cli import newest_revision
 from exprgen_server.config import Settings
 from exprgen_server.db import WRITE, create_db_engine, upgrade
-from exprgen_server.models import EXPRESSIONS, Assignment, Image, Rater, Response, Stimulus, Study
+from exprgen_core.vocabulary import EXPRESSIONS
+from exprgen_server.models import Assignment, Image, Rater, Response, Stimulus, Study
 from exprgen_server.ratings import begin_rater_request, next_step, save
 
 from study_client import ADMIN, CONSENT, answer_for, app_client, count, image_bytes, join, make_settings, \

@@ -15,9 +15,9 @@ import uvicorn
 from PIL import Image as PILImage
 from sqlalchemy import func, inspect, select
 
-from exprgen.manifest import read_manifest
-from exprgen.paths import MODELS_DIR
-from exprgen.transfer.cli import METHODS
+from exprgen_core.manifest import read_manifest
+from exprgen_core.paths import MODELS_DIR
+from exprgen_core.vocabulary import METHODS
 from exprgen_server.cli import newest_revision
 from exprgen_server.db import create_db_engine
 from exprgen_server.main import create_app

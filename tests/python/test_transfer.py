@@ -12,7 +12,7 @@ from face_photos import needs_data
 
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.networks.rigcnn import mirror_permutation
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 from exprgen.transfer.checkpoints import load_stage
 from exprgen.transfer.cmlp_stage import Readings, pair_images
 from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, triplet_masks

@@ -4,17 +4,17 @@ import json
 
 import numpy as np
 
+from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen.geometry.features import FEATURES
 from exprgen.transfer import evaluate  # its TestSet by module, or pytest would collect it as a test class
 from exprgen.transfer.evaluate import (MethodResult, SetResult, TransferEvaluation, agreement, class_mean,
                                        geometric_correlation, rig_strength)
 from exprgen.transfer.report import summarise, write_report
 
-CLASSES = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
 
 
 def one_hot(classes: np.ndarray) -> np.ndarray:
-    return np.eye(len(CLASSES))[classes]
+    return np.eye(len(EXPRESSIONS))[classes]
 
 
 def made_up_evaluation() -> TransferEvaluation:
@@ -34,13 +34,13 @@ def made_up_evaluation() -> TransferEvaluation:
     }
     test_set = evaluate.TestSet("made-up", "none", None, "made up")
     result = SetResult(test_set, hcnn, one_hot(hcnn), human, mirror, methods)
-    return TransferEvaluation(CLASSES, "mira", None, ["mira"], [result], {"mira": np.full(len(CLASSES), 0.5)})
+    return TransferEvaluation(EXPRESSIONS, "mira", None, ["mira"], [result], {"mira": np.full(len(EXPRESSIONS), 0.5)})
 
 
 def test_agreement_is_per_class_then_averaged():
     reference = np.array([0, 0, 0, 1])
     readings = one_hot(np.array([0, 0, 2, 2]))
-    overall, per_class, confusion = agreement(reference, readings, len(CLASSES))
+    overall, per_class, confusion = agreement(reference, readings, len(EXPRESSIONS))
     assert overall == 0.5
     assert per_class[:2] == [2 / 3, 0.0] and per_class[2] is None
     assert class_mean(per_class) == (2 / 3 + 0.0) / 2
@@ -84,7 +84,7 @@ def test_the_report_says_which_targets_are_met(tmp_path):
 
 def test_rig_strength_is_measured_on_clearly_read_faces_against_their_classes_middle_pose():
     human = one_hot(np.array([3, 3, 3, 3, 0, 4]))
-    human[3] = 0.5 * human[3] + 0.5 / len(CLASSES)  # a face read as joy with 0.57 only: left out
+    human[3] = 0.5 * human[3] + 0.5 / len(EXPRESSIONS)  # a face read as joy with 0.57 only: left out
     rigs = np.array([[0.5, 0.5], [0.2, 0.2], [1.0, 0.0], [0.0, 0.0], [0.3, 0.3], [0.0, 0.0]])
     middle = np.array([1.0, 1, 1, 1.0, 0.3, 1, 1])
     strength = rig_strength(rigs, human, middle, neutral=4)

@@ -7,8 +7,8 @@ import pytest
 from exprgen.characters.glb import read_face_mesh
 from exprgen.geometry.character import project
 from exprgen.geometry.visibility import VISIBILITY_RENDER_SIZE, VISIBLE_PIXELS, PoseVisibility
-from exprgen.manifest import read_manifest
-from exprgen.paths import MODELS_DIR
+from exprgen_core.manifest import read_manifest
+from exprgen_core.paths import MODELS_DIR
 
 ENTRIES = {entry["name"]: entry for entry in read_manifest()["characters"]}
 

@@ -21,7 +21,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from face_photos import MissingDataError, data_images, faces, photo  # noqa: E402
 
-from exprgen.errors import UserError  # noqa: E402
+from exprgen_core.errors import UserError  # noqa: E402
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions  # noqa: E402
 from exprgen.geometry.human import CropLandmarker  # noqa: E402
 from exprgen.transfer.rigs import face_geometry  # noqa: E402

@@ -15,7 +15,8 @@ from sqlalchemy.orm import Session
 from exprgen_server.characters import character_parameters
 from exprgen_server.db import begin_write
 from exprgen_server.deps import AdminDep, SessionDep, SettingsDep
-from exprgen_server.models import EXPRESSIONS, HumanImage, Image, Stimulus
+from exprgen_core.vocabulary import EXPRESSIONS
+from exprgen_server.models import HumanImage, Image, Stimulus
 from exprgen_server.routes.studies import get_study, stimuli_out
 from exprgen_server.schemas import Consent, RenderInfo, UploadOut
 from exprgen_server.uploads import CheckedImage, UploadRejected, check_image

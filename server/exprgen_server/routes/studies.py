@@ -5,7 +5,8 @@ from sqlalchemy import bindparam, func, select
 
 from exprgen_server.db import begin_write
 from exprgen_server.deps import AdminDep, SessionDep
-from exprgen_server.models import EXPRESSIONS, RATER_STATUSES, Assignment, HumanImage, Rater, Response, Stimulus, Study
+from exprgen_core.vocabulary import EXPRESSIONS
+from exprgen_server.models import RATER_STATUSES, Assignment, HumanImage, Rater, Response, Stimulus, Study
 from exprgen_server.schemas import Monitor, StimulusOut, StudyCreate, StudyOut, StudyPublic
 
 router = APIRouter(prefix="/studies", tags=["studies"])

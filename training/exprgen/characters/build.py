@@ -11,10 +11,10 @@ from exprgen.characters.face import FaceBuilder, HeadShape
 from exprgen.characters.geometry import merge, vertex_normals
 from exprgen.characters.glb import GlbWriter, MaterialData, MeshData
 from exprgen.characters.landmarks import find_landmarks
-from exprgen.characters.poses import CLASSES
+from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen.characters.rig import key_poses, morph_targets
 from exprgen.characters.specs import CHARACTERS, CharacterSpec
-from exprgen.manifest import update_manifest, write_atomically
+from exprgen_core.manifest import update_manifest, write_atomically
 
 MANIFEST_VERSION = 1
 MAX_GLB_BYTES = 2 * 1024 * 1024
@@ -111,7 +111,7 @@ def write_characters(models_dir: Path) -> list[Path]:
     manifest_path = models_dir / "manifest.json"
     update_manifest(
         manifest_path,
-        {"version": MANIFEST_VERSION, "classes": list(CLASSES), "characters": [manifest_entry(c) for c in built]},
+        {"version": MANIFEST_VERSION, "classes": list(EXPRESSIONS), "characters": [manifest_entry(c) for c in built]},
     )
     readme = models_dir / "characters" / "README.md"
     write_atomically(readme, rig_reference(built).encode())

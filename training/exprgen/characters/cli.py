@@ -2,7 +2,7 @@
 
 import argparse
 
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 
 def add_characters_command(commands: argparse._SubParsersAction) -> None:

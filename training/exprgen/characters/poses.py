@@ -11,7 +11,6 @@ never seen him (72 of his 286 disgust images; without them, 38). AU9 still draws
 little, as the nose wrinkler does on a human face.
 """
 
-CLASSES = ("anger", "disgust", "fear", "joy", "neutral", "sadness", "surprise")
 
 
 def both(**aus: float) -> dict[str, float]:

@@ -5,7 +5,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import lsq_linear
 
-from exprgen.characters.poses import CLASSES, PROTOTYPES
+from exprgen.characters.poses import PROTOTYPES
+from exprgen_core.vocabulary import EXPRESSIONS
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,7 @@ def key_poses(controls: list[Control], deltas: dict[str, np.ndarray],
     gram = np.linalg.cholesky(targets.T @ targets)
     project = np.linalg.solve(gram, targets.T @ basis)  # [controls, actions]
     poses = []
-    for expression in CLASSES:
+    for expression in EXPRESSIONS:
         for variant, prototype in enumerate(PROTOTYPES[expression], start=1):
             wanted = project @ np.array([prototype["actions"].get(n, 0.0) for n in names])
             fit = lsq_linear(gram.T, wanted, bounds=(0.0, 1.0)).x if wanted.any() else np.zeros(len(controls))

@@ -27,13 +27,14 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from exprgen.data.expressions import IMAGE_SIZE, expression_classes
-from exprgen.errors import UserError
+from exprgen_core.manifest import expression_classes
+from exprgen.data.expressions import IMAGE_SIZE
+from exprgen_core.errors import UserError
 from exprgen.face.align import aligned_crop, crop_matrix
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.visibility import VISIBILITY_RENDER_SIZE, VISIBLE_PIXELS, PoseVisibility
-from exprgen.manifest import read_manifest, write_atomically
-from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH, MODELS_DIR
+from exprgen_core.manifest import read_manifest, write_atomically
+from exprgen_core.paths import DATA_CACHE_DIR, MANIFEST_PATH, MODELS_DIR
 from exprgen.render.rigs import character_entry
 
 CACHE_DIR = DATA_CACHE_DIR / "characters"

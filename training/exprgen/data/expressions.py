@@ -15,7 +15,6 @@ the held-out ones, whichever CK+ tarball they come from.
 """
 
 import io
-import json
 import tarfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,8 +24,9 @@ from PIL import Image
 from tqdm import tqdm
 
 from exprgen.caches import file_digest, save_npz
-from exprgen.errors import UserError
-from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH, SHARED_DATA_DIR
+from exprgen_core.errors import UserError
+from exprgen_core.manifest import expression_classes
+from exprgen_core.paths import DATA_CACHE_DIR, SHARED_DATA_DIR
 
 IMAGE_SIZE = 48
 LEFT_OUT_CLASSES = ("contempt",)
@@ -99,14 +99,6 @@ def ckplus_subject(file: str) -> int:
 def ckplus_held_out(file: str) -> bool:
     """Whether a CK+ entry's subject is held out for testing (CKPLUS_HOLD_OUT_EVERY)."""
     return ckplus_subject(file) % CKPLUS_HOLD_OUT_EVERY == 0
-
-
-def expression_classes(manifest_path: Path = MANIFEST_PATH) -> tuple[str, ...]:
-    """The seven classes in the order every network and client uses: models/manifest.json `classes`."""
-    try:
-        return tuple(json.loads(manifest_path.read_text(encoding="utf-8"))["classes"])
-    except (FileNotFoundError, KeyError, json.JSONDecodeError) as error:
-        raise UserError(f"{manifest_path} has no `classes` list ({error}); run `exprgen characters build`") from None
 
 
 def face_set_key(name: str, data_dir: Path = SHARED_DATA_DIR) -> str:

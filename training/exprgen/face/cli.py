@@ -4,7 +4,7 @@ import argparse
 import json
 from pathlib import Path
 
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 
 def add_face_command(commands: argparse._SubParsersAction) -> None:
@@ -40,7 +40,7 @@ def _convert(args: argparse.Namespace) -> int:
 def _detect(args: argparse.Namespace) -> int:
     from PIL import Image
 
-    from exprgen.errors import UserError
+    from exprgen_core.errors import UserError
     from exprgen.face.images import ImageError, load_image
     from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageOps
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 
 FORMATS = ("JPEG", "PNG", "WEBP", "GIF", "BMP")
 # 50 megapixels: more than any phone camera gives; a larger image is far more likely a decompression bomb

@@ -12,7 +12,7 @@ Transpose nodes where a layout matters (the detector's Reshape before its output
 from dataclasses import dataclass
 from pathlib import Path
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 
 LICENSE = "Apache-2.0 (MediaPipe)"
 

@@ -17,7 +17,7 @@ from exprgen.face.detector import BlazeFace, tile_matrices
 from exprgen.face.landmarks import FaceMesh
 from exprgen.face.networks import DETECTOR, LANDMARKER, Network
 from exprgen.face.warp import as_rgb
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ import numpy as np
 from exprgen.characters.glb import read_face_mesh
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.geometry.features import eye_centres, geometric_features
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 
 def project(view: dict, positions: np.ndarray, size: int) -> np.ndarray:

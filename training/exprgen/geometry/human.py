@@ -18,15 +18,16 @@ from tqdm import tqdm
 from exprgen.caches import file_digest, save_npz
 from exprgen.characters.landmarks import LANDMARKS
 from exprgen.data.expressions import CACHE_VERSION as FACES_CACHE_VERSION
-from exprgen.data.expressions import expression_classes, face_set_key, load_faces
-from exprgen.errors import UserError
+from exprgen_core.manifest import expression_classes
+from exprgen.data.expressions import face_set_key, load_faces
+from exprgen_core.errors import UserError
 from exprgen.face.align import TEMPLATE
 from exprgen.face.detector import Detection
 from exprgen.face.networks import LANDMARKER
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.face.warp import as_rgb
 from exprgen.geometry.features import eye_centres, human_points
-from exprgen.paths import DATA_CACHE_DIR, MODELS_DIR, SHARED_DATA_DIR
+from exprgen_core.paths import DATA_CACHE_DIR, MODELS_DIR, SHARED_DATA_DIR
 
 # Where BlazeFace puts its box on a face aligned to TEMPLATE: centred halfway from the eyes' midpoint to
 # the mouth, with a side of 2.2 eye-to-mouth distances. Measured on 200 FER2013 and 200 effectnet test faces

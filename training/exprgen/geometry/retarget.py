@@ -21,7 +21,7 @@ from scipy.optimize import least_squares, lsq_linear
 
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.space import GeometrySpace
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 # Weight of the pull towards the rest pose, per parameter squared, against feature errors measured in the
 # character's standard deviations: a control at 1 costs what a feature 0.03 deviations off does, enough to

@@ -56,7 +56,7 @@ class GeometrySpace:
     def for_character(cls, entry: dict, models_dir: Path) -> "GeometrySpace":
         """From a models/manifest.json character entry: its geometry and its key poses."""
         from exprgen.data.characters import KeyPoseLibrary
-        from exprgen.data.expressions import expression_classes
+        from exprgen_core.manifest import expression_classes
 
         key_poses = KeyPoseLibrary.from_entry(entry, expression_classes(models_dir / "manifest.json")).rigs
         return cls.character(CharacterGeometry.load(entry, models_dir), key_poses)

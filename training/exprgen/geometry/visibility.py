@@ -24,7 +24,7 @@ import numpy as np
 
 from exprgen.characters.glb import read_face_mesh
 from exprgen.geometry.character import project
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 
 VISIBILITY_RENDER_SIZE = 256
 """The render side, in pixels, the measure is taken at (the viewer shows a character at about this size)."""

@@ -12,8 +12,8 @@ import shlex
 from dataclasses import replace
 from pathlib import Path
 
-from exprgen.errors import UserError
-from exprgen.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
+from exprgen_core.errors import UserError
+from exprgen_core.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
 from exprgen.transfer.cli import add_evaluate_transfer, add_train_all
 
 RUNS_DIR = REPO_ROOT / "var" / "runs"

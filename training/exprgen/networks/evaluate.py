@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from exprgen.data.expressions import load_faces
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.networks.export import INPUT_NAME, OUTPUT_NAME
 from exprgen.networks.preprocess import equalize, to_tensor
 

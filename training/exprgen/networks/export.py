@@ -10,8 +10,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from exprgen.data.expressions import expression_classes
-from exprgen.manifest import update_manifest
+from exprgen_core.manifest import expression_classes
+from exprgen_core.manifest import update_manifest
 from exprgen.networks.float16 import store_float16, with_float16_weights
 from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING

@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass, field
 import torch
 from tqdm import tqdm
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.networks.augment import AugmentConfig, augment_with_flips
 
 

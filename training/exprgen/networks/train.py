@@ -16,7 +16,7 @@ import torch
 import torch.nn.functional as F
 
 from exprgen.data.expressions import Faces, load_faces
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.networks.augment import AugmentConfig
 from exprgen.networks.fit import EpochPlan, cosine_rate, fit_epochs
 from exprgen.networks.hcnn import Hcnn, HcnnConfig

@@ -16,8 +16,8 @@ import numpy as np
 from PIL import Image
 from playwright.sync_api import Browser, Error as PlaywrightError, Page, Playwright, Route, sync_playwright
 
-from exprgen import paths
-from exprgen.errors import UserError
+from exprgen_core import paths
+from exprgen_core.errors import UserError
 
 CHROMIUM = "/usr/bin/chromium"
 # SwiftShader (software WebGL) on a machine without a GPU; nothing that phones home or updates itself.

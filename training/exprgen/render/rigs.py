@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 from typing import Any
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 
 
 def character_entry(manifest: dict[str, Any], name: str) -> dict[str, Any]:

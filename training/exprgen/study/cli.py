@@ -14,8 +14,8 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from exprgen.errors import UserError
-from exprgen.paths import MODELS_DIR, WEB_DIST_DIR
+from exprgen_core.errors import UserError
+from exprgen_core.paths import MODELS_DIR, WEB_DIST_DIR
 from exprgen.study.stimuli import DEFAULT_SIZE
 
 if TYPE_CHECKING:
@@ -80,7 +80,7 @@ def consent_record(consent_file: Path) -> dict:
 
 
 def _add_stimuli(args: argparse.Namespace) -> int:
-    from exprgen.manifest import read_manifest
+    from exprgen_core.manifest import read_manifest
     from exprgen.study.client import StudyServer
     from exprgen.study.stimuli import StimulusMaker
 

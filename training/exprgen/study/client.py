@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 from urllib.parse import urlsplit
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 
 if TYPE_CHECKING:
     from exprgen.study.stimuli import Stimuli

@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from exprgen import paths
-from exprgen.transfer.cli import METHODS
+from exprgen_core import paths
+from exprgen_core.vocabulary import METHODS
 
 DEFAULT_SIZE = 256
 JPEG_QUALITY = 92

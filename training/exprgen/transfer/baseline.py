@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.geometry.retarget import GeometricRetargeter
 from exprgen.geometry.space import GeometrySpace
 

@@ -5,7 +5,7 @@ from pathlib import Path
 
 import torch
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 
 FORMAT = "exprgen-stage-checkpoint/1"
 

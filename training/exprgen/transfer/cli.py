@@ -16,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from exprgen.errors import UserError
-from exprgen.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
+from exprgen_core.vocabulary import METHODS
+from exprgen_core.errors import UserError
+from exprgen_core.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
 
 RUNS_DIR = REPO_ROOT / "var" / "runs"
-METHODS = ("exprgen", "geometric")
 
 
 def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
@@ -99,7 +99,7 @@ def _evaluate_readability(args: argparse.Namespace) -> int:
     from exprgen.transfer.runtime import TransferNetworks
 
     if args.score:
-        from exprgen.data.expressions import expression_classes
+        from exprgen_core.manifest import expression_classes
 
         classes = expression_classes(args.models_dir / "manifest.json")
         written = write_results(args.out, scores=score_sheets(args.out, classes), named_by=args.named_by)

@@ -27,7 +27,6 @@ from exprgen.transfer.runtime import TransferNetworks
 
 RENDER_SIZE = 128
 READERS = ("scnn", "judge")
-METHODS = ("exprgen", "geometric")
 
 
 @dataclass(frozen=True)

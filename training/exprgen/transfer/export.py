@@ -34,10 +34,10 @@ import torch
 from torch import nn
 
 from exprgen.characters.landmarks import LANDMARKS
-from exprgen.data.expressions import expression_classes
+from exprgen_core.manifest import expression_classes
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.features import FEATURES, HUMAN_LANDMARKS
-from exprgen.manifest import read_manifest, update_manifest
+from exprgen_core.manifest import read_manifest, update_manifest
 from exprgen.render.rigs import character_entry
 from exprgen.networks.cmlp import Cmlp
 from exprgen.networks.export import HCNN_VIEW_MIRROR, HCNN_VIEW_ZOOMS, INPUT_NAME, OUTPUT_NAME, export_checked

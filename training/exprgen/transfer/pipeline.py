@@ -22,13 +22,14 @@ from tqdm import tqdm
 from exprgen.characters.specs import character
 from exprgen.characters.variants import VariantConfig, variant_specs, write_variants
 from exprgen.data.characters import CharacterDatabaseConfig, CharacterImages, build_character_database
-from exprgen.data.expressions import Faces, expression_classes, load_faces
+from exprgen_core.manifest import expression_classes
+from exprgen.data.expressions import Faces, load_faces
 from exprgen.caches import save_npz
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.geometry.features import FEATURES, geometric_features
 from exprgen.geometry.human import crop_points, face_set_points
 from exprgen.geometry.space import GeometrySpace
-from exprgen.manifest import read_manifest
+from exprgen_core.manifest import read_manifest
 from exprgen.networks.cmlp import Cmlp, CmlpConfig
 from exprgen.networks.expressive import ExpressiveConfig, ExpressiveRig, middle_strengths
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity
@@ -37,7 +38,7 @@ from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.rigcnn import RigCnn, RigCnnConfig, mirror_permutation
 from exprgen.networks.scnn import RestRelative
 from exprgen.networks.train import TrainConfig, load_checkpoint, resume_hcnn, train_hcnn
-from exprgen.paths import DATA_CACHE_DIR, MANIFEST_PATH
+from exprgen_core.paths import DATA_CACHE_DIR, MANIFEST_PATH
 from exprgen.transfer.checkpoints import load_stage, save_stage
 from exprgen.transfer.cmlp_stage import CmlpTrainConfig, Readings, pair_images, train_cmlp
 from exprgen.transfer.data import batched, network_input

@@ -27,10 +27,10 @@ from PIL import Image, ImageDraw
 from tqdm import tqdm
 
 from exprgen.data.expressions import ckplus_held_out
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.geometry.features import geometric_features
 from exprgen.geometry.human import crop_points
-from exprgen.paths import SHARED_DATA_DIR
+from exprgen_core.paths import SHARED_DATA_DIR
 from exprgen.transfer.runtime import TransferNetworks
 
 SEQUENCES_TARBALL = "ckplus/peak_neutral.tar.gz"

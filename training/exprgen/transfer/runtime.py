@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from exprgen.errors import UserError
+from exprgen_core.errors import UserError
 from exprgen.geometry.features import FEATURES
-from exprgen.manifest import read_manifest
+from exprgen_core.manifest import read_manifest
 from exprgen.networks.export import INPUT_NAME
-from exprgen.paths import MODELS_DIR
+from exprgen_core.paths import MODELS_DIR
 from exprgen.transfer.data import network_input, pair_input
 
 BATCH = 256

@@ -8,8 +8,8 @@ import json
 import os
 from pathlib import Path
 
-from exprgen import paths
-from exprgen.errors import UserError
+from exprgen_core import paths
+from exprgen_core.errors import UserError
 
 
 def write_atomically(path: Path, data: bytes) -> None:
@@ -47,3 +47,11 @@ def update_manifest(manifest_path: Path, fields: dict | None = None, networks: l
     manifest["networks"] = list(by_name.values())
     write_atomically(manifest_path, (json.dumps(manifest, indent=2) + "\n").encode())
     return manifest
+
+
+def expression_classes(manifest_path: Path = paths.MANIFEST_PATH) -> tuple[str, ...]:
+    """The seven classes in the order every network and client uses: models/manifest.json `classes`."""
+    try:
+        return tuple(json.loads(manifest_path.read_text(encoding="utf-8"))["classes"])
+    except (FileNotFoundError, KeyError, json.JSONDecodeError) as error:
+        raise UserError(f"{manifest_path} has no `classes` list ({error}); run `exprgen characters build`") from None
