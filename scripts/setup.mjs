@@ -236,8 +236,9 @@ function test() {
     {
       name: 'python (pytest)',
       command: VENV_PYTHON,
-      args: ['-m', 'pytest'],
-      // pytest exits 5 when it collected no test: that is a failure here.
+      args: ['-m', 'pytest', '--durations=15'],
+      // pytest exits 5 when it collected no test: that is a failure here. --durations: the slowest tests, so
+      // the suite's time is visible where it is spent.
     },
     {
       name: 'web units (vitest)',

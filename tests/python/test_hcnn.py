@@ -95,9 +95,15 @@ def test_resume_refuses_a_file_that_is_no_checkpoint(tmp_path, exprgen_command):
 
 
 def trained_looking_hcnn(config: HcnnConfig = HcnnConfig()) -> Hcnn:
-    """Random weights, and batch norm statistics that are not the identity (a few batches in training mode)."""
+    """Random weights, and batch norm statistics that are not the identity: those of a few batches (their
+    cumulative average, so every layer's output is normalized as in a trained network; with the default
+    momentum, three batches leave deep stacks' statistics near the identity and the logits nearly the same
+    for every image)."""
     torch.manual_seed(0)
     model = Hcnn(config)
+    for module in model.modules():
+        if isinstance(module, torch.nn.BatchNorm2d):
+            module.momentum = None
     with torch.no_grad():
         for _ in range(3):
             model(torch.rand(50, 1, 48, 48))

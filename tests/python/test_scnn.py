@@ -20,7 +20,8 @@ from exprgen.transfer.data import pair_input
 from exprgen.transfer.runtime import TransferNetworks
 from exprgen.transfer.scnn_stage import ScnnTrainConfig, load_reader, reader_input
 
-SMALL = HcnnConfig(widths=(4, 8, 8, 8), hidden=8)
+# One convolution a stage: at these widths a random network with two loses almost all of its input's variation.
+SMALL = HcnnConfig(widths=(4, 8, 8, 8), depths=(1, 1, 1, 1), hidden=8)
 BASES = (MIRA, BRUNO, FINN)
 
 
