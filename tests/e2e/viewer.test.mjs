@@ -110,7 +110,9 @@ function morphWeight(page, key, name) {
   );
 }
 
-describe('viewer page', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+// Twelve tests on one page: 261 s alone on the 2-core machine (2026-12-21), 121 of them "Save picture"'s
+// 1024 px software render. The timeout guards against a hang; speed is measured in benchmarks/.
+describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
   test('shows every character of the manifest, each drawn (not a blank canvas)', async () => {
     const page = await openViewer();
     const names = MANIFEST.characters.map((entry) => entry.name);
