@@ -51,7 +51,7 @@ def update_manifest(manifest_path: Path, fields: dict | None = None, networks: l
 
 def expression_classes(manifest_path: Path = paths.MANIFEST_PATH) -> tuple[str, ...]:
     """The seven classes in the order every network and client uses: models/manifest.json `classes`."""
-    try:
-        return tuple(json.loads(manifest_path.read_text(encoding="utf-8"))["classes"])
-    except (FileNotFoundError, KeyError, json.JSONDecodeError) as error:
-        raise UserError(f"{manifest_path} has no `classes` list ({error}); run `exprgen characters build`") from None
+    classes = read_manifest(manifest_path).get("classes")
+    if not isinstance(classes, list):
+        raise UserError(f"{manifest_path} has no `classes` list; run `exprgen characters build`")
+    return tuple(classes)
