@@ -14,7 +14,9 @@ PostgreSQL runs its default READ COMMITTED; the code that must not race locks ro
 
 import fcntl
 import os
+import sqlite3
 import threading
+import time
 from functools import partial
 from pathlib import Path
 from typing import Literal
@@ -66,12 +68,28 @@ def _configure_sqlite(dbapi_connection, _connection_record, synchronous: str) ->
     dbapi_connection.isolation_level = None
     cursor = dbapi_connection.cursor()
     try:
-        cursor.execute("PRAGMA journal_mode=WAL")
+        cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
+        _switch_to_wal(cursor)
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.execute("PRAGMA foreign_keys=ON")
-        cursor.execute(f"PRAGMA busy_timeout={SQLITE_BUSY_TIMEOUT_MS}")
     finally:
         cursor.close()
+
+
+def _switch_to_wal(cursor) -> None:
+    # Turning a new database's rollback journal into a WAL needs its exclusive lock. When two processes open
+    # it at once, each holding the shared lock the other waits on, SQLite answers one "database is locked" at
+    # once rather than wait (its busy handler would deadlock), so the statement is retried: each try lets go
+    # of its shared lock. Once the file is in WAL mode the pragma takes no lock.
+    deadline = time.monotonic() + SQLITE_BUSY_TIMEOUT_MS / 1000
+    while True:
+        try:
+            cursor.execute("PRAGMA journal_mode=WAL")
+            return
+        except sqlite3.OperationalError as error:
+            if "locked" not in str(error) or time.monotonic() > deadline:
+                raise
+            time.sleep(0.005)
 
 
 class _SqliteWriters:

@@ -511,6 +511,33 @@ def test_several_servers_start_at_once_on_one_database(database_url):
     engine.dispose()
 
 
+def _open_at_the_barrier(database_url, barrier) -> str:
+    engine = create_db_engine(database_url)
+    barrier.wait()
+    try:
+        with engine.connect() as connection:
+            return connection.exec_driver_sql("PRAGMA journal_mode").scalar_one()
+    except Exception as error:  # the parent counts them
+        return repr(error)
+    finally:
+        engine.dispose()
+
+
+def test_processes_opening_a_new_sqlite_file_at_once_all_get_its_wal(tmp_path):
+    # Switching a new file to WAL needs its exclusive lock, and SQLite refuses one of two processes asking at
+    # once instead of letting it wait; without the retry, 17 of 1,200 such opens failed here (6 at a time).
+    import multiprocessing
+
+    context = multiprocessing.get_context("fork")
+    with context.Manager() as manager, context.Pool(6) as pool:
+        answers = []
+        for round_ in range(60):
+            barrier = manager.Barrier(6)
+            url = f"sqlite:///{tmp_path / f'round{round_}.sqlite3'}"
+            answers += pool.starmap(_open_at_the_barrier, [(url, barrier)] * 6)
+    assert [a for a in answers if a != "wal"] == []
+
+
 def test_a_server_starting_while_another_migrates_waits_for_its_commit(database_url):
     # The race the test above can only hit by chance: this process migrates and holds its transaction open
     # past the migrations, as a slow worker would; the worker started meanwhile must wait for the COMMIT and
