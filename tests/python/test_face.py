@@ -410,3 +410,35 @@ def test_warp_matches_a_direct_bilinear_reference():
     # Block averaging: a 2x shrink of a checkerboard is flat gray, not aliased.
     checker = ((np.indices((8, 8)).sum(axis=0) % 2) * 255).astype(np.uint8)[..., None].repeat(3, axis=2)
     assert np.allclose(warp_affine(checker, np.array([[2.0, 0, 0], [0, 2.0, 0]]), 4, 4), 127.5)
+
+
+def blob(size: int, x: float, y: float) -> np.ndarray:
+    xs, ys = np.meshgrid(np.arange(size) + 0.5, np.arange(size) + 0.5)
+    return np.round(255 * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / 8)).astype(np.uint8)
+
+
+def test_a_morph_moves_the_face_between_its_two_meshes_where_a_dissolve_shows_both():
+    from exprgen.face.morph import morph
+    from exprgen.transfer.readability import dissolve
+
+    start, end = blob(48, 10, 10), blob(48, 30, 20)
+    frames = morph(start, end, np.array([[10.0, 10.0]]), np.array([[30.0, 20.0]]), steps=10)
+    assert frames.shape == (11, 48, 48) and frames.dtype == np.uint8
+    assert np.array_equal(frames[0], start) and np.array_equal(frames[-1], end)
+    for step, frame in enumerate(frames):  # one blob, travelling at an even pace
+        y, x = np.unravel_index(frame.argmax(), frame.shape)
+        assert abs(x + 0.5 - (10 + 2 * step)) <= 1 and abs(y + 0.5 - (10 + step)) <= 1, step
+        assert frame.max() >= 200
+    ghost = dissolve(start, end, 10)[5]
+    assert ghost[9, 9] > 100 and ghost[19, 29] > 100 and ghost[14, 19] < 50  # two faint blobs, none between
+    assert frames[5][9, 9] < 50 and frames[5][19, 29] < 50
+
+
+def test_a_morph_names_what_is_wrong_with_its_inputs():
+    from exprgen.face.morph import morph
+
+    square, points = np.zeros((48, 48), np.uint8), np.zeros((5, 2))
+    with pytest.raises(ValueError, match="two square gray crops of one size"):
+        morph(square, np.zeros((48, 40), np.uint8), points, points, 10)
+    with pytest.raises(ValueError, match=r"\(K, 2\) landmarks for both crops"):
+        morph(square, square, points, np.zeros((4, 2)), 10)

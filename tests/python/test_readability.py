@@ -11,7 +11,7 @@ from exprgen_core.cli import main
 from exprgen.data.expressions import ckplus_held_out
 from exprgen_core.errors import UserError
 from exprgen.transfer import readability
-from exprgen.transfer.readability import (KEY_DIR, Sequence, dissolve, dissolve_pairs, load_sequences, read_names,
+from exprgen.transfer.readability import (KEY_DIR, Sequence, dissolve, face_pairs, load_sequences, read_names,
                                           score_sheets, write_results)
 from exprgen.transfer.runtime import TransferNetworks
 
@@ -29,7 +29,7 @@ def test_dissolves_go_from_neutral_to_each_peak_and_between_one_subjects_classes
     face = np.zeros((2, 2), np.uint8)
     sequences = [Sequence("S010", "S010_002", "surprise", face, face), Sequence("S010", "S010_004", "anger", face, face),
                  Sequence("S011", "S011_001", "joy", face, face)]
-    names = [name for name, _, _ in dissolve_pairs(sequences)]
+    names = [name for name, _, _ in face_pairs(sequences)]
     assert names == ["S010_002 neutral->surprise", "S010_004 neutral->anger", "S011_001 neutral->joy",
                      "S010 anger->surprise"]
 
@@ -129,3 +129,18 @@ def test_faint_readings_count_every_expressive_key_pose_of_every_character():
         assert 0.0 <= figures["faint_read_as_neutral"] <= 1.0
         # The SCNN reads the visible key poses of the characters it knows as their class, mostly.
         assert figures["key_poses_read_as_their_class"] >= 0.5
+
+
+@pytest.mark.parametrize("blend", ["dissolve", "morph"])
+def test_continuity_is_nil_for_a_face_that_stays_and_measured_for_one_that_changes(blend):
+    networks = TransferNetworks.load()
+    sequence = next(s for s in load_sequences() if s.label == "joy")
+    still = readability.measure_continuity(networks, [("still", sequence.peak, sequence.peak)], blend)
+    assert set(still["characters"]) == set(networks.rig_outputs)
+    assert all(m["max"] < 1e-5 and m["within_limit"] == 1 for m in still["characters"].values())  # float noise
+    smiling = readability.measure_continuity(networks, [("smiling", sequence.neutral, sequence.peak)], blend)
+    mira = smiling["characters"]["mira"]
+    assert smiling["blend"] == blend and smiling["pairs"] == 1 and mira["worst"] == "smiling"
+    assert mira["max"] > 0.05 and 0.1 <= mira["share"] <= 1  # the largest of ten steps is at least a tenth
+    with pytest.raises(ValueError, match="blend is one of dissolve, morph"):
+        readability.pair_frames([("still", sequence.peak, sequence.peak)], "wipe")

@@ -6,7 +6,7 @@
     exprgen transfer photo.jpg --method geometric
     exprgen perceive render.png --json      # the SCNN's reading of a character render
     exprgen evaluate transfer               # reports/transfer/
-    exprgen evaluate readability            # reports/readability/: blind sheets, dissolves (--score: names)
+    exprgen evaluate readability            # reports/readability/: blind sheets, continuity (--score: names)
 """
 
 import argparse
@@ -78,9 +78,9 @@ def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
     parser.set_defaults(run=_evaluate_transfer)
 
     readability = evaluate.add_parser(
-        "readability", help="blind sheets for a person to name, and rig continuity on cross-dissolves",
-        description="Without --score: cross-dissolves of CK+ sequences through the networks (the largest rig "
-        "change from one step to the next) and blind sheets (faces' characters and key poses, shuffled and "
+        "readability", help="blind sheets for a person to name, and rig continuity between two faces",
+        description="Without --score: CK+ sequences' neutral and peak frames cross-dissolved and morphed into "
+        "each other through the networks (the largest rig change from one step to the next) and blind sheets (faces' characters and key poses, shuffled and "
         "numbered, the key apart in key/), with a names file beside each sheet. With --score: the names a "
         "person wrote, scored against the key.")
     readability.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
@@ -94,7 +94,7 @@ def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
 
 
 def _evaluate_readability(args: argparse.Namespace) -> int:
-    from exprgen.transfer.readability import (dissolve_pairs, load_sequences, measure_dissolves,
+    from exprgen.transfer.readability import (BLENDS, face_pairs, load_sequences, measure_continuity,
                                               measure_faint_readings, score_sheets, write_results, write_sheets)
     from exprgen.transfer.runtime import TransferNetworks
 
@@ -109,8 +109,9 @@ def _evaluate_readability(args: argparse.Namespace) -> int:
         networks = TransferNetworks.load(args.models_dir)
         sequences = load_sequences()
         written = write_sheets(networks, sequences, args.out, args.per_class)
-        written += write_results(args.out, dissolves=measure_dissolves(networks, dissolve_pairs(sequences)),
-                                 faint=measure_faint_readings(networks))
+        pairs = face_pairs(sequences)
+        continuity = [measure_continuity(networks, pairs, blend) for blend in BLENDS]
+        written += write_results(args.out, continuity=continuity, faint=measure_faint_readings(networks))
     for path in written:
         print(f"wrote {path}")
     return 0

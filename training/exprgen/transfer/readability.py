@@ -5,10 +5,10 @@ Two measures, on CK+'s sequences (`ckplus/peak_neutral.tar.gz`: each sequence's 
 peak frame), of the subjects CK+'s split holds out (`exprgen.data.expressions.ckplus_held_out`; the HCNN
 trains on the others):
 
-- **Cross-dissolves.** A face's neutral frame dissolved into its peak, and one subject's peak of one class
-  into their peak of another, in ten steps, each step through `exprgen transfer --face-crop`'s networks: the
-  largest change of any rig parameter from one step to the next, per character. A slow change of face should
-  be a slow change of rig.
+- **Continuity.** A face's neutral frame turned into its peak, and one subject's peak of one class into
+  their peak of another, in ten steps, cross-dissolved and again morphed along the faces' meshes, each step
+  through `exprgen transfer --face-crop`'s networks: the largest change of any rig parameter from one step
+  to the next, per character. A slow change of face should be a slow change of rig.
 - **Blind sheets**, for a person to name. Faces drawn per true class (the sequences' peaks, the neutral
   frames), every character rendered at each face's rig, shuffled and numbered, one sheet per character; and
   each character's key poses the same way. The key (which face, the HCNN's class, the true class) is written
@@ -29,14 +29,18 @@ from tqdm import tqdm
 from exprgen.data.expressions import ckplus_held_out
 from exprgen_core.errors import UserError
 from exprgen.geometry.features import geometric_features
-from exprgen.geometry.human import crop_points
+from exprgen.face.morph import morph
+from exprgen.geometry.human import CropLandmarker, crop_points
 from exprgen_core.paths import SHARED_DATA_DIR
 from exprgen.transfer.runtime import TransferNetworks
 
 SEQUENCES_TARBALL = "ckplus/peak_neutral.tar.gz"
-DISSOLVE_STEPS = 10
+PAIR_STEPS = 10
+BLENDS = ("dissolve", "morph")
+"""How the frames between two faces are made: cross-dissolved (a ghost of both), or morphed along their face
+meshes (a face changing its expression; what a camera sees, as near as two photos give)."""
 STEP_LIMIT = 0.15
-"""The largest change of a rig parameter from one dissolve step to the next that counts as continuous."""
+"""The largest change of a rig parameter from one step to the next that counts as continuous."""
 SHEET_SIZE = 256
 """Each render's side on a sheet: the size the viewer shows a character at."""
 SHEET_COLUMNS = 7
@@ -55,16 +59,16 @@ class Sequence:
     peak: np.ndarray  # (48, 48) uint8
 
 
-def load_sequences(data_dir: Path = SHARED_DATA_DIR) -> list[Sequence]:
-    """Every sequence of `peak_neutral.tar.gz` of a held-out subject with both a peak of one of the seven classes
-    and its first frame, sorted by name."""
+def load_sequences(data_dir: Path = SHARED_DATA_DIR, held_out: bool = True) -> list[Sequence]:
+    """Every sequence of `peak_neutral.tar.gz` of a held-out subject (or, with `held_out` False, of a training
+    subject) with both a peak of one of the seven classes and its first frame, sorted by name."""
     tarball = data_dir / SEQUENCES_TARBALL
     if not tarball.is_file():
         raise UserError(f"{tarball} is missing; the data sets live in {data_dir} (see its README.md)")
     frames: dict[str, tuple[str, np.ndarray]] = {}
     with tarfile.open(tarball, "r:gz") as archive:
         for member in archive:
-            if member.isfile() and member.name.endswith(".png") and ckplus_held_out(member.name):
+            if member.isfile() and member.name.endswith(".png") and ckplus_held_out(member.name) == held_out:
                 label, file = member.name.split("/")
                 image = Image.open(io.BytesIO(archive.extractfile(member).read())).convert("L")
                 frames[file] = (label, np.asarray(image))
@@ -78,13 +82,13 @@ def load_sequences(data_dir: Path = SHARED_DATA_DIR) -> list[Sequence]:
     return sequences
 
 
-def dissolve(start: np.ndarray, end: np.ndarray, steps: int = DISSOLVE_STEPS) -> np.ndarray:
+def dissolve(start: np.ndarray, end: np.ndarray, steps: int = PAIR_STEPS) -> np.ndarray:
     """(steps + 1, H, W) uint8: `start` cross-dissolved into `end`, both ends included."""
     weights = np.linspace(0.0, 1.0, steps + 1)[:, None, None]
     return np.round((1 - weights) * start.astype(np.float64) + weights * end.astype(np.float64)).astype(np.uint8)
 
 
-def dissolve_pairs(sequences: list[Sequence]) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def face_pairs(sequences: list[Sequence]) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """(name, start, end): every sequence's neutral frame to its peak, and for each subject with peaks of two
     or more classes, each peak to the next class's peak (in the classes' order)."""
     pairs = [(f"{s.name} neutral->{s.label}", s.neutral, s.peak) for s in sequences]
@@ -98,20 +102,47 @@ def dissolve_pairs(sequences: list[Sequence]) -> list[tuple[str, np.ndarray, np.
     return pairs
 
 
-def measure_dissolves(networks: TransferNetworks, pairs: list[tuple[str, np.ndarray, np.ndarray]],
-                      steps: int = DISSOLVE_STEPS) -> dict:
-    """Per character, the largest parameter change from one step to the next of each dissolve: median, 90th
-    percentile, largest (and which dissolve), and the share of dissolves within STEP_LIMIT."""
-    frames = np.concatenate([dissolve(start, end, steps) for _, start, end in pairs])
+def pair_frames(pairs: list[tuple[str, np.ndarray, np.ndarray]], blend: str, steps: int = PAIR_STEPS
+                ) -> np.ndarray:
+    """(len(pairs) * (steps + 1), 48, 48) uint8: each pair's frames, one after another, by `blend`: "dissolve"
+    (the two images cross-dissolved) or "morph" (exprgen.face.morph, along the two faces' meshes)."""
+    if blend == "dissolve":
+        return np.concatenate([dissolve(start, end, steps) for _, start, end in pairs])
+    if blend != "morph":
+        raise ValueError(f"pair_frames: blend is one of {', '.join(BLENDS)}, not {blend!r}")
+    with CropLandmarker(threads=1) as landmarker:
+        return np.concatenate([morph(start, end, landmarker.landmarks(start)[:, :2], landmarker.landmarks(end)[:, :2],
+                                     steps) for _, start, end in pairs])
+
+
+def _steps(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(pairs, steps + 1, D) -> per pair, the largest change of any of the D values from one step to the next,
+    and that largest step of the value that changes most overall, as a share of its whole change."""
+    step = np.abs(np.diff(values, axis=1))  # (pairs, steps, D)
+    whole = np.abs(values[:, -1] - values[:, 0])  # (pairs, D)
+    most = whole.argmax(1)
+    rows = np.arange(len(values))
+    return step.max(axis=(1, 2)), step.max(1)[rows, most] / np.maximum(whole[rows, most], 1e-9)
+
+
+def measure_continuity(networks: TransferNetworks, pairs: list[tuple[str, np.ndarray, np.ndarray]], blend: str,
+                       steps: int = PAIR_STEPS) -> dict:
+    """Each pair's `blend` frames (pair_frames) through the networks. Per character, the largest parameter
+    change from one step to the next of each pair: median, 90th percentile, largest (and which pair), the
+    share of pairs within STEP_LIMIT, and the median share of the whole change that the largest step carries
+    (ten even steps: 0.1); the same share for the HCNN's probabilities, where a jump would start."""
+    frames = pair_frames(pairs, blend, steps)
     result = networks.transfer(frames, geometric_features(crop_points(frames)))
-    out = {"dissolves": len(pairs), "steps": steps, "limit": STEP_LIMIT, "characters": {}}
+    _, expression_share = _steps(result.expression.reshape(len(pairs), steps + 1, -1))
+    out = {"blend": blend, "pairs": len(pairs), "steps": steps, "limit": STEP_LIMIT,
+           "hcnn_share": float(np.median(expression_share)), "characters": {}}
     for name, rigs in result.rigs.items():
-        per_pair = np.abs(np.diff(rigs.reshape(len(pairs), steps + 1, -1), axis=1)).max(axis=(1, 2))
+        per_pair, share = _steps(rigs.reshape(len(pairs), steps + 1, -1))
         worst = int(per_pair.argmax())
         out["characters"][name] = {
             "median": float(np.median(per_pair)), "p90": float(np.percentile(per_pair, 90)),
             "max": float(per_pair[worst]), "worst": pairs[worst][0],
-            "within_limit": float(np.mean(per_pair <= STEP_LIMIT)),
+            "within_limit": float(np.mean(per_pair <= STEP_LIMIT)), "share": float(np.median(share)),
         }
     return out
 
@@ -264,13 +295,14 @@ def score_sheets(out_dir: Path, classes: tuple[str, ...]) -> dict:
     return scores
 
 
-def write_results(out_dir: Path, dissolves: dict | None = None, faint: dict | None = None,
+def write_results(out_dir: Path, continuity: list[dict] | None = None, faint: dict | None = None,
                   scores: dict | None = None, named_by: str | None = None) -> list[Path]:
-    """results.json (what is given, over what was there) and README.md from it."""
+    """results.json (what is given, over what was there) and README.md from it; `continuity`: measure_continuity's
+    results, one per blend."""
     path = out_dir / "results.json"
     results = json.loads(path.read_text()) if path.is_file() else {}
-    if dissolves is not None:
-        results["dissolves"] = dissolves
+    if continuity is not None:
+        results["continuity"] = {measured["blend"]: measured for measured in continuity}
     if faint is not None:
         results["faint"] = faint
     if scores is not None:
@@ -283,20 +315,23 @@ def write_results(out_dir: Path, dissolves: dict | None = None, faint: dict | No
 
 def markdown(results: dict) -> str:
     lines = ["# Readability: what a person sees", "",
-             "Written by `exprgen evaluate readability` (sheets and dissolves) and `exprgen evaluate readability "
+             "Written by `exprgen evaluate readability` (sheets and continuity) and `exprgen evaluate readability "
              "--score` (a person's names); every number is also in `results.json`. Faces: the sequences of CK+'s "
              f"held-out subjects (`{SEQUENCES_TARBALL}`); no stage trains on them.", ""]
-    dissolves = results.get("dissolves")
-    if dissolves:
-        lines += ["## Cross-dissolves", "",
-                  f"{dissolves['dissolves']} dissolves of {dissolves['steps']} steps (each sequence's neutral frame "
+    for blend, measured in results.get("continuity", {}).items():
+        made = ("cross-dissolved: a ghost of both faces" if blend == "dissolve"
+                else "morphed along the two faces' meshes (`exprgen.face.morph`): one face changing its expression")
+        lines += [f"## Continuity: {blend}s", "",
+                  f"{measured['pairs']} pairs of {measured['steps']} steps, {made} (each sequence's neutral frame "
                   "into its peak, and each subject's peak of one class into their peak of the next): the largest "
-                  "change of any rig parameter from one step to the next, per dissolve.", "",
-                  f"| character | median | 90th percentile | largest (dissolve) | within {dissolves['limit']} |",
-                  "|---|---:|---:|---:|---:|"]
-        for name, m in dissolves["characters"].items():
+                  "change of any rig parameter from one step to the next, per pair; and the share of its whole "
+                  "change that the largest step carries (median; ten even steps: 10%). The HCNN's probabilities "
+                  f"carry {100 * measured['hcnn_share']:.0f}% of theirs in one step.", "",
+                  f"| character | median | 90th percentile | largest (pair) | within {measured['limit']} | "
+                  "largest step's share |", "|---|---:|---:|---:|---:|---:|"]
+        for name, m in measured["characters"].items():
             lines.append(f"| {name} | {m['median']:.3f} | {m['p90']:.3f} | {m['max']:.3f} ({m['worst']}) | "
-                         f"{100 * m['within_limit']:.1f}% |")
+                         f"{100 * m['within_limit']:.1f}% | {100 * m['share']:.0f}% |")
         lines.append("")
     faint = results.get("faint")
     if faint:
