@@ -182,6 +182,20 @@ def test_bad_upload_is_422_and_stores_nothing(client, kwargs, field, message):
     assert count(client, Image) == 0 and count(client, Stimulus) == 0
 
 
+def test_upload_against_a_manifest_that_breaks_its_schema_is_503_and_stores_nothing(database_url, tmp_path):
+    models = tmp_path / "models"
+    models.mkdir()
+    manifest = json.loads((Settings().models_dir / "manifest.json").read_text())
+    del manifest["characters"][0]["parameters"]
+    (models / "manifest.json").write_text(json.dumps(manifest))
+    with app_client(make_settings(database_url, tmp_path, models_dir=models)) as client:
+        study_id = new_study(client, n_humans=0)
+        response = upload(client, study_id)
+        assert response.status_code == 503
+        assert "characters[0]: 'parameters' is a required property" in response.json()["detail"]
+        assert count(client, Image) == 0
+
+
 def test_upload_caps_bytes_and_pixels(database_url, tmp_path):
     settings = make_settings(database_url, tmp_path, upload_max_bytes=2000, upload_max_pixels=10_000)
     with app_client(settings) as client:

@@ -7,12 +7,14 @@ const committed = JSON.parse(readFileSync(new URL('../../models/manifest.json', 
 
 function manifestJson() {
   return {
+    version: 1,
     classes: ['joy', 'sadness'],
     characters: [
       {
         name: 'tiny',
         title: 'Tiny',
         file: 'characters/tiny.glb',
+        role: 'primary',
         parameters: [
           { name: 'smile', region: 'mouth' },
           { name: 'frown', region: 'mouth' },
@@ -88,13 +90,14 @@ describe('Manifest', () => {
   });
 
   it.each([
-    ['not an object', () => new Manifest([], URL_BASE), 'Manifest: the manifest must be an object'],
-    ['no classes', broken((json) => delete json.classes), 'Manifest: classes must be a non-empty array of strings'],
-    ['no characters', broken((json) => (json.characters = [])), 'Manifest: characters must be a non-empty array'],
-    ['a nameless character', broken((_, entry) => delete entry.name), 'Manifest: characters[0].name must be a non-empty string'],
-    ['no file', broken((_, entry) => (entry.file = '')), 'Manifest: characters[0].file must be a non-empty string'],
+    ['not an object', () => new Manifest([], URL_BASE), 'Manifest: the manifest: must be object (manifest.schema.json)'],
+    ['another version', broken((json) => (json.version = 2)), 'Manifest: version: must be equal to constant (manifest.schema.json)'],
+    ['no classes', broken((json) => delete json.classes), 'Manifest: the manifest lists no classes'],
+    ['no characters', broken((json) => (json.characters = [])), 'Manifest: the manifest lists no characters'],
+    ['a nameless character', broken((_, entry) => delete entry.name), "Manifest: characters[0]: must have required property 'name' (manifest.schema.json)"],
+    ['no file', broken((_, entry) => (entry.file = '')), 'Manifest: characters[0].file: must NOT have fewer than 1 characters (manifest.schema.json)'],
     ['a character twice', broken((json, entry) => json.characters.push(entry)), 'Manifest: character "tiny" is listed twice'],
-    ['no parameters', broken((_, entry) => (entry.parameters = [])), 'Manifest: character "tiny".parameters must be a non-empty array'],
+    ['no parameters', broken((_, entry) => (entry.parameters = [])), 'Manifest: characters[0].parameters: must NOT have fewer than 1 items (manifest.schema.json)'],
     [
       'a parameter twice',
       broken((_, entry) => entry.parameters.push({ name: 'smile', region: 'mouth' })),
@@ -103,7 +106,7 @@ describe('Manifest', () => {
     [
       'a parameter without region',
       broken((_, entry) => delete entry.parameters[1].region),
-      'Manifest: character "tiny".parameters[1].region must be a non-empty string',
+      "Manifest: characters[0].parameters[1]: must have required property 'region' (manifest.schema.json)",
     ],
     [
       'a key pose of an unknown class',
@@ -118,16 +121,16 @@ describe('Manifest', () => {
     [
       'a key pose outside [0, 1]',
       broken((_, entry) => (entry.keyPoses[0].rig = { smile: 3 })),
-      'Manifest: character "tiny".keyPoses[0].rig: parameter "smile" is 3, outside [0, 1]',
+      'Manifest: characters[0].keyPoses[0].rig.smile: must be <= 1 (manifest.schema.json)',
     ],
-    ['a view without target', broken((_, entry) => (entry.view.target = [0, 0])), 'Manifest: character "tiny".view.target must be three numbers'],
-    ['a view at distance 0', broken((_, entry) => (entry.view.distance = 0)), 'Manifest: character "tiny".view.distance must be a positive number'],
-    ['a view with fov 180', broken((_, entry) => (entry.view.fov = 180)), 'Manifest: character "tiny".view.fov must be degrees between 0 and 180'],
-    ['networks that are no array', broken((json) => (json.networks = {})), 'Manifest: networks must be an array'],
+    ['a view without target', broken((_, entry) => (entry.view.target = [0, 0])), 'Manifest: characters[0].view.target: must NOT have fewer than 3 items (manifest.schema.json)'],
+    ['a view at distance 0', broken((_, entry) => (entry.view.distance = 0)), 'Manifest: characters[0].view.distance: must be > 0 (manifest.schema.json)'],
+    ['a view with fov 180', broken((_, entry) => (entry.view.fov = 180)), 'Manifest: characters[0].view.fov: must be < 180 (manifest.schema.json)'],
+    ['networks that are no array', broken((json) => (json.networks = {})), 'Manifest: networks: must be array (manifest.schema.json)'],
     [
       'a nameless network',
       broken((_, __, network) => delete network.name),
-      'Manifest: networks[0].name must be a non-empty string',
+      "Manifest: networks[0]: must have required property 'name' (manifest.schema.json)",
     ],
     [
       'a network twice',
@@ -137,22 +140,22 @@ describe('Manifest', () => {
     [
       'an empty file name',
       broken((_, __, network) => (network.file = '')),
-      'Manifest: network "reader".file must be a non-empty string',
+      'Manifest: networks[0].file: must NOT have fewer than 1 characters (manifest.schema.json)',
     ],
     [
       'a network file without inputs',
       broken((_, __, network) => delete network.inputs),
-      'Manifest: network "reader".inputs must be a non-empty array',
+      "Manifest: networks[0]: must have required property 'inputs' (manifest.schema.json)",
     ],
     [
       'a nameless output',
       broken((_, __, network) => delete network.outputs[0].name),
-      'Manifest: network "reader".outputs[0].name must be a non-empty string',
+      "Manifest: networks[0].outputs[0]: must have required property 'name' (manifest.schema.json)",
     ],
     [
       'a dimension of 0',
       broken((_, __, network) => (network.inputs[0].shape = ['batch', 0, 48, 48])),
-      'Manifest: network "reader".inputs[0].shape must be an array of positive integers and dimension names',
+      'Manifest: networks[0].inputs[0].shape[1]: must be >= 1 (manifest.schema.json)',
     ],
   ])('refuses a manifest with %s', (_, make, message) => {
     expect(make).toThrow(message);

@@ -196,7 +196,7 @@ describe('ExpressionTransfer refuses', () => {
   it('an ill-formed network entry, through the Manifest', async () => {
     const json = withTransferEntry((entry) => (entry.outputs[0].shape = 'batch, 7'));
     await expect(ExpressionTransfer.create({ manifest: json, ...models() })).rejects.toThrow(
-      'Manifest: network "transfer".outputs[0].shape must be an array of positive integers and dimension names',
+      'Manifest: networks[3].outputs[0].shape: must be array (manifest.schema.json)',
     );
   });
 

@@ -1,9 +1,16 @@
+import Ajv2020 from 'ajv/dist/2020.js';
+import schema from '../../core/exprgen_core/manifest.schema.json';
 import { RigSchema } from './stage/RigSchema.js';
+
+// One compiled validator for every manifest: the schema that Python's writers and the server check too.
+const validateShape = new Ajv2020({ allErrors: false }).compile(schema);
 
 /**
  * `models/manifest.json`: the one description of the models that clients read (docs/character-format.md):
- * the characters, and the networks the exports add. Loading validates it, so a broken manifest fails here
- * with a message naming the bad entry instead of somewhere later with an undefined.
+ * the characters, and the networks the exports add. Loading validates it against
+ * `core/exprgen_core/manifest.schema.json`, and then what a schema cannot say (classes and characters present,
+ * key poses of known classes and parameters, no name twice), so a broken manifest fails here with a message
+ * naming the bad entry instead of somewhere later with an undefined.
  */
 export class Manifest {
   /**
@@ -47,8 +54,11 @@ export class Manifest {
    * @throws {Error} `Manifest: ...` naming the first problem.
    */
   constructor(json, url) {
-    expectObject(json, 'the manifest');
-    expectStringList(json.classes, 'classes');
+    if (!validateShape(json)) {
+      const [error] = validateShape.errors;
+      throw new Error(`Manifest: ${schemaPath(error.instancePath)}: ${error.message} (manifest.schema.json)`);
+    }
+    if (!Array.isArray(json.classes)) throw new Error('Manifest: the manifest lists no classes');
 
     /**
      * Absolute URL of the manifest; null when it came without one.
@@ -64,10 +74,8 @@ export class Manifest {
      */
     this.classes = [...json.classes];
 
-    if (!Array.isArray(json.characters) || json.characters.length === 0) {
-      throw new Error('Manifest: characters must be a non-empty array');
-    }
-    json.characters.forEach((entry, index) => validateCharacter(entry, `characters[${index}]`, this.classes));
+    if (!json.characters?.length) throw new Error('Manifest: the manifest lists no characters');
+    json.characters.forEach((entry) => validateCharacter(entry, this.classes));
     const names = json.characters.map((entry) => entry.name);
     const repeated = names.find((name, index) => names.indexOf(name) !== index);
     if (repeated !== undefined) throw new Error(`Manifest: character "${repeated}" is listed twice`);
@@ -81,8 +89,6 @@ export class Manifest {
 
     // A manifest that only `exprgen characters build` wrote has no networks yet.
     const networks = json.networks ?? [];
-    if (!Array.isArray(networks)) throw new Error('Manifest: networks must be an array');
-    networks.forEach((entry, index) => validateNetwork(entry, `networks[${index}]`));
     const networkNames = networks.map((entry) => entry.name);
     const repeatedNetwork = networkNames.find((name, index) => networkNames.indexOf(name) !== index);
     if (repeatedNetwork !== undefined) throw new Error(`Manifest: network "${repeatedNetwork}" is listed twice`);
@@ -154,86 +160,25 @@ export class Manifest {
   }
 }
 
-function validateCharacter(entry, where, classes) {
-  expectObject(entry, where);
-  for (const key of ['name', 'title', 'file']) expectString(entry[key], `${where}.${key}`);
-  where = `character "${entry.name}"`;
-  if (!Array.isArray(entry.parameters) || entry.parameters.length === 0) {
-    throw new Error(`Manifest: ${where}.parameters must be a non-empty array`);
-  }
-  entry.parameters.forEach((parameter, index) => {
-    expectObject(parameter, `${where}.parameters[${index}]`);
-    expectString(parameter.name, `${where}.parameters[${index}].name`);
-    expectString(parameter.region, `${where}.parameters[${index}].region`);
-  });
+/** `/characters/0/view/fov` as `characters[0].view.fov`; the root as `the manifest`. */
+function schemaPath(pointer) {
+  if (pointer === '') return 'the manifest';
+  return pointer.slice(1).split('/').map((part) => part.replaceAll('~1', '/').replaceAll('~0', '~'))
+    .map((part, index) => (/^\d+$/.test(part) ? `[${part}]` : `${index ? '.' : ''}${part}`)).join('');
+}
+
+function validateCharacter(entry, classes) {
+  const where = `character "${entry.name}"`;
   const parameterNames = entry.parameters.map((parameter) => parameter.name);
   const repeated = parameterNames.find((name, index) => parameterNames.indexOf(name) !== index);
   if (repeated !== undefined) throw new Error(`Manifest: ${where} lists parameter "${repeated}" twice`);
 
-  const schema = new RigSchema(parameterNames);
-  if (!Array.isArray(entry.keyPoses)) throw new Error(`Manifest: ${where}.keyPoses must be an array`);
+  const rigs = new RigSchema(parameterNames);
   entry.keyPoses.forEach((pose, index) => {
     const at = `${where}.keyPoses[${index}]`;
-    expectObject(pose, at);
-    expectString(pose.name, `${at}.name`);
     if (!classes.includes(pose.class)) {
       throw new Error(`Manifest: ${at}.class is ${JSON.stringify(pose.class)}, not one of ${classes.join(', ')}`);
     }
-    schema.normalize(pose.rig, `Manifest: ${at}.rig`);
+    rigs.normalize(pose.rig, `Manifest: ${at}.rig`);
   });
-
-  expectObject(entry.view, `${where}.view`);
-  const { target, distance, fov } = entry.view;
-  if (!Array.isArray(target) || target.length !== 3 || !target.every(Number.isFinite)) {
-    throw new Error(`Manifest: ${where}.view.target must be three numbers`);
-  }
-  if (!(Number.isFinite(distance) && distance > 0)) {
-    throw new Error(`Manifest: ${where}.view.distance must be a positive number`);
-  }
-  if (!(Number.isFinite(fov) && fov > 0 && fov < 180)) {
-    throw new Error(`Manifest: ${where}.view.fov must be degrees between 0 and 180`);
-  }
-}
-
-function validateNetwork(entry, where) {
-  expectObject(entry, where);
-  expectString(entry.name, `${where}.name`);
-  where = `network "${entry.name}"`;
-  // An entry without a file is calibration data that a method reads (the geometric baseline's).
-  if (entry.file === undefined) return;
-  expectString(entry.file, `${where}.file`);
-  for (const key of ['inputs', 'outputs']) {
-    if (!Array.isArray(entry[key]) || entry[key].length === 0) {
-      throw new Error(`Manifest: ${where}.${key} must be a non-empty array`);
-    }
-    entry[key].forEach((tensor, index) => {
-      const at = `${where}.${key}[${index}]`;
-      expectObject(tensor, at);
-      expectString(tensor.name, `${at}.name`);
-      if (!Array.isArray(tensor.shape) || !tensor.shape.every(isDimension)) {
-        throw new Error(`Manifest: ${at}.shape must be an array of positive integers and dimension names`);
-      }
-    });
-  }
-}
-
-/** A tensor dimension: a size, or the name of a free one ("batch"). */
-function isDimension(size) {
-  return (Number.isInteger(size) && size > 0) || (typeof size === 'string' && size !== '');
-}
-
-function expectObject(value, where) {
-  if (value === null || typeof value !== 'object' || Array.isArray(value)) {
-    throw new Error(`Manifest: ${where} must be an object`);
-  }
-}
-
-function expectString(value, where) {
-  if (typeof value !== 'string' || value === '') throw new Error(`Manifest: ${where} must be a non-empty string`);
-}
-
-function expectStringList(value, where) {
-  if (!Array.isArray(value) || value.length === 0 || !value.every((item) => typeof item === 'string' && item)) {
-    throw new Error(`Manifest: ${where} must be a non-empty array of strings`);
-  }
 }

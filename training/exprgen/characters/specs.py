@@ -33,7 +33,7 @@ class Look:
 class CharacterSpec:
     name: str
     title: str
-    role: str  # "primary" or "secondary"
+    role: str  # "primary", "secondary" or "variant" (manifest.schema.json)
     description: str
     face: FaceSpec
     look: Look

@@ -24,7 +24,7 @@ import numpy as np
 from exprgen.characters.build import MANIFEST_VERSION, build_character, manifest_entry
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen.characters.specs import CharacterSpec, Look
-from exprgen_core.manifest import write_atomically
+from exprgen_core.manifest import check_manifest, write_atomically
 
 # FaceSpec fields redrawn per variant: proportions (numbers or tuples of them) the face builder takes as they
 # come. The view (camera) stays the base character's: the database's crop follows the face wherever it is.
@@ -83,6 +83,7 @@ def write_variants(specs: Sequence[CharacterSpec], out_dir: Path) -> Path:
         entries.append(manifest_entry(built))
     manifest_path = out_dir / "manifest.json"
     manifest = {"version": MANIFEST_VERSION, "classes": list(EXPRESSIONS), "characters": entries}
+    check_manifest(manifest, manifest_path)
     write_atomically(manifest_path, json.dumps(manifest, indent=1).encode())
     return manifest_path
 
