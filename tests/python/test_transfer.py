@@ -285,6 +285,7 @@ def test_perceive_reads_key_poses_of_a_trained_character(quick_pipeline, exprgen
 def test_transfer_without_exported_networks_names_the_fix(exprgen_command, tmp_path):
     models = tmp_path / "models"
     models.mkdir()
-    (models / "manifest.json").write_text(json.dumps({"classes": [], "characters": [], "networks": []}))
+    characters_only = {**json.loads((MODELS_DIR / "manifest.json").read_text()), "networks": []}  # as the build leaves it
+    (models / "manifest.json").write_text(json.dumps(characters_only))
     result = run_cli(exprgen_command, "transfer", str(tmp_path / "x.png"), models=models)
     assert result.returncode == 2 and "exprgen train all" in result.stderr
