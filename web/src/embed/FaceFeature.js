@@ -1,7 +1,5 @@
-import { CameraFeed } from '../face/CameraFeed.js';
+import { FaceFollower } from '../face/FaceFollower.js';
 import { FrameLoop } from '../face/FrameLoop.js';
-import { readPixels } from '../face/pixels.js';
-import { RigSmoother } from '../face/RigSmoother.js';
 
 const STYLE = `
 .face-inputs { position: absolute; top: 0.4rem; right: 0.4rem; display: flex; gap: 0.3rem; }
@@ -85,9 +83,9 @@ export const FaceFeature = (Base) => class extends Base {
   #pickerText;
   #input;
   #cameraButton;
-  #camera = null;
-  #smoother = new RigSmoother();
-  #token = 0;
+  #follower = new FaceFollower({ networks: () => this.#networks(), expressiveness: (photos) => this.#expressivenessFor(photos) });
+  /** Counts the calls that show busy buttons: only the latest call's end clears them. */
+  #calls = 0;
   #listening = false;
 
   /** @type {string} */
@@ -138,7 +136,7 @@ export const FaceFeature = (Base) => class extends Base {
    * @type {boolean}
    */
   get cameraActive() {
-    return this.#camera !== null;
+    return this.#follower.live === 'camera';
   }
 
   /**
@@ -154,27 +152,23 @@ export const FaceFeature = (Base) => class extends Base {
    */
   async showPhoto(source) {
     this.stopCamera();
-    const token = ++this.#token;
+    const call = ++this.#calls;
     const name = typeof source === 'string' ? source : source?.name || 'the picture';
     this.#setBusy(true);
     try {
-      const model = this.#drivenModel();
-      const [pixels, photos] = await Promise.all([
-        readPixels(typeof source === 'string' ? await fetchPicture(source) : source),
-        this.#networks(),
-      ]);
-      const reading = await photos.read(pixels, { expressiveness: this.#expressivenessFor(photos) });
-      if (token !== this.#token || model !== this.model) return null;
-      if (reading === null) {
+      this.#drivenModel();
+      const reading = await this.#follower.detect(typeof source === 'string' ? fetchPicture(source) : source);
+      if (reading === null) return null;
+      if (!reading.face) {
         this.showNotice(`No face found in ${name}. Use a photo of a face seen from the front and well lit; ${
           KEEPS.toLowerCase()}`);
         return null;
       }
-      return this.#follow(photos, reading, 'photo');
+      return this.#follow(reading);
     } catch (error) {
-      throw this.#fail(error, `could not read ${name}`, token);
+      throw this.#fail(error, `could not read ${name}`);
     } finally {
-      if (token === this.#token) this.#setBusy(false);
+      if (call === this.#calls) this.#setBusy(false);
     }
   }
 
@@ -189,51 +183,28 @@ export const FaceFeature = (Base) => class extends Base {
    */
   async startCamera() {
     this.stopCamera();
-    const token = ++this.#token;
+    const call = ++this.#calls;
     this.#cameraButton.setAttribute('aria-busy', 'true');
-    let camera;
-    let photos;
+    let runs;
     try {
       this.#drivenModel();
-      photos = await this.#networks();
-      camera = await CameraFeed.open();
+      runs = await this.#follower.startCamera();
     } catch (error) {
-      throw this.#fail(error, 'could not use the camera', token);
+      throw this.#fail(error, 'could not use the camera');
     } finally {
-      if (token === this.#token) this.#cameraButton.removeAttribute('aria-busy');
+      if (call === this.#calls) this.#cameraButton.removeAttribute('aria-busy');
     }
-    if (token !== this.#token) {
-      camera.close();
-      return false;
-    }
-    this.#camera = camera;
-    this.#smoother.reset();
+    if (!runs) return false;
     this.#cameraButton.textContent = CAMERA_STOP;
     this.showNotice('Looking for a face…', { isError: false });
-    camera.onFrame(async () => {
-      try {
-        const frame = await photos.read(await readPixels(camera.video),
-          { expressiveness: this.#expressivenessFor(photos) });
-        if (token !== this.#token) return;
-        if (frame === null) {
-          this.showNotice('No face in view: face the camera, in good light.', { isError: false });
-          return;
-        }
-        const rigs = this.#smoother.smooth(frame.rigs, performance.now() / 1000);
-        this.#follow(photos, { ...frame, rigs }, 'camera');
-      } catch (error) {
-        if (token === this.#token) this.showNotice(`A frame could not be read: ${error.message}`, { isError: false });
-      }
-    });
     return true;
   }
 
   /** Stops the camera, if it runs (its light goes off); the character keeps the last expression. */
   stopCamera() {
-    if (!this.#camera) return;
-    this.#camera.close();
-    this.#camera = null;
-    this.#token += 1;
+    if (this.#follower.live !== 'camera') return;
+    this.#follower.stop();
+    this.#calls += 1;
     this.#cameraButton.textContent = CAMERA_START;
     this.showNotice('');
   }
@@ -247,7 +218,8 @@ export const FaceFeature = (Base) => class extends Base {
   disconnectedCallback() {
     this.#listen(false);
     this.stopCamera();
-    this.#token += 1;
+    this.#follower.stop();
+    this.#calls += 1;
     this.#setBusy(false);
     super.disconnectedCallback();
   }
@@ -284,6 +256,7 @@ export const FaceFeature = (Base) => class extends Base {
 
   onModelUnload() {
     this.stopCamera();
+    this.#follower.stop();  // a picture still being read was for the character that goes
     super.onModelUnload();
   }
 
@@ -316,13 +289,13 @@ export const FaceFeature = (Base) => class extends Base {
   }
 
   /** Animates to the reading's rig for the character on screen, and dispatches it. */
-  #follow(photos, reading, source) {
+  #follow(reading) {
     const { name } = this.model;
     const rig = reading.rigs[name];
     if (!rig) {
-      throw new Error(`exprgen-character: the networks drive ${photos.transfer.characters.join(', ')}, not ${name}`);
+      throw new Error(`exprgen-character: the networks drive ${Object.keys(reading.rigs).join(', ')}, not ${name}`);
     }
-    const { expression, face: { box, score, count } } = reading;
+    const { expression, source, face: { box, score, count } } = reading;
     this.showNotice('');
     this.animateTo(rig, source === 'camera' ? { duration: FrameLoop.FOLLOW_SECONDS } : undefined);
     const detail = { expression, face: { box, score, count }, rig, source };
@@ -330,13 +303,30 @@ export const FaceFeature = (Base) => class extends Base {
     return detail;
   }
 
-  /** The error to throw, its message prefixed; shown as the notice (and `error`) unless superseded. */
-  #fail(error, doing, token) {
+  /** The error to throw, its message prefixed; shown as the notice (and `error`). The follower throws only
+   * for the latest call, so none of them is stale. */
+  #fail(error, doing) {
     const prefix = 'exprgen-character: ';
     const message = error.message.startsWith(prefix) ? error.message : `${prefix}${doing}: ${error.message}`;
-    if (token === this.#token) this.showNotice(`${message.replace(/\.$/, '')}. ${KEEPS}`);
+    this.showNotice(`${message.replace(/\.$/, '')}. ${KEEPS}`);
     return new Error(message, { cause: error });
   }
+
+  #handleReading = ({ detail: reading }) => {
+    if (!reading.face) {
+      this.showNotice('No face in view: face the camera, in good light.', { isError: false });
+      return;
+    }
+    try {
+      this.#follow(reading);
+    } catch (error) {
+      this.showNotice(`A frame could not be read: ${error.message}`, { isError: false });
+    }
+  };
+
+  #handleFrameError = ({ detail }) => {
+    this.showNotice(`A frame could not be read: ${detail.message}`, { isError: false });
+  };
 
   /** The attribute's picture; its failure is the notice and the `error` event, nobody awaits it. */
   #showPhotoAttribute() {
@@ -351,7 +341,7 @@ export const FaceFeature = (Base) => class extends Base {
   };
 
   #handleCameraClick = () => {
-    if (this.#camera) this.stopCamera();
+    if (this.cameraActive) this.stopCamera();
     else this.startCamera().catch(() => {});
   };
 
@@ -377,6 +367,8 @@ export const FaceFeature = (Base) => class extends Base {
     this.#cameraButton[method]('click', this.#handleCameraClick);
     this[method]('dragover', this.#handleDragOver);
     this[method]('drop', this.#handleDrop);
+    this.#follower[method]('reading', this.#handleReading);
+    this.#follower[method]('frameerror', this.#handleFrameError);
   }
 
   #setBusy(busy) {

@@ -1,6 +1,4 @@
-import { CameraFeed } from '../face/CameraFeed.js';
-import { readPixels } from '../face/pixels.js';
-import { RigSmoother } from '../face/RigSmoother.js';
+import { FaceFollower } from '../face/FaceFollower.js';
 import { VideoFile } from '../face/VideoFile.js';
 import { mostLikely } from '../transfer/ExpressionTransfer.js';
 import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
@@ -166,12 +164,12 @@ export class PhotoPanel extends EventTarget {
   #caption;
   #message;
   #networks = null;
-  #openToken = 0;
   #container = null;
-  #live = null;
-  #smoother = new RigSmoother();
+  #follower = new FaceFollower({ networks: () => this.#loadNetworks(), expressiveness: () => this.expressiveness });
+  /** The name of the video being read, for its frames' captions. */
+  #videoName = '';
   #expressivenessValue;
-  /** The last photo's reading, kept (its crop and landmarks, not the photo) to show it at a new expressiveness. */
+  /** The last photo's reading and what was dispatched for it, kept to show it at a new expressiveness. */
   #lastPhoto = null;
 
   /**
@@ -192,7 +190,7 @@ export class PhotoPanel extends EventTarget {
   };
 
   #handleCameraClick = () => {
-    if (this.#live instanceof CameraFeed) this.stopCamera();
+    if (this.#follower.live === 'camera') this.stopCamera();
     else this.startCamera();
   };
 
@@ -200,11 +198,28 @@ export class PhotoPanel extends EventTarget {
     this.#expressivenessValue.textContent = this.expressiveness.toFixed(2);
     // The camera and a video take it at their next frame; the photo shown is transferred again.
     if (this.#lastPhoto && this.state === 'ready') {
-      const token = this.#openToken;
-      this.#retransfer(token).catch((error) => {
-        if (token === this.#openToken) this.#setState('error', `Could not show the photo again: ${sentence(error)}`);
-      });
+      this.#retransfer().catch((error) => this.#setState('error', `Could not show the photo again: ${sentence(error)}`));
     }
+  };
+
+  #handleReading = ({ detail: reading }) => {
+    const name = reading.source === 'camera' ? 'camera' : this.#videoName;
+    if (reading.face) {
+      this.#show(reading, name);
+    } else if (reading.source === 'camera') {
+      this.#setState('live', 'No face in view: face the camera, in good light.');
+    } else {
+      this.#setState('live', `No face at ${reading.time.toFixed(1)} s of ${name}.`);
+    }
+  };
+
+  #handleFrameError = ({ detail }) => {
+    this.#setState('live', `A frame could not be read: ${sentence(detail)}`);
+  };
+
+  #handleVideoStart = ({ detail: { duration } }) => {
+    this.#setState('live', `Reading ${this.#videoName}…`);
+    this.dispatchEvent(new CustomEvent('videostart', { detail: { file: this.#videoName, duration } }));
   };
 
   /**
@@ -229,6 +244,9 @@ export class PhotoPanel extends EventTarget {
     this.input.addEventListener('change', this.#handleChange);
     this.cameraButton.addEventListener('click', this.#handleCameraClick);
     this.expressivenessInput.addEventListener('input', this.#handleExpressiveness);
+    this.#follower.addEventListener('reading', this.#handleReading);
+    this.#follower.addEventListener('frameerror', this.#handleFrameError);
+    this.#follower.addEventListener('videostart', this.#handleVideoStart);
   }
 
   /**
@@ -240,6 +258,9 @@ export class PhotoPanel extends EventTarget {
     this.input.removeEventListener('change', this.#handleChange);
     this.cameraButton.removeEventListener('click', this.#handleCameraClick);
     this.expressivenessInput.removeEventListener('input', this.#handleExpressiveness);
+    this.#follower.removeEventListener('reading', this.#handleReading);
+    this.#follower.removeEventListener('frameerror', this.#handleFrameError);
+    this.#follower.removeEventListener('videostart', this.#handleVideoStart);
     this.element.remove();
     this.#container = null;
   }
@@ -252,7 +273,7 @@ export class PhotoPanel extends EventTarget {
    */
   async dispose() {
     this.disconnect();
-    this.#openToken += 1;
+    this.#follower.close();
     const networks = this.#networks;
     this.#networks = Promise.reject(new Error('PhotoPanel: open() after dispose()'));
     this.#networks.catch(() => {});
@@ -272,21 +293,23 @@ export class PhotoPanel extends EventTarget {
    */
   async open(file) {
     this.#stopLive();
-    const token = ++this.#openToken;
     const name = file.name ?? 'the photo';
     this.#setState('working', `Reading ${name}…`);
-    if (VideoFile.accepts(file)) return this.#openVideo(file, name, token);
+    if (VideoFile.accepts(file)) return this.#openVideo(file, name);
+    let reading;
     try {
-      const detail = await this.#read(await readPixels(file), name, 'photo', token);
-      if (detail === null && token === this.#openToken) {
-        this.#setState('error', `No face found in ${name}. Use a photo of a face seen from the front and well lit. `
-          + 'The characters keep their expression.');
-      }
-      return detail;
+      reading = await this.#follower.detect(file);
     } catch (error) {
-      if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
+      this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
       return null;
     }
+    if (reading === null) return null;
+    if (!reading.face) {
+      this.#setState('error', `No face found in ${name}. Use a photo of a face seen from the front and well lit. `
+        + 'The characters keep their expression.');
+      return null;
+    }
+    return this.#show(reading, name);
   }
 
   /**
@@ -297,35 +320,17 @@ export class PhotoPanel extends EventTarget {
    */
   async startCamera() {
     this.#stopLive();
-    const token = ++this.#openToken;
-    this.#smoother.reset();
     this.#setState('working', 'Starting the camera…');
-    let camera;
+    let runs;
     try {
-      await this.#loadNetworks();
-      camera = await CameraFeed.open();
+      runs = await this.#follower.startCamera();
     } catch (error) {
-      if (token === this.#openToken) this.#setState('error', `Could not use the camera: ${sentence(error)}`);
+      this.#setState('error', `Could not use the camera: ${sentence(error)}`);
       return false;
     }
-    if (token !== this.#openToken) {
-      camera.close();
-      return false;
-    }
-    this.#live = camera;
+    if (!runs) return false;
     this.cameraButton.textContent = CAMERA_STOP;
     this.#setState('live', 'Looking for a face…');
-    camera.onFrame(async () => {
-      try {
-        const pixels = await readPixels(camera.video);
-        const detail = await this.#read(pixels, 'camera', 'camera', token, performance.now() / 1000);
-        if (detail === null && token === this.#openToken) {
-          this.#setState('live', 'No face in view: face the camera, in good light.');
-        }
-      } catch (error) {
-        if (token === this.#openToken) this.#setState('live', `A frame could not be read: ${sentence(error)}`);
-      }
-    });
     return true;
   }
 
@@ -333,84 +338,45 @@ export class PhotoPanel extends EventTarget {
    * Stops the camera, if it runs; the panel keeps showing the last frame read.
    */
   stopCamera() {
-    if (this.#live instanceof CameraFeed) this.#stopLive();
+    if (this.#follower.live === 'camera') this.#stopLive();
   }
 
   /** Stops the camera or the video that runs, if any. */
   #stopLive() {
-    if (!this.#live) return;
-    this.#live.close();
-    this.#live = null;
-    this.#openToken += 1;
+    if (!this.#follower.live) return;
+    this.#follower.stop();
     this.cameraButton.textContent = CAMERA_START;
     this.#setState(this.#caption.textContent ? 'ready' : 'empty', '');
   }
 
   /** A video, read through frame after frame (see open()). */
-  async #openVideo(file, name, token) {
-    let clip;
+  async #openVideo(file, name) {
+    this.#videoName = name;
+    let summary;
     try {
-      await this.#loadNetworks();
-      clip = await VideoFile.open(file);
+      summary = await this.#follower.playVideo(file);
     } catch (error) {
-      if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
+      this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
       return null;
     }
-    if (token !== this.#openToken) {
-      clip.close();
-      return null;
-    }
-    this.#live = clip;
-    this.#smoother.reset();
-    this.#setState('live', `Reading ${name}…`);
-    this.dispatchEvent(new CustomEvent('videostart', { detail: { file: name, duration: clip.duration } }));
-    let frames = 0;
-    clip.onFrame(async (time) => {
-      try {
-        const detail = await this.#read(await readPixels(clip.video), name, 'video', token, time);
-        if (detail !== null) frames += 1;
-        else if (token === this.#openToken) this.#setState('live', `No face at ${time.toFixed(1)} s of ${name}.`);
-      } catch (error) {
-        if (token === this.#openToken) this.#setState('live', `A frame could not be read: ${sentence(error)}`);
-      }
-    });
-    let ended;
-    try {
-      ended = await clip.play();
-    } catch (error) {
-      if (token === this.#openToken) this.#setState('error', `Could not read ${name}: ${sentence(error)}`);
-      ended = false;
-    }
-    const { decodedFrames: videoFrames, duration } = clip;
-    if (this.#live === clip) {
-      clip.close();
-      this.#live = null;
-    }
-    if (!ended || token !== this.#openToken) return null;
-    if (frames === 0) {
+    if (summary === null) return null;
+    if (summary.frames === 0) {
       this.#setState('error', `No face found in ${name}. Use a video of a face seen from the front and well lit. `
         + 'The characters keep their expression.');
       return null;
     }
     this.#setState('ready', '');
-    const detail = { file: name, frames, videoFrames, duration };
+    const detail = { file: name, ...summary };
     this.dispatchEvent(new CustomEvent('videoend', { detail }));
     return detail;
   }
 
-  /**
-   * The face, expression and rigs of one picture, drawn and dispatched; null when it has no face or a later
-   * photo (or frame) superseded it. A frame's rigs are smoothed with the frames before it, by its `time`.
-   */
-  async #read(pixels, name, source, token, time = 0) {
-    const photos = await this.#loadNetworks();
-    const reading = await photos.read(pixels, { expressiveness: this.expressiveness });
-    if (token !== this.#openToken || reading === null) return null;
-    const { face, expression } = reading;
-    const rigs = source === 'photo' ? reading.rigs : this.#smoother.smooth(reading.rigs, time);
+  /** A reading with a face, drawn and dispatched as `transfer`. */
+  #show(reading, name) {
+    const { source, time, pixels, face, expression, rigs } = reading;
     const { box, score, count } = face;
     const detail = { file: name, source, time, face: { box, score, count }, expression, rigs };
-    this.#lastPhoto = source === 'photo' ? { detail, face } : null;
+    this.#lastPhoto = source === 'photo' ? { detail, reading: { ...reading, pixels: null } } : null;
     this.#drawPreview(pixels, face.box);
     this.#drawCrop(face.crop);
     this.#drawBars(expression);
@@ -424,12 +390,10 @@ export class PhotoPanel extends EventTarget {
   }
 
   /** The last photo's face transferred again at the slider's expressiveness, and dispatched. */
-  async #retransfer(token) {
-    const { detail, face } = this.#lastPhoto;
-    const photos = await this.#loadNetworks();
-    const { rigs } = await photos.transfer.transfer(face.crop, face.landmarks, { expressiveness: this.expressiveness });
-    if (token !== this.#openToken) return;
-    this.dispatchEvent(new CustomEvent('transfer', { detail: { ...detail, rigs } }));
+  async #retransfer() {
+    const { detail, reading } = this.#lastPhoto;
+    const rigs = await this.#follower.transferAgain(reading);
+    if (rigs !== null) this.dispatchEvent(new CustomEvent('transfer', { detail: { ...detail, rigs } }));
   }
 
   /** The networks, asked for at the first photo (the page does not pay for them until then). */
