@@ -1,4 +1,4 @@
-"""models/manifest.json, the one description of models/ that clients read, and atomic file writes.
+"""models/manifest.json, the one description of models/ that clients read.
 
 Several commands write into models/ (`exprgen characters build`, `exprgen face convert`, the network
 exports); each replaces only its own part of the manifest and keeps the rest as it is. Its shape is
@@ -8,24 +8,11 @@ whole manifest before anything is written, reading checks it before anything use
 
 import functools
 import json
-import os
 from pathlib import Path
 
 from exprgen_core import paths
 from exprgen_core.errors import UserError
-
-
-def write_atomically(path: Path, data: bytes) -> None:
-    """Write `data` to a temporary file beside `path`, then rename it: readers (the server, a concurrent
-    build) see the old file or the new one, never half of one. OSError if it cannot be written."""
-    temporary = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        temporary.write_bytes(data)
-        os.replace(temporary, path)
-    except BaseException:
-        temporary.unlink(missing_ok=True)
-        raise
+from exprgen_core.files import write_atomically
 
 
 SCHEMA_PATH = Path(__file__).with_name("manifest.schema.json")

@@ -11,4 +11,6 @@ SHARED_DIR = REPO_ROOT.parent / "shared"
 SHARED_DATA_DIR = SHARED_DIR / "data"
 # Decoded copies of the research data sets (never committed: their terms forbid redistribution).
 DATA_CACHE_DIR = REPO_ROOT / "var" / "data"
+# Training runs: every stage's checkpoints (`exprgen train`).
+RUNS_DIR = REPO_ROOT / "var" / "runs"
 REPORTS_DIR = REPO_ROOT / "reports"

@@ -14,7 +14,8 @@ from exprgen.characters.landmarks import find_landmarks
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen.characters.rig import key_poses, morph_targets
 from exprgen.characters.specs import CHARACTERS, CharacterSpec
-from exprgen_core.manifest import update_manifest, write_atomically
+from exprgen_core.files import write_atomically
+from exprgen_core.manifest import update_manifest
 
 MANIFEST_VERSION = 1
 MAX_GLB_BYTES = 2 * 1024 * 1024

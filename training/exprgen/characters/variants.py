@@ -24,7 +24,8 @@ import numpy as np
 from exprgen.characters.build import MANIFEST_VERSION, build_character, manifest_entry
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen.characters.specs import CharacterSpec, Look
-from exprgen_core.manifest import check_manifest, write_atomically
+from exprgen_core.files import write_atomically
+from exprgen_core.manifest import check_manifest
 
 # FaceSpec fields redrawn per variant: proportions (numbers or tuples of them) the face builder takes as they
 # come. The view (camera) stays the base character's: the database's crop follows the face wherever it is.

@@ -33,7 +33,8 @@ from exprgen_core.errors import UserError
 from exprgen.face.align import aligned_crop, crop_matrix
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.geometry.visibility import VISIBILITY_RENDER_SIZE, VISIBLE_PIXELS, PoseVisibility
-from exprgen_core.manifest import read_manifest, write_atomically
+from exprgen_core.files import write_atomically
+from exprgen_core.manifest import read_manifest
 from exprgen_core.paths import DATA_CACHE_DIR, MANIFEST_PATH, MODELS_DIR
 from exprgen.render.rigs import character_entry
 

@@ -13,10 +13,9 @@ from dataclasses import replace
 from pathlib import Path
 
 from exprgen_core.errors import UserError
-from exprgen_core.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
+from exprgen_core.paths import MODELS_DIR, REPORTS_DIR, RUNS_DIR
 from exprgen.transfer.cli import add_evaluate_transfer, add_train_all
 
-RUNS_DIR = REPO_ROOT / "var" / "runs"
 DEFAULT_CHECKPOINT = RUNS_DIR / "hcnn" / "last.pt"
 
 

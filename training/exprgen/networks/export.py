@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from exprgen_core.manifest import expression_classes
+from exprgen_core.files import write_atomically
 from exprgen_core.manifest import update_manifest
 from exprgen.networks.float16 import store_float16, with_float16_weights
 from exprgen.networks.hcnn import Hcnn
@@ -99,10 +100,7 @@ def export_checked(model: nn.Module, path: Path, image_shape: tuple[int, int, in
             if error > tolerance:
                 raise ExportError(f"export_checked: onnxruntime and torch differ by {error:.2e} (> {tolerance:g}) "
                                   f"in {name!r} on a batch of {size}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_suffix(".partial")
-    partial.write_bytes(onnx_bytes)
-    partial.replace(path)
+    write_atomically(path, onnx_bytes)
     return onnx_bytes
 
 

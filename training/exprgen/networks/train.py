@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from exprgen.caches import write_torch_atomically
 from exprgen.data.expressions import Faces, load_faces
 from exprgen_core.errors import UserError
 from exprgen.networks.augment import AugmentConfig
@@ -212,8 +213,7 @@ def save_checkpoint(
     path: Path, model: Hcnn, optimizer: torch.optim.Optimizer, config: TrainConfig, history: list[dict], command: str
 ) -> None:
     """Everything a resumed run or an export needs; written atomically (a kill mid-save keeps the old one)."""
-    partial = path.with_suffix(".partial")
-    torch.save({
+    write_torch_atomically(path, {
         "format": CHECKPOINT_FORMAT,
         "model_config": model.config.as_dict(),
         "train_config": config.as_dict(),
@@ -221,8 +221,7 @@ def save_checkpoint(
         "optimizer": optimizer.state_dict(),
         "history": history,
         "command": command,
-    }, partial)
-    partial.replace(path)
+    })
 
 
 def load_checkpoint(path: Path) -> dict:

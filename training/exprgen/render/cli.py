@@ -10,7 +10,8 @@ from typing import TYPE_CHECKING
 from PIL import Image, ImageDraw, ImageFont
 
 from exprgen_core.errors import UserError
-from exprgen_core.manifest import read_manifest, write_atomically
+from exprgen_core.files import write_atomically
+from exprgen_core.manifest import read_manifest
 from exprgen.render.rigs import character_entry, read_rig_file, read_rig_lines
 
 if TYPE_CHECKING:

@@ -5,6 +5,7 @@ from pathlib import Path
 
 import torch
 
+from exprgen.caches import write_torch_atomically
 from exprgen_core.errors import UserError
 
 FORMAT = "exprgen-stage-checkpoint/1"
@@ -12,10 +13,7 @@ FORMAT = "exprgen-stage-checkpoint/1"
 
 def save_stage(path: Path, stage: str, contents: dict) -> None:
     """Write `contents` (model_config, train_config, model, history, ... ) as `stage`'s checkpoint."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_suffix(".partial")
-    torch.save({"format": FORMAT, "stage": stage, **contents}, partial)
-    partial.replace(path)
+    write_torch_atomically(path, {"format": FORMAT, "stage": stage, **contents})
 
 
 def load_stage(path: Path, stage: str) -> dict:

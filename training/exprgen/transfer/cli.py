@@ -18,9 +18,8 @@ import numpy as np
 
 from exprgen_core.vocabulary import METHODS
 from exprgen_core.errors import UserError
-from exprgen_core.paths import MODELS_DIR, REPO_ROOT, REPORTS_DIR
+from exprgen_core.paths import MODELS_DIR, REPORTS_DIR, RUNS_DIR
 
-RUNS_DIR = REPO_ROOT / "var" / "runs"
 
 
 def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
