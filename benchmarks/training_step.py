@@ -3,7 +3,7 @@ float32 and in bfloat16 autocast, at each side the recipe (TrainConfig) trains a
 train split would take at those rates, the multiply-adds a second they mean, and how many epochs at each side
 fit in issue 3's 45-minute budget.
 
-Training runs in bfloat16 only where the CPU computes it natively (exprgen.networks.fit.training_dtype);
+Training runs in bfloat16 only where the CPU computes it natively (exprgen.stages.fit.training_dtype);
 this shows why, and what the HCNN's 45-minute budget (issue 3) means on the machine at hand.
 
     .venv/bin/python benchmarks/training_step.py [--threads 2] [--steps 30] [--depths 1,1,1,1] [--size 48]
@@ -17,10 +17,10 @@ from collections import Counter
 import torch
 import torch.nn.functional as F
 
-from exprgen.networks.augment import AugmentConfig, augment_with_flips
-from exprgen.networks.fit import native_bf16, train_step
+from exprgen.stages.augment import AugmentConfig, augment_with_flips
+from exprgen.stages.fit import native_bf16, train_step
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
-from exprgen.networks.train import TrainConfig
+from exprgen.stages.hcnn import TrainConfig
 
 FER2013_TRAIN_IMAGES = 28_709
 BUDGET_SECONDS = 45 * 60  # issue 3: the whole HCNN training in 45 minutes on this machine's CPU

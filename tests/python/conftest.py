@@ -2,6 +2,7 @@
 
 import shutil
 import socket
+import subprocess
 import sys
 from pathlib import Path
 
@@ -29,6 +30,18 @@ def exprgen_command() -> list[str]:
         return [str(script)]
     found = shutil.which("exprgen")
     return [found] if found else [sys.executable, "-m", "exprgen_core.cli"]
+
+
+@pytest.fixture(scope="session")
+def quick_hcnn_run(tmp_path_factory, exprgen_command) -> Path:
+    """One `exprgen train hcnn --quick` run's checkpoint, shared by the HCNN's tests and the quick pipeline's."""
+    out = tmp_path_factory.mktemp("hcnn-quick")
+    # Two threads: the suite runs nothing else meanwhile (one thread takes 1.5 minutes on a CPU without native
+    # bfloat16).
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "2", "--out", str(out)],
+                            capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stderr[-2000:]
+    return out / "last.pt"
 
 
 @pytest.fixture(scope="session")

@@ -13,13 +13,14 @@ from exprgen_core.manifest import expression_classes
 from exprgen.data.expressions import CKPLUS_HOLD_OUT_EVERY, ckplus_subject, load_faces
 from exprgen_core.errors import UserError
 from exprgen.face.align import equalize_histogram
-from exprgen.networks.augment import AugmentConfig, augment, augment_with_flips
+from exprgen.stages.augment import AugmentConfig, augment, augment_with_flips
 from exprgen.networks.export import export_checked, export_onnx, publish
-from exprgen.networks.fit import EpochPlan, fit_epochs, training_dtype
+from exprgen.stages.fit import EpochPlan, fit_epochs, training_dtype
 from exprgen.networks.float16 import with_float16_weights
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
-from exprgen.networks.train import TrainConfig, load_checkpoint, model_from_checkpoint, predict, train_hcnn
+from exprgen.checkpoints import load_checkpoint
+from exprgen.stages.hcnn import TrainConfig, model_from_checkpoint, predict, train_hcnn
 from exprgen.networks.views import ViewAveraged, zoom_matrix
 from exprgen_core.paths import MANIFEST_PATH
 
@@ -27,21 +28,9 @@ from exprgen_core.paths import MANIFEST_PATH
 TINY = HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8, read_size=None)
 
 
-@pytest.fixture(scope="module")
-def quick_run(tmp_path_factory, exprgen_command):
-    """One `exprgen train hcnn --quick` run, shared by the tests that need a trained model."""
-    out = tmp_path_factory.mktemp("hcnn-quick")
-    # Two threads: this 2-core machine runs nothing else meanwhile (one thread takes 1.5 minutes on a CPU
-    # without native bfloat16).
-    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "2", "--out", str(out)],
-                            capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr[-2000:]
-    return out / "last.pt"
-
-
 @needs_data
-def test_quick_training_learns_above_chance_on_held_out_faces(quick_run):
-    model, _ = model_from_checkpoint(quick_run)
+def test_quick_training_learns_above_chance_on_held_out_faces(quick_hcnn_run):
+    model, _ = model_from_checkpoint(quick_hcnn_run)
     # PrivateTest images: neither trained on nor used for validation by the quick run.
     held_out = load_faces("fer2013-test-equalized").where_file_contains("PrivateTest_")
     picked = held_out.subset(np.random.default_rng(1).permutation(len(held_out))[:1500])
@@ -52,8 +41,8 @@ def test_quick_training_learns_above_chance_on_held_out_faces(quick_run):
 
 
 @needs_data
-def test_checkpoint_carries_its_configuration(quick_run):
-    checkpoint = load_checkpoint(quick_run)
+def test_checkpoint_carries_its_configuration(quick_hcnn_run):
+    checkpoint = load_checkpoint(quick_hcnn_run, "hcnn")
     assert HcnnConfig.from_dict(checkpoint["model_config"]) == HcnnConfig()
     assert TrainConfig.from_dict(checkpoint["train_config"]) == TrainConfig.quick()
     assert [e["epoch"] for e in checkpoint["history"]] == list(range(1, TrainConfig.quick().epochs + 1))
@@ -61,13 +50,14 @@ def test_checkpoint_carries_its_configuration(quick_run):
 
 
 @needs_data
-def test_resume_continues_from_the_checkpoint(quick_run, tmp_path, exprgen_command):
-    before = load_checkpoint(quick_run)
+def test_resume_continues_from_the_checkpoint(quick_hcnn_run, tmp_path, exprgen_command):
+    before = load_checkpoint(quick_hcnn_run, "hcnn")
     epochs = len(before["history"]) + 1
-    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(quick_run), "--epochs", str(epochs),
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(quick_hcnn_run),
+                             "--epochs", str(epochs),
                              "--out", str(tmp_path)], capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
-    after = load_checkpoint(tmp_path / "last.pt")
+    after = load_checkpoint(tmp_path / "last.pt", "hcnn")
     assert after["history"][:-1] == before["history"]  # the old epochs are kept, one is added
     assert after["history"][-1]["epoch"] == epochs
     assert after["history"][-1]["seconds"] > before["history"][-1]["seconds"]
@@ -78,8 +68,8 @@ def test_resume_continues_from_the_checkpoint(quick_run, tmp_path, exprgen_comma
 
 
 @needs_data
-def test_resume_of_a_finished_run_asks_for_more_epochs(quick_run, exprgen_command):
-    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(quick_run)],
+def test_resume_of_a_finished_run_asks_for_more_epochs(quick_hcnn_run, exprgen_command):
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--resume", str(quick_hcnn_run)],
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 2
     assert f"has already trained {TrainConfig.quick().epochs} epochs; pass --epochs" in result.stderr
@@ -233,10 +223,10 @@ def test_view_averaging_means_each_zoom_and_its_mirror_or_the_zooms_alone():
 
 
 @needs_data
-def test_publish_records_the_network_and_keeps_the_rest_of_the_manifest(quick_run, tmp_path):
+def test_publish_records_the_network_and_keeps_the_rest_of_the_manifest(quick_hcnn_run, tmp_path):
     shutil.copy(MANIFEST_PATH, tmp_path / "manifest.json")
     original = json.loads(MANIFEST_PATH.read_text())
-    model, checkpoint = model_from_checkpoint(quick_run)
+    model, checkpoint = model_from_checkpoint(quick_hcnn_run)
     path, entry = publish(model, checkpoint, tmp_path)
     manifest = json.loads((tmp_path / "manifest.json").read_text())
     def besides_networks(values: dict) -> dict:

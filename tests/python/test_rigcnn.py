@@ -18,7 +18,7 @@ from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.rigcnn import RigCnn
 from exprgen_core.paths import MANIFEST_PATH, MODELS_DIR
 from exprgen.transfer.export import FacePass, TransferGraph
-from exprgen.transfer.fcnn_stage import best_matches
+from exprgen.stages.fcnn import best_matches
 
 SMALL = HcnnConfig(widths=(4, 8, 8, 8), hidden=8)
 

@@ -16,9 +16,9 @@ from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.scnn import RestRelative
 from exprgen.networks.views import ViewAveraged
 from exprgen_core.paths import MODELS_DIR
-from exprgen.transfer.data import pair_input
+from exprgen.networks.preprocess import pair_input
 from exprgen.transfer.runtime import TransferNetworks
-from exprgen.transfer.scnn_stage import ScnnTrainConfig, load_reader, reader_input
+from exprgen.stages.scnn import ScnnTrainConfig, load_reader, reader_input
 
 # One convolution a stage: at these widths a random network with two loses almost all of its input's variation.
 SMALL = HcnnConfig(widths=(4, 8, 8, 8), depths=(1, 1, 1, 1), hidden=8)

@@ -13,27 +13,32 @@ from face_photos import needs_data
 from exprgen.geometry.character import CharacterGeometry
 from exprgen.networks.rigcnn import mirror_permutation
 from exprgen_core.paths import MODELS_DIR
-from exprgen.transfer.checkpoints import load_stage
-from exprgen.transfer.cmlp_stage import Readings, pair_images
-from exprgen.transfer.fcnn_stage import FcnnTrainConfig, Side, triplet_masks
-from exprgen.transfer.pipeline import PipelineConfig, balanced_draw, sure_classes
+from exprgen.checkpoints import load_checkpoint
+from exprgen.stages.cmlp import Readings, balanced_draw, pair_images
+from exprgen.stages.fcnn import FcnnTrainConfig, Side, triplet_masks
+from exprgen.stages.inputs import sure_classes
+from exprgen.stages.pipeline import PipelineConfig
 
 
 @pytest.fixture(scope="module")
-def quick_pipeline(tmp_path_factory, exprgen_command):
-    """One `exprgen train all --quick` into a copy of models/, shared by the tests that need it."""
+def quick_pipeline(tmp_path_factory, exprgen_command, quick_hcnn_run):
+    """One `exprgen train all --quick` into a copy of models/, shared by the tests that need it. Its HCNN stage
+    is the HCNN tests' quick run (the same recipe), found finished in its runs folder."""
     root = tmp_path_factory.mktemp("pipeline")
     models = root / "models"
     shutil.copytree(MODELS_DIR, models)
     runs = root / "runs"
-    result = subprocess.run([*exprgen_command, "train", "all", "--quick", "--runs", str(runs),
+    (runs / "hcnn").mkdir(parents=True)
+    shutil.copy(quick_hcnn_run, runs / "hcnn" / "last.pt")
+    # Two threads: the suite runs nothing else meanwhile.
+    result = subprocess.run([*exprgen_command, "train", "all", "--quick", "--threads", "2", "--runs", str(runs),
                              "--models-dir", str(models)], capture_output=True, text=True, timeout=1500)
     assert result.returncode == 0, result.stderr[-3000:]
     return {"models": models, "runs": runs, "stdout": result.stdout}
 
 
 def history(pipeline, stage: str) -> list[dict]:
-    return load_stage(pipeline["runs"] / stage / "last.pt", stage)["history"]
+    return load_checkpoint(pipeline["runs"] / stage / "last.pt", stage)["history"]
 
 
 @needs_data
@@ -43,7 +48,7 @@ def test_scnn_learns_the_characters_expressions(quick_pipeline):
     for name in ("mira", "bruno", "finn"):
         assert last[f"{name}_accuracy"] > 0.5, last
     assert "bolt_accuracy" in last  # the held-out character is measured, not trained on
-    checkpoint = load_stage(quick_pipeline["runs"] / "scnn" / "last.pt", "scnn")
+    checkpoint = load_checkpoint(quick_pipeline["runs"] / "scnn" / "last.pt", "scnn")
     assert checkpoint["characters"] == ["mira", "bruno", "finn"]
     assert checkpoint["variants"] == ["variant00", "variant01", "variant02"]
     judge = history(quick_pipeline, "judge")[-1]
@@ -86,7 +91,7 @@ def test_a_second_run_loads_every_finished_stage(quick_pipeline, exprgen_command
                              "--models-dir", str(quick_pipeline["models"])], capture_output=True, text=True,
                             timeout=900)
     assert result.returncode == 0, result.stderr[-3000:]
-    for stage in ("scnn", "judge", "fcnn", "rigcnn", "cmlp-bruno", "cmlp-finn", "cmlp-bolt"):
+    for stage in ("hcnn", "scnn", "judge", "fcnn", "rigcnn", "cmlp-bruno", "cmlp-finn", "cmlp-bolt"):
         assert f"{stage}: up to date" in result.stderr + result.stdout, stage
 
 

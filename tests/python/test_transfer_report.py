@@ -5,10 +5,10 @@ import json
 import numpy as np
 
 from exprgen_core.vocabulary import EXPRESSIONS
-from exprgen.geometry.features import FEATURES
+from exprgen.geometry.features import FEATURES, geometric_correlation
 from exprgen.transfer import evaluate  # its TestSet by module, or pytest would collect it as a test class
 from exprgen.transfer.evaluate import (MethodResult, SetResult, TransferEvaluation, agreement, class_mean,
-                                       geometric_correlation, rig_strength)
+                                       rig_strength)
 from exprgen.transfer.report import summarise, write_report
 
 

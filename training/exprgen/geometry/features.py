@@ -94,3 +94,19 @@ def geometric_features(points: np.ndarray) -> np.ndarray:
         "jaw_drop": distance("noseTip", "chin"),
     }
     return np.stack([columns[name] for name in FEATURES], axis=-1)
+
+
+def geometric_correlation(human: np.ndarray, character: np.ndarray) -> dict[str, float | None]:
+    """Per feature, the Pearson correlation over images of the human's and the character's values (None for a
+    feature that does not vary on one side)."""
+    out = {}
+    for k, name in enumerate(FEATURES):
+        h, c = human[:, k], character[:, k]
+        out[name] = None if h.std() < 1e-9 or c.std() < 1e-9 else float(np.corrcoef(h, c)[0, 1])
+    return out
+
+
+def correlation_mean(correlation: dict[str, float | None]) -> float | None:
+    """The mean of geometric_correlation's per-feature values, leaving out the features it could not measure."""
+    valid = [v for v in correlation.values() if v is not None]
+    return float(np.mean(valid)) if valid else None

@@ -1,5 +1,5 @@
-"""The networks of ExprGen (paper section 4.1), their training, evaluation and ONNX export.
+"""The networks of ExprGen (paper sections 4.1 to 4.2.2), as nn.Modules, with their evaluation and ONNX export.
 
 The HCNN (hcnn.py) classifies a face crop into the seven expression classes; its trained weights start the
-later networks.
+later networks. They are trained by exprgen.stages.
 """

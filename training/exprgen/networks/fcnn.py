@@ -3,7 +3,7 @@ perception and in geometry at once.
 
 Its two branches are the HCNN (on the human image) and the SCNN (on the character image); their average-pool
 outputs are concatenated and two fully connected layers give a distance (lower = a better match). The
-branches are trained before it and kept fixed here (exprgen.transfer.fcnn_stage says why), so the f-CNN is
+branches are trained before it and kept fixed here (exprgen.stages.fcnn says why), so the f-CNN is
 trained, and run over many pairs, on their features:
 
     distances = fcnn.pairwise(human_features, character_features)   # (B, K) for every human, character pair

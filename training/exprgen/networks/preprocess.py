@@ -11,6 +11,8 @@ import torch
 
 from exprgen.face.align import equalize_histogram
 
+BATCH = 500
+
 # What models/manifest.json says, so the browser can reproduce it.
 PREPROCESSING = {
     "layout": "NCHW",
@@ -35,3 +37,23 @@ def equalize(images: np.ndarray) -> np.ndarray:
 def to_tensor(images: np.ndarray) -> torch.Tensor:
     """(N, H, W) uint8 equalized images -> (N, 1, H, W) float32 in [0, 1]: the network's input."""
     return torch.from_numpy(images).unsqueeze(1).float().div_(255)  # (N, H, W) -> (N, 1, H, W)
+
+
+def network_input(crops: np.ndarray) -> torch.Tensor:
+    """(N, 48, 48) uint8 crops, human or character -> (N, 1, 48, 48) network input: the one preprocessing."""
+    return to_tensor(equalize(crops))
+
+
+def pair_input(crops: np.ndarray, rest: np.ndarray) -> torch.Tensor:
+    """(N, 48, 48) uint8 crops of one character and its (48, 48) rest-pose crop -> (N, 2, 48, 48), the SCNN's
+    input (exprgen.networks.scnn.RestRelative): each crop stacked with the rest, both preprocessed alike."""
+    images = network_input(crops)
+    return torch.cat([images, network_input(rest[None]).expand(len(images), -1, -1, -1)], dim=1)
+
+
+@torch.no_grad()
+def batched(model: torch.nn.Module, inputs: torch.Tensor, method: str = "forward") -> torch.Tensor:
+    """model.<method> over `inputs` in evaluation mode, BATCH at a time (the model is left in evaluation mode)."""
+    model.eval()
+    run = getattr(model, method)
+    return torch.cat([run(inputs[i:i + BATCH]).float() for i in range(0, len(inputs), BATCH)])

@@ -10,7 +10,7 @@ read by the SCNN, agreement with the HCNN's class as a class mean; docs/transfer
   in class (surprise and fear share open eyes, sadness and neutral a still mouth): the average reads as
   neither. A plain head on the HCNN's features agrees for 74.6% of the faces; one expert per class, chosen
   by the HCNN, for 83.4%, and for 99.1% once each face's target is matched among its class's images
-  (exprgen.transfer.fcnn_stage.best_matches). Mixing the experts by the HCNN's probabilities instead of
+  (exprgen.stages.fcnn.best_matches). Mixing the experts by the HCNN's probabilities instead of
   choosing one brings the average back: 67.3% where choosing gave 91.7% in the same setting (82.5% with
   the probabilities cubed).
 - Fine-tuning the convolutions on the rig targets, as the paper does, gave 47% with one head: the

@@ -3,7 +3,7 @@ against the same character's rest pose.
 
 The SCNN has the HCNN's configuration; it starts from the HCNN's convolution weights (what a face looks
 like transfers from humans to characters) and learns new fully connected layers, since its classes are
-drawn on other faces. Built here, trained by exprgen.transfer.scnn_stage.
+drawn on other faces. Built here, trained by exprgen.stages.scnn.
 
 Its head reads the difference between the image's pooled features and those of the character at rest
 (every rig parameter 0), not the image's features alone. A character's rest face is known without a single

@@ -1,6 +1,5 @@
-"""`exprgen transfer`, `exprgen perceive`, and the `all` stage of `exprgen train` and `exprgen evaluate`.
+"""`exprgen transfer`, `exprgen perceive`, `exprgen evaluate transfer` and `exprgen evaluate readability`.
 
-    exprgen train all                       # every stage, data to models/ (resumable)
     exprgen transfer photo.jpg --json       # expression and every character's rig
     exprgen transfer face.png --face-crop   # an aligned face crop as research sets ship them
     exprgen transfer photo.jpg --method geometric
@@ -11,14 +10,13 @@
 
 import argparse
 import json
-import shlex
 from pathlib import Path
 
 import numpy as np
 
 from exprgen_core.vocabulary import METHODS
 from exprgen_core.errors import UserError
-from exprgen_core.paths import MODELS_DIR, REPORTS_DIR, RUNS_DIR
+from exprgen_core.paths import MODELS_DIR, REPORTS_DIR
 
 
 
@@ -53,18 +51,6 @@ def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
     perceive.add_argument("--json", action="store_true", help='one JSON object a line: {"file", "expression"}')
     perceive.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
     perceive.set_defaults(run=_perceive)
-
-
-def add_train_all(train: argparse._SubParsersAction) -> None:
-    parser = train.add_parser("all", help="every stage in order, from ../shared/data to models/ (resumable)",
-                              description="HCNN, character database, SCNN and judge, f-CNN, 3D-CNN, C-MLPs, then "
-                              "the export to models/. Stages whose inputs have not changed are loaded, not "
-                              "trained again.")
-    parser.add_argument("--quick", action="store_true", help="a few minutes on small subsets (the tests' mode)")
-    parser.add_argument("--runs", type=Path, help=f"checkpoint folder (default {RUNS_DIR}, or {RUNS_DIR}/quick)")
-    parser.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="where to export (default: %(default)s)")
-    parser.add_argument("--threads", type=int, default=1, help="CPU threads for torch (default: %(default)s)")
-    parser.set_defaults(run=_train_all)
 
 
 def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
@@ -113,29 +99,6 @@ def _evaluate_readability(args: argparse.Namespace) -> int:
         written += write_results(args.out, continuity=continuity, faint=measure_faint_readings(networks))
     for path in written:
         print(f"wrote {path}")
-    return 0
-
-
-def _train_all(args: argparse.Namespace) -> int:
-    import torch
-
-    from exprgen.transfer.export import publish
-    from exprgen.transfer.pipeline import PipelineConfig, train_all
-
-    if args.threads < 1:
-        raise UserError(f"--threads must be at least 1, not {args.threads}")
-    torch.set_num_threads(args.threads)
-    runs = args.runs or (RUNS_DIR / "quick" if args.quick else RUNS_DIR)
-    config = PipelineConfig.quick() if args.quick else PipelineConfig()
-    command = shlex.join(["exprgen", "train", "all", *(["--quick"] if args.quick else []),
-                          "--threads", str(args.threads)])
-    trained = train_all(config, runs, runs / ("hcnn-quick" if args.quick else "hcnn"), command)
-    for entry in publish(trained, args.models_dir, command):
-        if "file" in entry:
-            print(f"wrote {args.models_dir / entry['file']} ({entry['bytes']} bytes, onnxruntime agrees with torch)")
-    for stage, history in trained.history.items():
-        last = {key: value for key, value in history[-1].items() if key != "epoch"}
-        print(f"{stage}: {json.dumps(last)}")
     return 0
 
 

@@ -4,7 +4,7 @@ For every test image, both methods give every character a rig from the image and
 rig is rendered by the viewer's own stage and read back by the SCNN, against the character's rest pose (the
 paper's protocol, with the HCNN standing in for the raters who perceived the human). The same renders are also
 read by the judge, a reader of images alone trained from random weights on every character and no variant
-(exprgen.transfer.scnn_stage): agreement measured by both cannot owe itself to the SCNN sharing the HCNN's
+(exprgen.stages.scnn): agreement measured by both cannot owe itself to the SCNN sharing the HCNN's
 starting weights or to its rest-pose reading. Both methods follow the geometry they are compared against; the
 correlation is also measured against the face mesh run again on the mirrored crop, whose measurement noise no
 rig followed.
@@ -19,7 +19,7 @@ from tqdm import tqdm
 from exprgen.data.characters import character_crop, crop_renders
 from exprgen.data.expressions import load_faces
 from exprgen.geometry.character import CharacterGeometry
-from exprgen.geometry.features import FEATURES, geometric_features
+from exprgen.geometry.features import geometric_features
 from exprgen.networks.expressive import middle_strengths
 from exprgen.geometry.human import crop_points
 from exprgen.transfer.baseline import geometric_baseline
@@ -159,22 +159,6 @@ def rig_strength(rigs: np.ndarray, human: np.ndarray, middle: np.ndarray, neutra
 def class_mean(per_class: list[float | None]) -> float:
     values = [v for v in per_class if v is not None]
     return float(np.mean(values)) if values else float("nan")
-
-
-def geometric_correlation(human: np.ndarray, character: np.ndarray) -> dict[str, float | None]:
-    """Per feature, the Pearson correlation over images of the human's and the character's values (None for a
-    feature that does not vary on one side)."""
-    out = {}
-    for k, name in enumerate(FEATURES):
-        h, c = human[:, k], character[:, k]
-        out[name] = None if h.std() < 1e-9 or c.std() < 1e-9 else float(np.corrcoef(h, c)[0, 1])
-    return out
-
-
-def correlation_mean(correlation: dict[str, float | None]) -> float | None:
-    """The mean of geometric_correlation's per-feature values, leaving out the features it could not measure."""
-    valid = [v for v in correlation.values() if v is not None]
-    return float(np.mean(valid)) if valid else None
 
 
 def consistency(rigs: np.ndarray, classes_of: np.ndarray, classes: int) -> dict:

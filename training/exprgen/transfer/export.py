@@ -22,7 +22,7 @@ The 3D-CNN's convolutions are the HCNN's (frozen in its training), so the graph 
 scnn.onnx takes an aligned 48x48 crop of a character render stacked with the same character's rest-pose
 crop, (N, 2, 48, 48), and gives expression logits (mirror-averaged; exprgen.networks.scnn.RestRelative). Its
 manifest entry carries every shipped character's rest crop (`restCrops`). judge.onnx is the evaluation's
-independent reader of the crops alone (exprgen.transfer.scnn_stage).
+independent reader of the crops alone (exprgen.stages.scnn).
 """
 
 import base64
@@ -46,7 +46,7 @@ from exprgen.networks.hcnn import Hcnn
 from exprgen.networks.preprocess import PREPROCESSING
 from exprgen.networks.rigcnn import RigCnn, mirror_permutation
 from exprgen.networks.views import ViewAveraged
-from exprgen.transfer.pipeline import TrainedPipeline
+from exprgen.stages.pipeline import TrainedPipeline
 
 TRANSFER_FILE = "transfer.onnx"
 SCNN_FILE = "scnn.onnx"

@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from exprgen_core.vocabulary import METHODS
-from exprgen.geometry.features import FEATURES
+from exprgen.geometry.features import FEATURES, correlation_mean, geometric_correlation
 from exprgen.networks.report import SHORT_NAMES, draw_bars, draw_matrix
 from exprgen.transfer.evaluate import (READERS, TransferEvaluation, agreement, class_mean, consistency,
-                                       correlation_mean, geometric_correlation, rig_strength)
+                                       rig_strength)
 
 TARGETS = {"primary": 0.90, "secondary": 0.85, "true_label_gap": 0.05, "over_baseline": 0.10,
            "geometric_correlation": 0.6, "strength_median": 0.9, "strength_share": 0.8}

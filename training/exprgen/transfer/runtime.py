@@ -19,7 +19,7 @@ from exprgen.geometry.features import FEATURES
 from exprgen_core.manifest import read_manifest
 from exprgen.networks.export import INPUT_NAME
 from exprgen_core.paths import MODELS_DIR
-from exprgen.transfer.data import network_input, pair_input
+from exprgen.networks.preprocess import network_input, pair_input
 
 BATCH = 256
 

@@ -1,12 +1,15 @@
-"""Training the HCNN: SGD with momentum as in the paper, resumable from checkpoints that carry their config.
+"""The HCNN stage: SGD with momentum as in the paper, resumable from checkpoints that carry their config.
 
     result = train_hcnn(TrainConfig(), HcnnConfig(), out_dir)   # writes out_dir/last.pt after every epoch
-    result = train_hcnn(..., resume=out_dir / "last.pt")        # continues where that run stopped
+    result = resume_hcnn(out_dir / "last.pt", out_dir)          # continues where that run stopped
 
-Runs are repeatable (exprgen.networks.fit): every epoch reseeds its shuffling, augmentation and dropout from
-(seed, epoch), so a resumed run draws what an uninterrupted one would have.
+Runs are repeatable (exprgen.stages.fit): every epoch reseeds its shuffling, augmentation and dropout from
+(seed, epoch), so a resumed run draws what an uninterrupted one would have. In `exprgen train all` the
+HCNN is the first stage (HcnnStage), resumed epoch by epoch; the stages after it build on its checkpoint's
+digest, so any retraining of it trains them again.
 """
 
+import hashlib
 import math
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -15,15 +18,16 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from exprgen.caches import write_torch_atomically
+from exprgen.checkpoints import load_checkpoint, save_checkpoint
 from exprgen.data.expressions import Faces, load_faces
 from exprgen_core.errors import UserError
-from exprgen.networks.augment import AugmentConfig
-from exprgen.networks.fit import EpochPlan, cosine_rate, fit_epochs
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
 from exprgen.networks.preprocess import equalize, to_tensor
+from exprgen.stages.augment import AugmentConfig
+from exprgen.stages.fit import EpochPlan, cosine_rate, fit_epochs
+from exprgen.stages.stage import Stage
 
-CHECKPOINT_FORMAT = "exprgen-hcnn-checkpoint/1"
+STAGE = "hcnn"
 # Kaggle's protocol for FER2013: PublicTest is the validation split (watched while training), PrivateTest the
 # test split. Evaluation reports both and the union.
 VALIDATION_SET = "fer2013-test-equalized"
@@ -56,7 +60,7 @@ class TrainConfig:
     bf16: bool = True
     """Run the forward and backward passes in bfloat16 (autocast; weights and optimizer stay float32) where
     the CPU has it natively (AMX or AVX512-BF16: about 1.5x faster there); elsewhere in float32, since
-    emulated bfloat16 is ten times slower (exprgen.networks.fit.training_dtype)."""
+    emulated bfloat16 is ten times slower (exprgen.stages.fit.training_dtype)."""
     train_sets: tuple[str, ...] = ("fer2013-train", "effectnet-train", "ckplus-train", "ckplus-train-sequences")
     """What the HCNN learns from (keys of exprgen.data.expressions.FACE_SETS): web faces (FER2013), in-the-wild
     colour faces read in gray (the effectnet set), and posed lab faces of CK+'s training subjects."""
@@ -130,7 +134,7 @@ def train_hcnn(config: TrainConfig, model_config: HcnnConfig, out_dir: Path, com
 def resume_hcnn(checkpoint_path: Path, out_dir: Path, epochs: int | None = None) -> TrainResult:
     """Go on with the run that wrote `checkpoint_path`, with its configuration, to its planned epoch count or
     to `epochs` (more than it planned extends the learning-rate schedule to the new total)."""
-    checkpoint = load_checkpoint(checkpoint_path)
+    checkpoint = load_checkpoint(checkpoint_path, STAGE)
     config = TrainConfig.from_dict(checkpoint["train_config"])
     if epochs is not None:
         config = replace(config, epochs=epochs)
@@ -171,7 +175,14 @@ def _train(model: Hcnn, optimizer: torch.optim.SGD, config: TrainConfig, history
         return {"validation_accuracy": accuracy(predict(model, validation_images), validation_labels)}
 
     def save(history: list[dict]) -> None:
-        save_checkpoint(checkpoint_path, model, optimizer, config, history, command)
+        save_checkpoint(checkpoint_path, STAGE, {
+            "model_config": model.config.as_dict(),
+            "train_config": config.as_dict(),
+            "model": model.state_dict(),
+            "optimizer": optimizer.state_dict(),
+            "history": history,
+            "command": command,
+        })
 
     history = fit_epochs(model, optimizer, plan, images, labels, loss, validate, history, save,
                          score_name="train_accuracy")
@@ -209,37 +220,45 @@ def accuracy(logits: torch.Tensor, labels: torch.Tensor) -> float:
     return float((logits.argmax(1) == labels).float().mean())
 
 
-def save_checkpoint(
-    path: Path, model: Hcnn, optimizer: torch.optim.Optimizer, config: TrainConfig, history: list[dict], command: str
-) -> None:
-    """Everything a resumed run or an export needs; written atomically (a kill mid-save keeps the old one)."""
-    write_torch_atomically(path, {
-        "format": CHECKPOINT_FORMAT,
-        "model_config": model.config.as_dict(),
-        "train_config": config.as_dict(),
-        "model": model.state_dict(),
-        "optimizer": optimizer.state_dict(),
-        "history": history,
-        "command": command,
-    })
-
-
-def load_checkpoint(path: Path) -> dict:
-    """A checkpoint written by save_checkpoint; UserError for anything else."""
-    try:
-        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise UserError(f"checkpoint {path} does not exist") from None
-    except Exception as error:  # torch raises many types for files that are no checkpoint
-        raise UserError(f"{path} is not a readable checkpoint ({error})") from None
-    if not isinstance(checkpoint, dict) or checkpoint.get("format") != CHECKPOINT_FORMAT:
-        raise UserError(f"{path} is not an HCNN checkpoint (written by `exprgen train hcnn`)")
-    return checkpoint
-
-
 def model_from_checkpoint(path: Path) -> tuple[Hcnn, dict]:
     """The trained model (in evaluation mode) and the checkpoint it came from."""
-    checkpoint = load_checkpoint(path)
-    model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
-    model.load_state_dict(checkpoint["model"])
-    return model.eval(), checkpoint
+    checkpoint = load_checkpoint(path, STAGE)
+    return HcnnStage.network(checkpoint), checkpoint
+
+
+class HcnnStage(Stage):
+    """`exprgen train all`'s first stage: trained, or resumed to its planned epochs, in its runs folder."""
+
+    name = STAGE
+
+    def finished(self, path: Path, key: str) -> dict | None:
+        if not path.is_file():
+            return None
+        checkpoint = load_checkpoint(path, STAGE)
+        if TrainConfig.from_dict(checkpoint["train_config"]) != self.config:
+            raise UserError(f"{path} was trained with another recipe than this pipeline's; move it away or pass "
+                            "another --runs")
+        return checkpoint if len(checkpoint["history"]) >= self.config.epochs else None
+
+    def run(self, inputs, path: Path, command: str, key: str) -> dict:
+        return self.train(inputs, path, command)
+
+    def train(self, inputs, path: Path, command: str) -> dict:
+        if path.is_file():
+            resume_hcnn(path, path.parent)
+        else:
+            train_hcnn(self.config, HcnnConfig(), path.parent, command)
+        return load_checkpoint(path, STAGE)
+
+    def output_key(self, path: Path, key: str) -> str:
+        return hashlib.sha256(path.read_bytes()).hexdigest()
+
+    def from_checkpoint(self, checkpoint: dict, inputs) -> Hcnn:
+        return self.network(checkpoint)
+
+    @staticmethod
+    def network(checkpoint: dict) -> Hcnn:
+        """The HCNN of a checkpoint, in evaluation mode."""
+        model = Hcnn(HcnnConfig.from_dict(checkpoint["model_config"]))
+        model.load_state_dict(checkpoint["model"])
+        return model.eval()

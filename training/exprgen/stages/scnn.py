@@ -1,4 +1,4 @@
-"""Training the SCNN on the character expression database (paper section 4.1).
+"""The SCNN stage and the judge's: training a reader on the character expression database (paper section 4.1).
 
     scnn, checkpoint = train_scnn(ScnnTrainConfig(), hcnn, database, out_path, command)
 
@@ -17,15 +17,20 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from exprgen.data.characters import CharacterImages
-from exprgen.networks.augment import AugmentConfig
-from exprgen.networks.fit import SgdRecipe, fit_epochs
+from exprgen.characters.specs import character
+from exprgen.characters.variants import variant_specs, write_variants
+from exprgen.checkpoints import save_checkpoint
+from exprgen.data.characters import CharacterImages, build_character_database
+from exprgen_core.paths import DATA_CACHE_DIR
 from exprgen.networks.hcnn import Hcnn, HcnnConfig
+from exprgen.networks.preprocess import batched, network_input, pair_input
 from exprgen.networks.scnn import RestRelative, scnn_from_hcnn
-from exprgen.transfer.checkpoints import save_stage
-from exprgen.transfer.data import batched, network_input, pair_input, split
+from exprgen.stages.augment import AugmentConfig
+from exprgen.stages.fit import SgdRecipe, fit_epochs, split
+from exprgen.stages.stage import Stage
 
 STAGE = "scnn"
+VARIANTS_DIR = DATA_CACHE_DIR / "variants"  # the training variants' GLBs and manifest, rebuilt in seconds
 
 
 @dataclass(frozen=True)
@@ -107,8 +112,42 @@ def train_scnn(config: ScnnTrainConfig, hcnn: Hcnn, database: dict[str, Characte
             "history": history,
             "command": command,
         })
-        save_stage(out_path, stage, checkpoint)
+        save_checkpoint(out_path, stage, checkpoint)
 
     fit_epochs(model, optimizer, config.plan(), inputs, labels, loss, validate,
                [], save, score_name="train_accuracy")
     return model.eval(), checkpoint
+
+
+class ScnnStage(Stage):
+    """The SCNN: the HCNN's weights read characters, on the database and the training variants."""
+
+    name = STAGE
+    needs = ("hcnn", "database", "variants")
+
+    def train(self, inputs, path: Path, command: str) -> dict:
+        return train_scnn(self.config, inputs.networks["hcnn"], inputs.database, path, command,
+                          variants=self.training_variants(inputs))[1]
+
+    def training_variants(self, inputs) -> dict[str, CharacterImages]:
+        """The training variants' images: drawn around every trained character, built and rendered (or read
+        from the database cache) only to train on, in a folder per draw (the quick one and the full one apart)."""
+        bases = [character(name) for name in inputs.database if name != self.config.held_out]
+        variants = inputs.config.variants
+        variants_dir = VARIANTS_DIR / inputs.keys["variants"][:16]
+        return build_character_database(
+            replace(inputs.config.database, images_per_character=variants.images_per_variant),
+            manifest_path=write_variants(variant_specs(bases, variants), variants_dir), models_dir=variants_dir)
+
+    def from_checkpoint(self, checkpoint: dict, inputs) -> Hcnn | RestRelative:
+        return load_reader(checkpoint)
+
+
+class JudgeStage(ScnnStage):
+    """The evaluation's judge: a plain reader from random weights on every shipped character (no variants)."""
+
+    name = "judge"
+    needs = ("hcnn", "database")
+
+    def train(self, inputs, path: Path, command: str) -> dict:
+        return train_scnn(self.config, inputs.networks["hcnn"], inputs.database, path, command, stage=self.name)[1]

@@ -12,11 +12,12 @@ import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
 import torch
 from tqdm import tqdm
 
 from exprgen_core.errors import UserError
-from exprgen.networks.augment import AugmentConfig, augment_with_flips
+from exprgen.stages.augment import AugmentConfig, augment_with_flips
 
 
 def native_bf16() -> bool:
@@ -177,3 +178,10 @@ def fit_epochs(
         tqdm.write(f"epoch {epoch + 1}/{plan.epochs}: {shown}, {seconds:.0f} s")
         save(history)
     return history
+
+
+def split(count: int, validation_fraction: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Indices of a random (train, validation) split of `count` items."""
+    order = np.random.default_rng(seed).permutation(count)
+    cut = int(round(count * validation_fraction))
+    return np.sort(order[cut:]), np.sort(order[:cut])

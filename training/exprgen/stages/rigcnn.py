@@ -1,5 +1,5 @@
-"""Training the 3D-CNN (paper section 4.2.1): human faces in, the rig of the primary character image the
-f-CNN matches best out (targets made by exprgen.transfer.fcnn_stage.best_matches, within the HCNN's class and
+"""The 3D-CNN stage (paper section 4.2.1): human faces in, the rig of the primary character image the
+f-CNN matches best out (targets made by exprgen.stages.fcnn.best_matches, within the HCNN's class and
 among the primary images the SCNN reads as their class: `target_confidence`),
 and fitting the geometric following that moves its rigs with the face's measured shape
 (exprgen.networks.follow).
@@ -17,12 +17,17 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from exprgen.checkpoints import save_checkpoint
+from exprgen.geometry.features import FEATURES, correlation_mean, geometric_correlation
 from exprgen.geometry.space import GeometrySpace
+from exprgen.networks.expressive import ExpressiveRig, middle_strengths
+from exprgen.networks.fcnn import FusedSimilarity
 from exprgen.networks.follow import FollowConfig, GeometricFollow
 from exprgen.networks.hcnn import Hcnn
-from exprgen.networks.rigcnn import RigCnn
-from exprgen.transfer.checkpoints import save_stage
-from exprgen.transfer.evaluate import correlation_mean, geometric_correlation
+from exprgen.networks.preprocess import batched, network_input
+from exprgen.networks.rigcnn import RigCnn, RigCnnConfig, mirror_permutation
+from exprgen.stages.fcnn import Side, best_matches
+from exprgen.stages.stage import Stage
 
 STAGE = "rigcnn"
 
@@ -104,7 +109,7 @@ def train_rigcnn(config: RigTrainConfig, hcnn: Hcnn, character: str, parameters:
                    f"{metrics['validation_expert_geometry_correlation']:.3f} as the experts give them")
     checkpoint = {"model_config": model.config.as_dict(), "train_config": config.as_dict(),
                   "model": model.state_dict(), "follow": follow.state_dict(), "history": history, "command": command}
-    save_stage(out_path, STAGE, checkpoint)
+    save_checkpoint(out_path, STAGE, checkpoint)
     return model.eval(), follow, checkpoint
 
 
@@ -122,3 +127,62 @@ def _validate(model: RigCnn, follow: GeometricFollow, validation: RigExamples) -
 def _mean_correlation(human: torch.Tensor, character: torch.Tensor) -> float:
     """The evaluation's mean geometric correlation of (N, F) human and character features."""
     return correlation_mean(geometric_correlation(human.numpy(), character.numpy()))
+
+
+def rig_examples(hcnn: Hcnn, fcnn: FusedSimilarity, inputs: torch.Tensor, geometry: torch.Tensor,
+                 characters: Side, rigs: np.ndarray, mirror: list[int] | None = None) -> RigExamples:
+    """The 3D-CNN's examples from (N, 1, 48, 48) human network inputs and their (N, F) raw geometric
+    features: the HCNN's features and class, and the rig of the primary image the f-CNN matches best among
+    that class's; with `mirror` (the rig's left-right permutation), every face's mirror image as well."""
+    features = batched(hcnn, inputs, "forward_features")
+    classes = batched(hcnn, features, "forward_head").argmax(1)
+    targets = torch.from_numpy(np.asarray(rigs, dtype=np.float32)[
+        best_matches(fcnn, features, characters.features, (classes, characters.classes)).numpy()])
+    if mirror is None:
+        return RigExamples(features, classes, targets, geometry)
+    mirrored = batched(hcnn, inputs.flip(-1), "forward_features")
+    return RigExamples(torch.cat([features, mirrored]), classes.repeat(2), torch.cat([targets, targets[:, mirror]]),
+                       geometry.repeat(2, 1))
+
+
+@dataclass
+class TrainedRig:
+    """The 3D-CNN, and the primary's rig the transfer graph makes of its experts (ExpressiveRig)."""
+
+    rigcnn: RigCnn
+    primary_rig: ExpressiveRig
+    """The primary's rig from the experts, the HCNN's logits and the face's geometry."""
+
+
+class RigCnnStage(Stage):
+    """The 3D-CNN: the training humans (each with its mirror image) against the primary rigs the f-CNN matches."""
+
+    name = STAGE
+    needs = ("fcnn",)
+
+    def train(self, inputs, path: Path, command: str) -> dict:
+        hcnn, fcnn, primary_images = inputs.networks["hcnn"], inputs.networks["fcnn"], inputs.primary_images
+        humans = inputs.training_humans()
+        examples = rig_examples(hcnn, fcnn, network_input(humans.images), torch.from_numpy(humans.features).float(),
+                                inputs.target_side, primary_images.rigs,
+                                mirror=mirror_permutation(primary_images.parameters))
+        validation = inputs.validation
+        validation_examples = rig_examples(hcnn, fcnn, inputs.validation_inputs,
+                                           torch.from_numpy(validation.features).float(), inputs.target_side,
+                                           primary_images.rigs)
+        class_rigs = torch.stack([torch.from_numpy(primary_images.rigs[primary_images.labels == c].mean(0))
+                                  for c in range(len(inputs.classes))]).float()
+        return train_rigcnn(self.config, hcnn, inputs.primary, primary_images.parameters, examples,
+                            validation_examples, class_rigs, primary_images.rigs,
+                            inputs.primary_space(primary_images.features), inputs.human_space, path, command)[2]
+
+    def from_checkpoint(self, checkpoint: dict, inputs) -> TrainedRig:
+        rigcnn = RigCnn(RigCnnConfig.from_dict(checkpoint["model_config"]))
+        rigcnn.load_state_dict(checkpoint["model"])
+        parameters = list(inputs.primary_images.parameters)
+        follow = GeometricFollow(FollowConfig(**checkpoint["train_config"]["follow"]), len(parameters),
+                                 len(FEATURES), len(inputs.classes))
+        follow.load_state_dict(checkpoint["follow"])
+        middle = middle_strengths(inputs.entries[inputs.primary]["keyPoses"], parameters, inputs.classes)
+        primary_rig = ExpressiveRig(inputs.config.expressive, follow, middle, inputs.classes.index("neutral"))
+        return TrainedRig(rigcnn.eval(), primary_rig)

@@ -1,4 +1,5 @@
-"""Training the f-CNN on triplets (paper section 4.2, equation 1), and matching humans to character images.
+"""The f-CNN stage: training on triplets (paper section 4.2, equation 1), and matching humans to character
+images.
 
 A triplet (E, E+, E-) is a human image E, a character image E+ that shows E's expression as the HCNN
 predicts it with the nearest geometry, and a character image E- that is wrong in perception (another class)
@@ -19,9 +20,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
+from exprgen.checkpoints import save_checkpoint
 from exprgen.networks.fcnn import FcnnConfig, FusedSimilarity, hardest_triplets_hinge
-from exprgen.networks.fit import cosine_rate
-from exprgen.transfer.checkpoints import save_stage
+from exprgen.stages.fit import cosine_rate
+from exprgen.stages.stage import Stage
 
 STAGE = "fcnn"
 MATCH_BATCH = 100
@@ -114,7 +116,7 @@ def train_fcnn(config: FcnnTrainConfig, humans: Side, validation: Side, characte
                    f"{metrics['match_geometry_percentile']:.3f}")
         checkpoint.update({"model_config": model.config.as_dict(), "train_config": config.as_dict(),
                            "model": model.state_dict(), "history": history, "command": command})
-        save_stage(out_path, STAGE, checkpoint)
+        save_checkpoint(out_path, STAGE, checkpoint)
     return model.eval(), checkpoint
 
 
@@ -153,3 +155,19 @@ def match_quality(model: FusedSimilarity, humans: Side, characters: Side) -> dic
                                  .float().mean()))
     return {"match_class_agreement": round(agreement, 4),
             "match_geometry_percentile": round(float(np.mean(percentiles)), 4)}
+
+
+class FcnnStage(Stage):
+    """The f-CNN: the training humans (by their HCNN features) against the primary's images (by their SCNN's)."""
+
+    name = STAGE
+    needs = ("scnn", "humans")
+
+    def train(self, inputs, path: Path, command: str) -> dict:
+        return train_fcnn(self.config, inputs.geometry_side, inputs.validation_side, inputs.character_side, path,
+                          command)[1]
+
+    def from_checkpoint(self, checkpoint: dict, inputs) -> FusedSimilarity:
+        model = FusedSimilarity(FcnnConfig(**checkpoint["model_config"]))
+        model.load_state_dict(checkpoint["model"])
+        return model.eval()
