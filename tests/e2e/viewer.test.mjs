@@ -11,6 +11,7 @@ import { fileURLToPath } from 'node:url';
 import { after, before, describe, test } from 'node:test';
 import { chromium } from 'playwright-core';
 
+import { PoseMap } from '../../web/src/rigs/PoseMap.js';
 import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, PYTHON, ROOT, freePort, recordWebm, startServer } from './harness.mjs';
 
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
@@ -110,7 +111,49 @@ function morphWeight(page, key, name) {
   );
 }
 
-// Twelve tests on one page: 261 s alone on the 2-core machine (2026-12-21), 121 of them "Save picture"'s
+// Mira's head as a file of the user's own with ARKit's names: each of her controls that alone drives an ARKit
+// shape (core/exprgen_core/arkit.json) takes that shape's name, in the spellings files use; her description
+// is removed, so the viewer meets a foreign rig. Her two inner-brow controls share one shape and keep their
+// own names (not ARKit's: they stay still).
+const ARKIT_NAMES = {
+  browDown_L: 'browDownLeft', browDown_R: 'browDown_R', browOuterUp_L: 'browOuterUpLeft', browOuterUp_R: 'BrowOuterUpRight',
+  eyeWide_L: 'eyeWideLeft', eyeWide_R: 'eyeWideRight', eyeClose_L: 'eyeBlink_L', eyeClose_R: 'eyeBlink_R',
+  eyeSquint_L: 'eyeSquintLeft', eyeSquint_R: 'eyeSquintRight', cheekRaise_L: 'cheekSquintLeft', cheekRaise_R: 'cheekSquintRight',
+  noseWrinkle_L: 'noseSneerLeft', noseWrinkle_R: 'noseSneerRight', upperLipRaise_L: 'mouthUpperUpLeft',
+  upperLipRaise_R: 'mouthUpperUpRight', lipCornerPull_L: 'mouthSmile_L', lipCornerPull_R: 'mouthSmile_R',
+  lipCornerDepress_L: 'mouthFrownLeft', lipCornerDepress_R: 'mouthFrownRight', lipStretch_L: 'mouthStretchLeft',
+  lipStretch_R: 'mouthStretchRight', lipPucker: 'mouthPucker', lipPress: 'mouthPressLeft',
+  lowerLipDepress: 'mouthLowerDownLeft', chinRaise: 'mouthShrugLower', jawOpen: 'jawOpen',
+};
+
+// Pose maps of RobotExpressive's own morphs, as the viewer saves them: one for it, one for another rig.
+const ROBOT_POSES = { anger: { Angry: 1 }, surprise: { Surprised: 1 }, sadness: { Sad: 0.8 }, joy: { Surprised: 0.4 } };
+const ROBOT_MAPS = {
+  robot: { format: 'exprgen-pose-map/1', primary: 'mira', parameters: ['Angry', 'Surprised', 'Sad'], poses: ROBOT_POSES },
+  other: { format: 'exprgen-pose-map/1', primary: 'mira', parameters: ['Happy'], poses: { joy: { Happy: 1 } } },
+};
+
+/** The bytes of Mira's .glb renamed by ARKIT_NAMES (a GLB: header, JSON chunk, binary chunk). */
+function arkitHead() {
+  const glb = readFileSync(`${ROOT}models/characters/mira.glb`);
+  const jsonLength = glb.readUInt32LE(12);
+  const json = JSON.parse(glb.subarray(20, 20 + jsonLength).toString('utf8'));
+  for (const scene of json.scenes) delete scene.extras;
+  const face = json.meshes.find((mesh) => mesh.extras?.targetNames);
+  face.extras.targetNames = face.extras.targetNames.map((name) => ARKIT_NAMES[name] ?? name);
+  const text = Buffer.from(JSON.stringify(json), 'utf8');
+  const padded = Buffer.concat([text, Buffer.alloc((4 - (text.length % 4)) % 4, 0x20)]);
+  const binary = glb.subarray(20 + jsonLength);
+  const header = Buffer.alloc(20);
+  header.write('glTF', 0, 'ascii');
+  header.writeUInt32LE(2, 4);
+  header.writeUInt32LE(20 + padded.length + binary.length, 8);
+  header.writeUInt32LE(padded.length, 12);
+  header.write('JSON', 16, 'ascii');
+  return Buffer.concat([header, padded, binary]);
+}
+
+// Fourteen tests on one page (twelve: 261 s alone on the 2-core machine, 2026-12-21, 121 of them "Save picture"'s
 // 1024 px software render. The timeout guards against a hang; speed is measured in benchmarks/.
 describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
   test('shows every character of the manifest, each drawn (not a blank canvas)', async () => {
@@ -316,6 +359,8 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
     const robot = panel(page, 'file');
     assert.equal(await robot.locator('h2').textContent(), 'RobotExpressive.glb');
+    assert.equal(await robot.locator('.subtitle').textContent(), 'Opened from your computer · its morph targets are '
+      + 'not ARKit blendshapes: pose it for an expression or more and faces drive it');
     const sliders = await robot.locator('input[type=range]').evaluateAll((inputs) => inputs.map((input) => input.name));
     assert.deepEqual(sliders, ['Angry', 'Surprised', 'Sad']);
     assert.equal(await robot.locator('button[data-pose]').count(), 0);
@@ -341,6 +386,111 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
     assert.equal(await panel(page, 'file').locator('h2').textContent(), 'dropped.glb');
     assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 1, 'a new file replaces the last one');
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('a .glb with ARKit blendshape names follows a photo through Mira\'s rig, with no set-up', async () => {
+    const page = await openViewer('?characters=mira');
+    await page.locator('.model-file-picker input').setInputFiles({ name: 'arkit-head.glb', mimeType: 'model/gltf-binary', buffer: arkitHead() });
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    const head = panel(page, 'file');
+    const shapes = new Set(Object.values(ARKIT_NAMES)).size;
+    assert.equal(await head.locator('.subtitle').textContent(),
+      `Opened from your computer · ARKit blendshapes: ${shapes} of its ${shapes} follow the face through Mira's rig`);
+
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await page.waitForFunction(
+      () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+      null,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+    const [mira, file] = await page.evaluate(() => ['mira', 'file'].map((key) => window.exprgenViewer.panel(key).model.getRig()));
+    const moved = Object.entries(mira).filter(([, value]) => value > 0.05).map(([name]) => name);
+    assert.ok(moved.length >= 3, `the photo left Mira near rest: ${JSON.stringify(mira)}`);
+    for (const [control, shape] of Object.entries(ARKIT_NAMES)) {
+      assert.ok(Math.abs(file[shape] - mira[control]) < 1e-6, `${shape}: ${file[shape]}, Mira's ${control}: ${mira[control]}`);
+    }
+    assert.deepEqual([file.browInnerUp_L, file.browInnerUp_R], [0, 0], 'names that are not ARKit\'s stay still');
+    const [strongest] = moved.sort((a, b) => mira[b] - mira[a]);
+    if (ARKIT_NAMES[strongest]) {
+      assert.ok(Math.abs(await morphWeight(page, 'file', ARKIT_NAMES[strongest]) - mira[strongest]) < 1e-6, strongest);
+    }
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('a .glb with its own morphs follows faces once posed for a few expressions, kept, saved and loaded', async () => {
+    const page = await openViewer('?characters=mira');
+    await page.locator('.model-file-picker input').setInputFiles(ROBOT);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    const robot = panel(page, 'file');
+    const status = robot.locator('.pose-teacher-status');
+    assert.equal(await status.textContent(), 'No pose yet: faces do not drive it.');
+    const rigs = () => page.evaluate(() => ['mira', 'file'].map((key) => window.exprgenViewer.panel(key).model.getRig()));
+    const settled = () => page.waitForFunction(
+      () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+      null,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+    await page.evaluate(() => {
+      window.photoTransfers = 0;
+      window.exprgenViewer.photos.addEventListener('transfer', () => { window.photoTransfers += 1; });
+    });
+    const photo = async () => {
+      const before = await page.evaluate(() => window.photoTransfers);
+      await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+      await page.waitForFunction((count) => window.photoTransfers > count, before, { timeout: LOAD_TIMEOUT_MS });
+      await settled();
+      return rigs();
+    };
+    const [, unposed] = await photo();
+    assert.deepEqual(unposed, { Angry: 0, Surprised: 0, Sad: 0 }, 'with no pose, a face leaves it as it was');
+
+    // Posed as a user would: sliders, then the expression the pose shows.
+    const poses = ROBOT_POSES;
+    for (const [name, rig] of Object.entries(poses)) {
+      for (const parameter of ['Angry', 'Surprised', 'Sad']) await robot.locator(`input[name="${parameter}"]`).fill(String(rig[parameter] ?? 0));
+      await robot.locator(`.pose-teacher-classes button[data-class="${name}"]`).click();
+    }
+    assert.equal(await status.textContent(), 'Poses for anger, surprise, sadness, joy: faces drive it through Mira\'s rig; an expression with no pose leaves it at rest.');
+    assert.deepEqual(await robot.locator('.pose-teacher-classes button[aria-pressed="true"]').evaluateAll((buttons) => buttons.map((b) => b.dataset.class)),
+      ['anger', 'joy', 'sadness', 'surprise']);
+    const [mira, followed] = await photo();
+    const primary = MANIFEST.characters.find((entry) => entry.name === 'mira');
+    const expected = PoseMap.fit({ primary, parameters: ['Angry', 'Surprised', 'Sad'], poses }).rigFromPrimary(mira);
+    for (const [name, value] of Object.entries(expected)) {
+      assert.ok(Math.abs(followed[name] - value) < 1e-6, `${name}: ${followed[name]} in the page, ${value} from the poses`);
+    }
+    assert.ok(Object.values(followed).some((value) => value > 0.05), `the face left the robot at rest: ${JSON.stringify(followed)} (Mira ${JSON.stringify(mira)})`);
+
+    // The map as JSON: its poses.
+    const [download] = await Promise.all([page.waitForEvent('download'), robot.locator('button[data-action="download"]').click()]);
+    const saved = JSON.parse(readFileSync(await download.path(), 'utf8'));
+    const fullPoses = Object.fromEntries(Object.entries(poses).map(([name, rig]) => [name, { Angry: 0, Surprised: 0, Sad: 0, ...rig }]));
+    assert.deepEqual(saved, { format: 'exprgen-pose-map/1', primary: 'mira', parameters: ['Angry', 'Surprised', 'Sad'], poses: fullPoses });
+
+    // A map for another rig is refused, and the poses stay; the same file opened again finds its poses kept.
+    const other = { ...saved, parameters: ['Happy'], poses: { joy: { Happy: 1 } } };
+    // The teacher's status once it starts with `prefix` (a file is read asynchronously).
+    const statusStarting = (prefix) => page.waitForFunction(
+      (text) => document.querySelector('.character-panel[data-character="file"] .pose-teacher-status')?.textContent.startsWith(text),
+      prefix,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+    await robot.locator('.pose-teacher-load input').setInputFiles({ name: 'other.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(other)) });
+    await statusStarting('PoseMap:');
+    assert.equal(await status.textContent(), 'PoseMap: this map is for another rig (it has Happy; it lacks Angry, Surprised, Sad). The poses you had are kept.');
+    await page.locator('.model-file-picker input').setInputFiles(ROBOT);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.match(await panel(page, 'file').locator('.pose-teacher-status').textContent(), /^Poses for anger, surprise, sadness, joy:/);
+
+    // Forgotten, then loaded back from the file.
+    await panel(page, 'file').locator('button[data-action="forget"]').click();
+    assert.equal(await panel(page, 'file').locator('.pose-teacher-status').textContent(), 'No pose yet: faces do not drive it.');
+    await panel(page, 'file').locator('.pose-teacher-load input').setInputFiles({ name: 'pose-map.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(saved)) });
+    await statusStarting('Poses for anger, surprise, sadness, joy:');
     assert.deepEqual(page.errors, []);
     await page.close();
   });
@@ -672,6 +822,16 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
         response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(readFileSync(ROBOT));
         return;
       }
+      if (request.url === '/arkit-head.glb') {
+        response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(arkitHead());
+        return;
+      }
+      if (request.url.endsWith('-map.json')) {
+        const map = ROBOT_MAPS[request.url.slice(1, -'-map.json'.length)];
+        if (map) response.writeHead(200, { 'Content-Type': 'application/json' }).end(JSON.stringify(map));
+        else response.writeHead(404).end();
+        return;
+      }
       // The test photos, as the embedder's own pictures.
       const photo = request.url.match(/^\/photos\/([a-z-]+\.png)$/);
       if (photo) {
@@ -867,6 +1027,57 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     await page.close();
   });
 
+  test('a `src` .glb with ARKit blendshape names follows a picture through Mira\'s rig, as `exprgen transfer` gives it', async () => {
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const reference = JSON.parse(transfer.stdout).rigs.mira;
+    const page = await openEmbedder('<exprgen-character id="arkit" src="/arkit-head.glb" photo="/photos/one-face.png"></exprgen-character>');
+    await page.waitForFunction(() => window.widgetEvents.some((event) => event.type === 'transfer'), null, { timeout: LOAD_TIMEOUT_MS });
+    await settledWidget(page, 'arkit');
+    const rig = await rigOf(page, 'arkit');
+    for (const [control, shape] of Object.entries(ARKIT_NAMES)) {
+      assert.ok(Math.abs(rig[shape] - reference[control]) < 2e-3, `${shape}: ${rig[shape]}, Mira's ${control} ${reference[control]}`);
+    }
+    const [event] = (await eventsOf(page, 'arkit')).filter((candidate) => candidate.type === 'transfer');
+    assert.deepEqual(Object.keys(event.detail.rig).sort(), Object.values(ARKIT_NAMES).sort(), 'the event carries the file\'s own rig');
+    assert.deepEqual((await eventsOf(page, 'arkit')).filter((candidate) => candidate.type === 'error'), []);
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('a `src` .glb given a `pose-map` follows a picture through it; a map for another rig is refused', async () => {
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
+    const reference = JSON.parse(transfer.stdout).rigs.mira;
+    const page = await openEmbedder('<exprgen-character id="robot" src="/robot.glb" pose-map="/robot-map.json" photo="/photos/one-face.png"></exprgen-character>');
+    await page.waitForFunction(() => window.widgetEvents.some((event) => event.type === 'transfer'), null, { timeout: LOAD_TIMEOUT_MS });
+    await settledWidget(page, 'robot');
+    const primary = MANIFEST.characters.find((entry) => entry.name === 'mira');
+    const expected = PoseMap.fit({ primary, parameters: ['Angry', 'Surprised', 'Sad'], poses: ROBOT_POSES }).rigFromPrimary(reference);
+    const rig = await rigOf(page, 'robot');
+    for (const [name, value] of Object.entries(expected)) {
+      assert.ok(Math.abs(rig[name] - value) < 5e-3, `${name}: ${rig[name]} in the widget, ${value} from exprgen transfer's rig and the poses`);
+    }
+    // Another rig's map, then a missing one: each refused with the reason, the robot as it was.
+    for (const [map, reason] of [['/other-map.json', /the pose map \/other-map\.json: PoseMap: this map is for another rig \(it has Happy; it lacks Angry, Surprised, Sad\)/],
+      ['/missing-map.json', /could not fetch the pose map \/missing-map\.json: HTTP 404/]]) {
+      const thrown = await page.evaluate(async (url) => {
+        const element = document.getElementById('robot');
+        element.poseMap = url;
+        try {
+          await element.showPhoto('/photos/one-face.png');
+          return 'no error';
+        } catch (error) {
+          return error.message;
+        }
+      }, map);
+      assert.match(thrown, reason);
+      assert.deepEqual(await rigOf(page, 'robot'), rig);
+    }
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
   test('follows the face in a picture, as `exprgen transfer` does; a picture it cannot use leaves the character as it was', async () => {
     const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png'), join(photos, 'two-faces.png')], { encoding: 'utf8' });
     assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
@@ -969,7 +1180,7 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     // A glTF of the page's own has no transfer network: the reason, and its rig stays.
     await settledWidget(page, 'robot');
     const robot = await failure({ id: 'robot', url: '/photos/one-face.png' });
-    assert.match(robot.thrown, /^exprgen-character: faces drive the characters of the manifest, not a glTF of the page's own \(`src`\)/);
+    assert.match(robot.thrown, /^exprgen-character: faces drive the characters of the manifest, a glTF whose morph targets carry ARKit's blendshape names, or a glTF given a `pose-map`; this `src` has none of these/);
     assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 0, Sad: 0 });
     assert.deepEqual(page.errors, []);
     await page.close();

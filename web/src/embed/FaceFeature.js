@@ -1,5 +1,8 @@
 import { FaceFollower } from '../face/FaceFollower.js';
 import { FrameLoop } from '../face/FrameLoop.js';
+import { Manifest } from '../Manifest.js';
+import { ArkitRig } from '../rigs/ArkitRig.js';
+import { PoseMap } from '../rigs/PoseMap.js';
 
 const STYLE = `
 .face-inputs { position: absolute; top: 0.4rem; right: 0.4rem; display: flex; gap: 0.3rem; }
@@ -37,12 +40,16 @@ const KEEPS = 'The character keeps its expression.';
  * - `camera-input` (boolean, property `cameraInput`): a "Camera" button that starts and stops the camera.
  * - `expressiveness` (a number from 0 to 2, default 1): how strongly the character shows the face's
  *   expression; a value out of range is refused at the next picture, with its notice.
+ * - `pose-map` (property `poseMap`): with `src`, the URL of a pose map saved in the viewer (PoseMap) for that
+ *   glTF's rig, which faces then drive through the primary's rig. A glTF whose morph targets carry ARKit's
+ *   blendshape names needs none (ArkitRig).
  * - `showPhoto(source)`, `startCamera()`, `stopCamera()`: the same from the page's code.
  *
  * Each picture or camera frame read dispatches `transfer` (a CustomEvent whose `detail` is a
  * {@link FaceTransferDetail}). A picture without a face, one that cannot be read, a camera that cannot be
- * used, or a character the networks do not drive (a `src` glTF) gets a notice and an `error` event, and the
- * character keeps its expression; a frame without a face gets a notice only. The networks load at the first
+ * used, or a character the networks do not drive (a `src` glTF with neither ARKit's names nor a
+ * `pose-map`, or a map that is not for it) gets a notice and an `error` event, and the character keeps its
+ * expression; a frame without a face gets a notice only. The networks load at the first
  * picture or frame (about 20 MB: WebAssembly and models), once per page.
  *
  * @param {typeof import('./CharacterElement.js').CharacterElement} Base
@@ -50,7 +57,7 @@ const KEEPS = 'The character keeps its expression.';
 export const FaceFeature = (Base) => class extends Base {
   /** @returns {string[]} */
   static get observedAttributes() {
-    return [...super.observedAttributes, 'photo', 'photo-input', 'camera-input', 'expressiveness'];
+    return [...super.observedAttributes, 'photo', 'photo-input', 'camera-input', 'expressiveness', 'pose-map'];
   }
 
   constructor() {
@@ -87,6 +94,12 @@ export const FaceFeature = (Base) => class extends Base {
   /** Counts the calls that show busy buttons: only the latest call's end clears them. */
   #calls = 0;
   #listening = false;
+  /** The `src` character's ARKit binding, when its morph targets have ARKit's names. */
+  #arkit = null;
+  /** The `pose-map` being loaded for the character on screen: `{url, model, map}` (map: a promise). */
+  #poseMapLoad = null;
+  /** What drives the `src` character from the primary's rig at the latest picture or camera start. */
+  #driver = null;
 
   /** @type {string} */
   get photo() {
@@ -119,6 +132,15 @@ export const FaceFeature = (Base) => class extends Base {
 
   set expressiveness(value) {
     this.setAttribute('expressiveness', String(value));
+  }
+
+  /** @type {string} */
+  get poseMap() {
+    return this.getAttribute('pose-map') ?? '';
+  }
+
+  set poseMap(value) {
+    this.setAttribute('pose-map', value);
   }
 
   /** @type {boolean} */
@@ -156,7 +178,9 @@ export const FaceFeature = (Base) => class extends Base {
     const name = typeof source === 'string' ? source : source?.name || 'the picture';
     this.#setBusy(true);
     try {
-      this.#drivenModel();
+      const driver = await this.#driverOf(this.#drivenModel());
+      if (call !== this.#calls) return null;
+      this.#driver = driver;
       const reading = await this.#follower.detect(typeof source === 'string' ? fetchPicture(source) : source);
       if (reading === null) return null;
       if (!reading.face) {
@@ -187,7 +211,9 @@ export const FaceFeature = (Base) => class extends Base {
     this.#cameraButton.setAttribute('aria-busy', 'true');
     let runs;
     try {
-      this.#drivenModel();
+      const driver = await this.#driverOf(this.#drivenModel());
+      if (call !== this.#calls) return false;
+      this.#driver = driver;
       runs = await this.#follower.startCamera();
     } catch (error) {
       throw this.#fail(error, 'could not use the camera');
@@ -234,6 +260,11 @@ export const FaceFeature = (Base) => class extends Base {
       if (previous !== value && this.model && value) this.#showPhotoAttribute();
       return;
     }
+    if (name === 'pose-map') {
+      this.#poseMapLoad = null;
+      if (previous !== value && this.model && this.photo) this.#showPhotoAttribute();
+      return;
+    }
     if (name === 'expressiveness') {
       // Shown from the next picture or frame on; a picture already shown is read again at the new strength.
       if (previous !== value && this.model && this.photo) this.#showPhotoAttribute();
@@ -250,25 +281,50 @@ export const FaceFeature = (Base) => class extends Base {
 
   /** @param {import('../stage/CharacterModel.js').CharacterModel} model */
   onModelLoad(model) {
+    this.#arkit = this.src ? ArkitRig.bind(model.parameters.map((parameter) => parameter.name)) : null;
     super.onModelLoad(model);
     if (this.photo) this.#showPhotoAttribute();
   }
 
   onModelUnload() {
+    this.#poseMapLoad = null;
+    this.#driver = null;
     this.stopCamera();
     this.#follower.stop();  // a picture still being read was for the character that goes
     super.onModelUnload();
   }
 
-  /** The character on screen, if the networks drive it. */
+  /** The character on screen. */
   #drivenModel() {
     const { model } = this;
     if (!model) throw new Error('exprgen-character: no character has loaded yet; await element.loaded');
-    if (this.src) {
-      throw new Error('exprgen-character: faces drive the characters of the manifest, not a glTF of the page\'s '
-        + 'own (`src`); set `character` instead');
-    }
     return model;
+  }
+
+  /**
+   * What turns the primary's rig into the rig of a `src` character (its `pose-map`, else its ARKit names);
+   * null for a manifest character, which the networks drive themselves.
+   */
+  async #driverOf(model) {
+    if (!this.src) return null;
+    if (this.poseMap) return this.#poseMapOf(model);
+    if (this.#arkit) return this.#arkit;
+    throw new Error('exprgen-character: faces drive the characters of the manifest, a glTF whose morph targets '
+      + 'carry ARKit\'s blendshape names, or a glTF given a `pose-map`; this `src` has none of these (pose it in '
+      + 'the viewer and save its map, or set `character`)');
+  }
+
+  /** The `pose-map` attribute's map for `model`, fetched once per URL and character. */
+  #poseMapOf(model) {
+    const url = this.poseMap;
+    if (this.#poseMapLoad?.url !== url || this.#poseMapLoad.model !== model) {
+      const map = loadPoseMap(url, this.manifest, model.schema.parameterNames);
+      this.#poseMapLoad = { url, model, map };
+      map.catch(() => {
+        if (this.#poseMapLoad?.map === map) this.#poseMapLoad = null;  // asked for again at the next picture
+      });
+    }
+    return this.#poseMapLoad.map;
   }
 
   /** The `expressiveness` attribute, checked against the networks' range. */
@@ -291,7 +347,9 @@ export const FaceFeature = (Base) => class extends Base {
   /** Animates to the reading's rig for the character on screen, and dispatches it. */
   #follow(reading) {
     const { name } = this.model;
-    const rig = reading.rigs[name];
+    const driver = this.#driver;
+    const primaryRig = driver && reading.rigs[driver.primary];
+    const rig = driver ? primaryRig && driver.rigFromPrimary(primaryRig) : reading.rigs[name];
     if (!rig) {
       throw new Error(`exprgen-character: the networks drive ${Object.keys(reading.rigs).join(', ')}, not ${name}`);
     }
@@ -388,4 +446,29 @@ async function fetchPicture(url) {
   }
   if (!response.ok) throw new Error(`exprgen-character: could not fetch ${url}: HTTP ${response.status}`);
   return response.blob();
+}
+
+/** A pose map saved in the viewer, by URL, made for the rig of `parameters` and the manifest's primary. */
+async function loadPoseMap(url, manifestUrl, parameters) {
+  let response;
+  try {
+    response = await fetch(new URL(url, document.baseURI));
+  } catch (error) {
+    throw new Error(`exprgen-character: could not fetch the pose map ${url} (${error.message}); a map of another `
+      + 'site must be served with CORS', { cause: error });
+  }
+  if (!response.ok) throw new Error(`exprgen-character: could not fetch the pose map ${url}: HTTP ${response.status}`);
+  let json;
+  try {
+    json = await response.json();
+  } catch (error) {
+    throw new Error(`exprgen-character: the pose map ${url} is not JSON (${error.message})`, { cause: error });
+  }
+  const manifest = await Manifest.load(manifestUrl);
+  const primary = manifest.characters.find((entry) => entry.role === 'primary');
+  try {
+    return PoseMap.fromJSON(json, { primary, parameters });
+  } catch (error) {
+    throw new Error(`exprgen-character: the pose map ${url}: ${error.message}`, { cause: error });
+  }
 }

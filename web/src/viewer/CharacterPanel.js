@@ -37,10 +37,10 @@ export class CharacterPanel {
     const header = document.createElement('header');
     const heading = document.createElement('h2');
     heading.textContent = title;
-    const note = document.createElement('p');
-    note.className = 'subtitle';
-    note.textContent = subtitle;
-    header.append(heading, note);
+    this.#subtitle = document.createElement('p');
+    this.#subtitle.className = 'subtitle';
+    this.#subtitle.textContent = subtitle;
+    header.append(heading, this.#subtitle);
 
     this.#viewport = document.createElement('div');
     this.#viewport.className = 'viewport';
@@ -84,6 +84,7 @@ export class CharacterPanel {
   #key;
   #message;
   #reading;
+  #subtitle;
   #onRigChange;
   #controls;
   #classes;
@@ -92,6 +93,19 @@ export class CharacterPanel {
   #orbit = null;
   #sliders = null;
   #poses = null;
+
+  /**
+   * The line under the panel's title: what the character is, and what drives it.
+   *
+   * @type {string}
+   */
+  get subtitle() {
+    return this.#subtitle.textContent;
+  }
+
+  set subtitle(text) {
+    this.#subtitle.textContent = text;
+  }
 
   /**
    * The character, once loaded.

@@ -1,11 +1,13 @@
 import { FrameLoop } from '../face/FrameLoop.js';
 import { Manifest } from '../Manifest.js';
+import { ArkitRig } from '../rigs/ArkitRig.js';
 import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
 import { FileDrop } from './FileDrop.js';
 import { ModelFilePicker } from './ModelFilePicker.js';
 import { PerceptionReader } from './PerceptionReader.js';
 import { PhotoPanel } from './PhotoPanel.js';
+import { PoseTeacher } from './PoseTeacher.js';
 import { TakeRecorder } from './TakeRecorder.js';
 
 /** Key of the panel that shows the user's own file. */
@@ -19,6 +21,8 @@ const READING_DELAY_MS = 150;
  * photo panel whose face every character takes the expression of, and a panel for a glTF file the user
  * opens. A file dropped on the page goes to the photo panel if it is an image, else to the glTF panel. Once
  * a character's rig changes (a photo, a key pose, a slider), its panel says how the rig reads to the SCNN.
+ * A file whose morph targets carry ARKit's blendshape names follows the face too, through the primary's rig
+ * (ArkitRig); any other file follows it once the user has posed it for an expression or more (PoseTeacher).
  * The camera's performance can be recorded as a take, and downloaded as JSON or animated glTF.
  */
 export class ViewerApp {
@@ -85,6 +89,8 @@ export class ViewerApp {
   #transfer = null;
   #reader = new PerceptionReader(() => this.#transferNetworks());
   #readingTimers = new Map();
+  /** The file panel and what drives it from the primary's rig: an ArkitRig, or a PoseTeacher's map. */
+  #fileRig = null;
 
   /**
    * Builds the page inside `root` and starts loading the characters.
@@ -130,7 +136,28 @@ export class ViewerApp {
       panel.showError(`Could not read ${file.name}: ${error.message}`);
       return false;
     }
-    return panel.load(bytes);
+    if (!(await panel.load(bytes))) return false;
+    const parameters = panel.model.parameters.map((parameter) => parameter.name);
+    const arkit = ArkitRig.bind(parameters);
+    const primary = this.manifest?.characters.find((entry) => entry.role === 'primary');
+    if (arkit) {
+      this.#fileRig = { panel, driver: () => arkit };
+      const title = this.manifest?.characters.find((entry) => entry.name === arkit.primary)?.title ?? arkit.primary;
+      panel.subtitle = `Opened from your computer · ARKit blendshapes: ${arkit.drivenShapes.length} of its `
+        + `${arkit.shapes.length} follow the face through ${title}'s rig`;
+    } else if (primary) {
+      const teacher = new PoseTeacher({
+        primary, parameters, classes: this.manifest.classes, rig: () => panel.model.getRig(),
+      });
+      teacher.connect(panel.element);
+      this.#fileRig = { panel, driver: () => teacher.map, teacher };
+      panel.subtitle = 'Opened from your computer · its morph targets are not ARKit blendshapes: pose it for an '
+        + 'expression or more and faces drive it';
+    } else {
+      panel.subtitle = 'Opened from your computer · its morph targets are not ARKit blendshapes, so faces do '
+        + 'not drive it: pose it with its sliders';
+    }
+    return true;
   }
 
   /**
@@ -157,6 +184,8 @@ export class ViewerApp {
     this.photos?.disconnect();
     for (const timer of this.#readingTimers.values()) clearTimeout(timer);
     this.#readingTimers.clear();
+    this.#fileRig?.teacher?.dispose();
+    this.#fileRig = null;
     for (const panel of this.panels.values()) panel.dispose();
     this.panels.clear();
   }
@@ -216,6 +245,12 @@ export class ViewerApp {
       const panel = this.panels.get(character);
       if (panel?.state === 'ready') panel.animateTo(rig, options);
     }
+    const file = this.#fileRig;
+    const driver = file?.driver();
+    const primaryRig = driver && detail.rigs[driver.primary];
+    if (driver && primaryRig && this.panels.get(FILE_PANEL_KEY) === file.panel && file.panel.state === 'ready') {
+      file.panel.animateTo(driver.rigFromPrimary(primaryRig), options);
+    }
   };
 
   async #loadCharacters() {
@@ -256,6 +291,8 @@ export class ViewerApp {
   }
 
   #filePanel(title) {
+    this.#fileRig?.teacher?.dispose();
+    this.#fileRig = null;
     const panel = this.#addPanel(
       new CharacterPanel({
         key: FILE_PANEL_KEY,
