@@ -1046,9 +1046,12 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
   });
 
   test('a `src` .glb given a `pose-map` follows a picture through it; a map for another rig is refused', async () => {
-    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
+    // Python's pose map reads the same saved map (exprgen transfer --pose-map).
+    const mapFile = join(photos, 'robot-map.json');
+    writeFileSync(mapFile, JSON.stringify(ROBOT_MAPS.robot));
+    const transfer = spawnSync(EXPRGEN, ['transfer', '--json', '--pose-map', mapFile, join(photos, 'one-face.png')], { encoding: 'utf8' });
     assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
-    const reference = JSON.parse(transfer.stdout).rigs.mira;
+    const { mira: reference, 'robot-map': python } = JSON.parse(transfer.stdout).rigs;
     const page = await openEmbedder('<exprgen-character id="robot" src="/robot.glb" pose-map="/robot-map.json" photo="/photos/one-face.png"></exprgen-character>');
     await page.waitForFunction(() => window.widgetEvents.some((event) => event.type === 'transfer'), null, { timeout: LOAD_TIMEOUT_MS });
     await settledWidget(page, 'robot');
@@ -1057,7 +1060,9 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     const rig = await rigOf(page, 'robot');
     for (const [name, value] of Object.entries(expected)) {
       assert.ok(Math.abs(rig[name] - value) < 5e-3, `${name}: ${rig[name]} in the widget, ${value} from exprgen transfer's rig and the poses`);
+      assert.ok(Math.abs(rig[name] - python[name]) < 5e-3, `${name}: ${rig[name]} in the widget, ${python[name]} from exprgen transfer --pose-map`);
     }
+    assert.ok(Object.values(python).some((value) => value > 0.05), `the face left the robot at rest: ${JSON.stringify(python)}`);
     // Another rig's map, then a missing one: each refused with the reason, the robot as it was.
     for (const [map, reason] of [['/other-map.json', /the pose map \/other-map\.json: PoseMap: this map is for another rig \(it has Happy; it lacks Angry, Surprised, Sad\)/],
       ['/missing-map.json', /could not fetch the pose map \/missing-map\.json: HTTP 404/]]) {

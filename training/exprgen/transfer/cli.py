@@ -36,6 +36,9 @@ def add_transfer_commands(commands: argparse._SubParsersAction) -> None:
     transfer.add_argument("--expressiveness", type=float, default=1.0,
                           help="how strongly the characters show the expression: 1 (default) the trained "
                           "strength, 0.5 half as strong, 2 twice (clipped to each rig's range); exprgen method only")
+    transfer.add_argument("--pose-map", type=Path, action="append", default=[], metavar="MAP",
+                          help="a pose map saved in the viewer for a rig of your own: its rig is printed too, "
+                          "under the map's file name (without .json); repeatable; exprgen method only")
     transfer.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
     transfer.set_defaults(run=_transfer)
 
@@ -125,6 +128,7 @@ def _transfer(args: argparse.Namespace) -> int:
     geometric = args.method == "geometric"
     networks = TransferNetworks.load(args.models_dir)
     networks.check_expressiveness(args.expressiveness)
+    pose_maps = _pose_maps(args.pose_map, networks, geometric)
     retargeters = geometric_baseline(networks.manifest, args.models_dir) if geometric else None
     # Landmarks for both methods: each follows the face's geometry.
     detector = None if args.face_crop else FacePipeline(FacePipelineOptions(landmarks=True,
@@ -159,6 +163,10 @@ def _transfer(args: argparse.Namespace) -> int:
         result = networks.transfer(crop[None], geometry, args.expressiveness)
         expression = {name: round(float(p), 4) for name, p in zip(networks.classes, result.expression[0])}
         rigs = geometric_rigs(networks, retargeters, geometry) if geometric else network_rigs(networks, result)
+        if pose_maps:
+            primary_rig = dict(zip(networks.parameters[networks.primary], map(float, result.rigs[networks.primary][0])))
+            for name, pose_map in pose_maps.items():
+                rigs[name] = {key: round(value, 4) for key, value in pose_map.rig_from_primary(primary_rig).items()}
         if args.json:
             print(json.dumps({"file": str(path), "face": summary, "expression": expression, "rigs": rigs,
                               "method": args.method}))
@@ -168,6 +176,32 @@ def _transfer(args: argparse.Namespace) -> int:
             print(f"{path}: {best} ({expression[best]:.2f}){others}; rigs for {', '.join(rigs)} "
                   "(--json prints them)")
     return 1 if failed else 0
+
+
+def _pose_maps(paths: list[Path], networks, geometric: bool) -> dict:
+    """`--pose-map`'s maps by name (the file's stem), checked against the manifest's primary."""
+    from exprgen.transfer.posemap import PoseMap
+
+    if paths and geometric:
+        raise UserError("--pose-map reads the networks' primary rig; leave out --method geometric")
+    primary = next(entry for entry in networks.manifest["characters"] if entry["name"] == networks.primary)
+    maps = {}
+    for path in paths:
+        name = path.name.removesuffix(".json")
+        if name in networks.parameters or name in maps:
+            raise UserError(f"--pose-map {path}: its name {name!r} is taken (a character, or another map); rename the "
+                            "file")
+        try:
+            saved = json.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise UserError(f"--pose-map {path}: no such file") from None
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+            raise UserError(f"--pose-map {path}: not a JSON file ({error})") from None
+        try:
+            maps[name] = PoseMap.from_json(saved, primary)
+        except UserError as error:
+            raise UserError(f"--pose-map {path}: {error}") from None
+    return maps
 
 
 def _perceive(args: argparse.Namespace) -> int:
