@@ -2,6 +2,7 @@ import { createReadStream, statSync } from 'node:fs';
 import { extname, resolve, sep } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { defineConfig } from 'vite';
+import { manifestValidatorPlugin } from './build/manifestValidatorPlugin.js';
 
 const webDir = fileURLToPath(new URL('.', import.meta.url));
 const modelsDir = resolve(webDir, '..', 'models');
@@ -38,7 +39,7 @@ export default defineConfig({
   // Relative asset URLs: the built pages work wherever they are served from (the server's `/`, or the
   // renderer's fake origin).
   base: './',
-  plugins: [serveModels()],
+  plugins: [serveModels(), manifestValidatorPlugin()],
   resolve: {
     // The pages run every network on onnxruntime-web's WASM backend: its wasm-only build fetches a 14 MB
     // binary, the default build (WebGPU and WebNN as well) a 28 MB one. Node (vitest) resolves its own build.

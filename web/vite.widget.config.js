@@ -3,6 +3,7 @@ import { createRequire } from 'node:module';
 import { dirname, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { defaultClientConditions, defineConfig } from 'vite';
+import { manifestValidatorPlugin } from './build/manifestValidatorPlugin.js';
 
 const webDir = fileURLToPath(new URL('.', import.meta.url));
 const onnxRuntimeDir = dirname(createRequire(import.meta.url).resolve('onnxruntime-web/wasm'));
@@ -36,7 +37,7 @@ function emitOnnxRuntime() {
 export default defineConfig({
   root: webDir,
   publicDir: false,
-  plugins: [emitOnnxRuntime()],
+  plugins: [emitOnnxRuntime(), manifestValidatorPlugin()],
   resolve: {
     // onnxruntime-web's wasm-only build, as the app's, in its variant that fetches the WebAssembly from
     // `wasmPaths` instead of bundling it.

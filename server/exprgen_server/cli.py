@@ -83,7 +83,10 @@ def run_serve(args: argparse.Namespace) -> int:
     settings = settings.model_copy(update=overrides)
     if not settings.web_dist_dir.is_dir():
         print(f"exprgen serve: {settings.web_dist_dir} is missing, so / answers 503; `npm start` builds it.")
-    options = {"host": settings.host, "port": settings.port, "log_level": "info", "access_log": args.access_log}
+    # uvicorn believes X-Forwarded-For from 127.0.0.1 unless told otherwise: only from the proxies named here.
+    proxies = settings.trusted_proxies.strip()
+    options = {"host": settings.host, "port": settings.port, "log_level": "info", "access_log": args.access_log,
+               "proxy_headers": bool(proxies), "forwarded_allow_ips": proxies or None}
     if args.workers == 1:
         uvicorn.run(create_app(settings, freeze_after_start=True), **options)
     else:  # each worker process builds the app from the same environment (exprgen_server.main:app)

@@ -33,12 +33,18 @@ class Settings(BaseSettings):
     # without one of at least MIN_ADMIN_TOKEN_LENGTH characters.
     admin_token: SecretStr = Field(SecretStr(""), validation_alias="EXPRGEN_ADMIN_TOKEN")
     upload_max_bytes: int = Field(8 * 1024 * 1024, gt=0, validation_alias="EXPRGEN_UPLOAD_MAX_BYTES")
+    # Every other request body (JSON): a rater's is well under a kilobyte, a study's settings a few.
+    json_max_bytes: int = Field(64 * 1024, gt=0, validation_alias="EXPRGEN_JSON_MAX_BYTES")
     upload_max_pixels: int = Field(4096 * 4096, gt=0, validation_alias="EXPRGEN_UPLOAD_MAX_PIXELS")
     rater_requests_per_minute: int = Field(240, gt=0, validation_alias="EXPRGEN_RATER_REQUESTS_PER_MINUTE")
     # New rater sessions one address may start (a burst of this many, then this many a minute): a shared lab
     # or campus address stays well under it, a script creating sessions does not.
     session_starts_per_ip_per_minute: int = Field(
         20, gt=0, validation_alias="EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE")
+    # The reverse proxies whose X-Forwarded-For (and -Proto) is believed: their addresses, comma-separated, or
+    # "*". Empty (the default): nobody's, and a rater's address is the connection's, so no header a client
+    # writes changes whose limit a request counts against.
+    trusted_proxies: str = Field("", validation_alias="EXPRGEN_TRUSTED_PROXIES")
 
     # Threads per server process that run the endpoints' blocking work (database, image checks). Few: SQLite
     # takes one writer at a time, and every thread beyond the few that can progress competes for the GIL with

@@ -2,10 +2,12 @@
 
 import gc
 import logging
+import re
 from contextlib import asynccontextmanager
 
 from anyio import to_thread
 from fastapi import FastAPI
+from fastapi.exceptions import RequestValidationError
 from sqlalchemy.exc import SQLAlchemyError
 
 from exprgen_server.body_limit import BodyLimit
@@ -13,7 +15,9 @@ from exprgen_server.config import Settings, get_settings
 from exprgen_server.db import Schema, create_db_engine, create_session_factory
 from exprgen_server.ratelimit import RateLimiter
 from exprgen_server.routes import answers, exports, health, raters, results, sessions, stimuli, studies, tasks
+from exprgen_server.security_headers import FILE_HEADERS, PAGE_HEADERS, ApiHeaders
 from exprgen_server.static import CROSS_ORIGIN_ISOLATION, StaticFolder
+from exprgen_server.validation import validation_error_reply
 
 logger = logging.getLogger("exprgen_server")
 NOT_BUILT = "The web app is not built (no {dist}). Run `npm start`, which builds it and starts the server."
@@ -64,25 +68,29 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
 
     for router in (tasks, answers, sessions, health, studies, stimuli, exports, results, raters):
         app.include_router(router.router, prefix="/api")
-    # The largest request there is: an upload of the most renders, every image at its cap, plus the form.
-    app.add_middleware(BodyLimit, max_bytes=(stimuli.MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20))
+    app.add_exception_handler(RequestValidationError, validation_error_reply)
+    # JSON bodies are small; the upload route takes the most renders, every image at its cap, plus the form.
+    upload_cap = (stimuli.MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20)
+    app.add_middleware(BodyLimit, max_bytes=settings.json_max_bytes,
+                       routes=(("POST", re.compile(r"^/api/studies/[^/]+/stimuli$"), upload_cap),))
+    app.add_middleware(ApiHeaders)
 
     models = StaticFolder(
         settings.models_dir,
-        headers={"Cross-Origin-Resource-Policy": "cross-origin"},
+        headers=FILE_HEADERS | {"Cross-Origin-Resource-Policy": "cross-origin"},
         cors=True,
         missing_message=f"No models folder at {settings.models_dir}.",
     )
     # The widget (<exprgen-character>) is loaded by other origins' pages, isolated ones included.
     embed = StaticFolder(
         settings.web_dist_dir / "embed",
-        headers={"Cross-Origin-Resource-Policy": "cross-origin"},
+        headers=FILE_HEADERS | {"Cross-Origin-Resource-Policy": "cross-origin"},
         cors=True,
         missing_message=NOT_BUILT.format(dist=settings.web_dist_dir),
     )
     web = StaticFolder(
         settings.web_dist_dir,
-        headers=CROSS_ORIGIN_ISOLATION,
+        headers=CROSS_ORIGIN_ISOLATION | PAGE_HEADERS,
         immutable_dirs=("assets",),
         html=True,
         missing_message=NOT_BUILT.format(dist=settings.web_dist_dir),

@@ -1,5 +1,6 @@
 """Checking uploaded images: a size cap, the real type from the content (Pillow), a pixel cap before any
-decoding (the decompression-bomb guard), then a full decode so a truncated or corrupt file is refused."""
+decoding (the decompression-bomb guard), then a full decode (and for PNG every chunk to IEND) so a truncated
+or corrupt file is refused."""
 
 import hashlib
 import io
@@ -54,6 +55,11 @@ def check_image(upload: UploadFile, field: str, *, max_bytes: int, max_pixels: i
                     )
                 image.load()
                 pixels = pixel_digest(image)
+            if kind == "PNG":
+                # Decoding stops after the pixels; the chunks after them (to IEND) and every CRC are checked
+                # here, so a file cut after its pixels is refused as JPEG and WebP ones are by load().
+                with Image.open(io.BytesIO(data)) as again:
+                    again.verify()
     except UnidentifiedImageError:
         raise UploadRejected(f"{field}: not an image (only PNG, JPEG and WebP are accepted)") from None
     except (Image.DecompressionBombError, Image.DecompressionBombWarning):

@@ -4,6 +4,7 @@ import fcntl
 import gc
 import hashlib
 import http.client
+import json
 import os
 import subprocess
 import sys
@@ -19,6 +20,7 @@ from sqlalchemy import text
 from exprgen_server.config import Settings
 from exprgen_server.db import create_db_engine
 from exprgen_server.main import create_app
+from study_client import ADMIN_TOKEN, study_body
 from thin_install import thin_python
 
 SECRET = "top secret, outside every served folder"
@@ -216,6 +218,32 @@ def test_the_app_pages_stay_same_origin(client):
     response = client.get("/", headers={"Origin": "https://blog.example"})
     assert "access-control-allow-origin" not in response.headers
     assert response.headers["cross-origin-opener-policy"] == "same-origin"
+
+
+def test_pages_say_what_they_may_load_and_that_only_they_may_frame_themselves(client):
+    response = client.get("/")
+    policy = dict(part.strip().split(" ", 1) for part in response.headers["content-security-policy"].split(";"))
+    assert policy["script-src"] == "'self' 'wasm-unsafe-eval'"  # onnxruntime-web compiles its WebAssembly
+    assert policy["frame-ancestors"] == "'self'" and policy["object-src"] == "'none'"
+    assert policy["default-src"] == "'self'"
+    assert response.headers["x-frame-options"] == "SAMEORIGIN"
+    assert response.headers["referrer-policy"] == "same-origin"
+    assert response.headers["x-content-type-options"] == "nosniff"
+
+
+def test_the_widget_and_models_may_be_used_by_other_sites_pages(client):
+    for path in ("/embed/exprgen-character.js", "/models/manifest.json"):
+        response = client.get(path)
+        assert response.status_code == 200, path
+        assert "x-frame-options" not in response.headers and "content-security-policy" not in response.headers
+        assert response.headers["x-content-type-options"] == "nosniff"
+
+
+def test_api_replies_are_never_stored_by_a_cache(client):
+    for response in (client.get("/api/health"), client.post("/api/answers", json={}),
+                     client.post("/api/studies/1/sessions", content=b"x" * 70000)):
+        assert response.headers["cache-control"] == "no-store", (response.status_code, response.text[:100])
+        assert response.headers["x-content-type-options"] == "nosniff"
 
 
 def test_models_404_still_carries_cors(client):
@@ -565,7 +593,10 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
         "EXPRGEN_MODELS_DIR": str(site.models),
         "EXPRGEN_WEB_DIST_DIR": str(site.dist),
         "DATABASE_URL": f"sqlite:///{site.root / 'serve' / 'db.sqlite3'}",
+        "EXPRGEN_ADMIN_TOKEN": ADMIN_TOKEN,
+        "EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE": "2",
     }
+    env.pop("EXPRGEN_TRUSTED_PROXIES", None)
     exprgen = exprgen_command if install == "full" else thin_python(SERVER_COMMANDS, without_training=True)
     command = [*exprgen, "serve", "--host", "127.0.0.1", "--port", str(free_port), "--workers", str(workers)]
     server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -574,6 +605,16 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
             connection = http.client.HTTPConnection("127.0.0.1", free_port, timeout=5)
             try:
                 connection.request("GET", path, headers=headers or {})  # sent as written, `..` included
+                response = connection.getresponse()
+                return response.status, dict(response.getheaders()), response.read()
+            finally:
+                connection.close()
+
+        def post(path, body, headers):
+            connection = http.client.HTTPConnection("127.0.0.1", free_port, timeout=5)
+            try:
+                connection.request("POST", path, body=json.dumps(body),
+                                   headers={"Content-Type": "application/json", **headers})
                 response = connection.getresponse()
                 return response.status, dict(response.getheaders()), response.read()
             finally:
@@ -610,6 +651,15 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
             status, _, body = get(path)
             assert status in (400, 404), path
             assert SECRET.encode() not in body
+
+        # X-Forwarded-For is nobody's to set without EXPRGEN_TRUSTED_PROXIES: new sessions count against the
+        # connection's address whatever the header says (two a minute here).
+        status, _, body = post("/api/studies", study_body(), {"Authorization": f"Bearer {ADMIN_TOKEN}"})
+        assert status == 201, body
+        study = json.loads(body)["id"]
+        statuses = [post(f"/api/studies/{study}/sessions", {"consent": True, "participant": f"p{index}"},
+                         {"X-Forwarded-For": f"203.0.113.{index}"})[0] for index in range(3)]
+        assert statuses == [201, 201, 429]
     finally:
         server.terminate()
         try:

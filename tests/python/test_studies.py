@@ -158,6 +158,7 @@ def gif() -> bytes:
     ({"human": b""}, "human_image", "empty"),
     ({"human": gif()}, "human_image", "only PNG, JPEG and WebP"),
     ({"human": noisy_png()[:5000]}, "human_image", "truncated or corrupt"),
+    ({"human": image_bytes()[:-12]}, "human_image", "truncated or corrupt"),  # every pixel, but no IEND chunk
     ({"human": png_claiming(100_000, 100_000)}, "human_image", "pixels"),
     ({"renders": [b"\x89PNG\r\n\x1a\nnope"]}, "renders[0]", "not an image"),
     ({"renders": [image_bytes(), image_bytes()]}, "render_info", "1 entries for 2 renders"),
@@ -502,6 +503,38 @@ def test_request_bodies_over_the_cap_are_413_before_being_read(database_url, tmp
             "Content-Type": "multipart/form-data; boundary=x"})
         assert streamed.status_code == 413
     assert count(client, Image) == 0
+
+
+def test_json_bodies_over_their_small_cap_are_413_before_being_parsed(database_url, tmp_path):
+    with app_client(make_settings(database_url, tmp_path)) as client:
+        study_id = new_study(client, n_humans=1)
+        big = json.dumps({"consent": True, "participant": "p1", "padding": "x" * 65536}).encode()
+        declared = client.post(f"/api/studies/{study_id}/sessions", content=big,
+                               headers={"Content-Type": "application/json"})
+        assert declared.status_code == 413 and "limit of 65536 bytes" in declared.json()["detail"]
+        # No Content-Length: counted as it streams in.
+        streamed = client.post(f"/api/studies/{study_id}/sessions", content=iter([big[:40000], big[40000:]]),
+                               headers={"Content-Type": "application/json"})
+        assert streamed.status_code == 413
+        # Refused for its size before its token is looked at, let alone the body parsed.
+        answers = client.post("/api/answers", content=big, headers={"X-Rater-Token": "nobody",
+                                                                    "Content-Type": "application/json"})
+        assert answers.status_code == 413
+        assert count(client, Rater) == 0
+        # The same start, small: welcome.
+        assert client.post(f"/api/studies/{study_id}/sessions",
+                           json={"consent": True, "participant": "p1"}).status_code == 201
+
+
+def test_validation_errors_say_where_without_echoing_the_input(client):
+    study_id = new_study(client, n_humans=1)
+    sent = "p" * 30000
+    response = client.post(f"/api/studies/{study_id}/sessions", json={"consent": True, "participant": sent})
+    assert response.status_code == 422
+    assert sent[:100] not in response.text and len(response.content) < 2000
+    (error,) = response.json()["detail"]
+    assert error["loc"] == ["body", "participant"] and "input" not in error and error["msg"]
+    assert count(client, Rater) == 0
 
 
 def test_several_servers_start_at_once_on_one_database(database_url):

@@ -1,9 +1,8 @@
-import Ajv2020 from 'ajv/dist/2020.js';
-import schema from '../../core/exprgen_core/manifest.schema.json';
+import validateShape from 'virtual:exprgen-manifest-validator';
 import { RigSchema } from './stage/RigSchema.js';
 
-// One compiled validator for every manifest: the schema that Python's writers and the server check too.
-const validateShape = new Ajv2020({ allErrors: false }).compile(schema);
+// The validator of the schema that Python's writers and the server check too, compiled when the app is built
+// (web/build/manifestValidatorPlugin.js).
 
 /**
  * `models/manifest.json`: the one description of the models that clients read (docs/character-format.md):
