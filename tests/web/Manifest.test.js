@@ -47,6 +47,8 @@ describe('Manifest', () => {
   it('accepts the committed models/manifest.json', () => {
     const manifest = new Manifest(committed, URL_BASE);
     expect(manifest.names).toEqual(committed.characters.map((entry) => entry.name));
+    expect(manifest.primary).toBe(manifest.characters.find((entry) => entry.role === 'primary'));
+    expect(manifest.primary.name).toBe('mira');
     expect(manifest.classes).toEqual(['anger', 'disgust', 'fear', 'joy', 'neutral', 'sadness', 'surprise']);
     expect(manifest.networks.map((entry) => entry.name)).toEqual(committed.networks.map((entry) => entry.name));
   });

@@ -111,6 +111,15 @@ export class Manifest {
   }
 
   /**
+   * The primary character's entry (the one whose rig the others are made from), or undefined if none is.
+   *
+   * @type {Object|undefined}
+   */
+  get primary() {
+    return this.characters.find((entry) => entry.role === 'primary');
+  }
+
+  /**
    * The entry of one character.
    *
    * @param {string} name - The character's name.

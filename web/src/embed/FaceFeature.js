@@ -465,7 +465,7 @@ async function loadPoseMap(url, manifestUrl, parameters) {
     throw new Error(`exprgen-character: the pose map ${url} is not JSON (${error.message})`, { cause: error });
   }
   const manifest = await Manifest.load(manifestUrl);
-  const primary = manifest.characters.find((entry) => entry.role === 'primary');
+  const { primary } = manifest;
   try {
     return PoseMap.fromJSON(json, { primary, parameters });
   } catch (error) {

@@ -139,7 +139,7 @@ export class ViewerApp {
     if (!(await panel.load(bytes))) return false;
     const parameters = panel.model.parameters.map((parameter) => parameter.name);
     const arkit = ArkitRig.bind(parameters);
-    const primary = this.manifest?.characters.find((entry) => entry.role === 'primary');
+    const primary = this.manifest?.primary;
     if (arkit) {
       this.#fileRig = { panel, driver: () => arkit };
       const title = this.manifest?.characters.find((entry) => entry.name === arkit.primary)?.title ?? arkit.primary;
