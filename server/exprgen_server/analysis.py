@@ -1,7 +1,10 @@
 """A study's tables, from its exported response rows (`routes.exports.response_rows`).
 
-Only the answers of raters who were not screened out count. The class of a stimulus is its human image's
-known label; stimuli without one (unlabelled photos) count for agreement only.
+Only the answers of raters who were not screened out count. The class of a stimulus is, grouped `by="known"`,
+its human image's known label (stimuli without one, unlabelled photos, count for confusion and agreement
+only), or, grouped `by="majority"`, the expression most raters saw in that person (the human_label answers
+to every stimulus of the human image; a tie gives no class), which reads an unlabelled study as the paper's
+Fig. 8 does.
 - Recognition accuracy per class (the paper's Table 2): for humans, the share of human_label answers equal
   to the known label; for characters, per method, the share of character_label answers equal to it.
 - Confusion (Fig. 6), per method: how often a rater who saw the human as h saw the character as c, pairing
@@ -111,7 +114,36 @@ def accuracy(pairs: list[tuple[str, str]]) -> dict:
                 "accuracy": correct[c] / total[c] if total[c] else None} for c in EXPRESSIONS}
 
 
-def analyse(rows: list[dict]) -> dict:
+GROUPINGS = ("known", "majority")
+NO_ANSWERS = "No answers yet: share the study's link with raters (`exprgen study show` prints it)."
+NO_CLASS = {
+    "known": "No answered stimulus has a known label, so there is no intended expression to score against: add "
+             "--label when uploading (`exprgen study add-stimuli`), or group by the raters' majority label of the "
+             "person.",
+    "majority": "No person's expression has a majority yet: each needs a human_label answer, and a tie has none.",
+}
+NO_PAIRS = "No assignment has both the person's and the character's expression answered yet."
+NO_ALPHA = "Agreement needs two raters' answers to one stimulus, with more than one value given in all."
+
+
+def majority_labels(answers: list[dict]) -> dict[int, str | None]:
+    """Each human image's most common human_label answer; None where two labels tie for the most."""
+    votes: dict[int, Counter] = defaultdict(Counter)
+    for a in answers:
+        if "human_label" in a:
+            votes[a["stimulus"]["human_image_id"]][a["human_label"]] += 1
+    majority = {}
+    for image, counter in votes.items():
+        (top, n), *others = counter.most_common()
+        majority[image] = top if not others or others[0][1] < n else None
+    return majority
+
+
+def analyse(rows: list[dict], by: str = "known") -> dict:
+    """The study's tables from its response rows, each stimulus classed `by` one of GROUPINGS. `notes` says, for
+    each table that has nothing to show, why (a sentence for the researcher)."""
+    if by not in GROUPINGS:
+        raise ValueError(f"analyse: by must be one of {', '.join(GROUPINGS)}, not {by!r}")
     rows = [row for row in rows if not row["excluded"]]
     by_assignment: dict[tuple, dict] = defaultdict(dict)
     for row in rows:
@@ -119,23 +151,29 @@ def analyse(rows: list[dict]) -> dict:
         by_assignment[key]["stimulus"] = row
         by_assignment[key][row["question"]] = row["closeness"] if row["question"] == "closeness" else row["label"]
     answers = list(by_assignment.values())
-    labelled = [a for a in answers if a["stimulus"]["known_label"] is not None]
+    majority = majority_labels(answers) if by == "majority" else {}
+    for a in answers:
+        stimulus = a["stimulus"]
+        a["class"] = stimulus["known_label"] if by == "known" else majority.get(stimulus["human_image_id"])
+    classed = [a for a in answers if a["class"] is not None]
 
-    human_pairs = [(a["stimulus"]["known_label"], a["human_label"]) for a in labelled if "human_label" in a]
+    human_pairs = [(a["class"], a["human_label"]) for a in classed if "human_label" in a]
     character = {
-        method: accuracy([(a["stimulus"]["known_label"], a["character_label"]) for a in labelled
+        method: accuracy([(a["class"], a["character_label"]) for a in classed
                           if a["stimulus"]["method"] == method and "character_label" in a])
         for method in METHODS
     }
     confusion = {method: [[0] * len(EXPRESSIONS) for _ in EXPRESSIONS] for method in METHODS}
     index = {label: i for i, label in enumerate(EXPRESSIONS)}
+    pairs = 0
     for a in answers:
         if "human_label" in a and "character_label" in a:
             confusion[a["stimulus"]["method"]][index[a["human_label"]]][index[a["character_label"]]] += 1
+            pairs += 1
     scores: dict[tuple[str, str], list[int]] = defaultdict(list)
-    for a in labelled:
+    for a in classed:
         if "closeness" in a:
-            scores[a["stimulus"]["method"], a["stimulus"]["known_label"]].append(a["closeness"])
+            scores[a["stimulus"]["method"], a["class"]].append(a["closeness"])
     closeness = {method: {c: mean_with_interval(scores[method, c]) for c in EXPRESSIONS if scores[method, c]}
                  for method in METHODS}
 
@@ -146,17 +184,35 @@ def analyse(rows: list[dict]) -> dict:
                 per_stimulus[a["stimulus"]["stimulus_id"]].append(a[question])
         return list(per_stimulus.values())
 
+    alpha = {
+        "human_label": krippendorff_alpha(units("human_label"), "nominal"),
+        "character_label": krippendorff_alpha(units("character_label"), "nominal"),
+        "closeness": krippendorff_alpha(units("closeness"), "ordinal"),
+    }
+    stimuli = {a["stimulus"]["stimulus_id"] for a in answers}
+    notes = {}
+    if not answers:
+        notes = dict.fromkeys(("accuracy", "confusion", "closeness", "alpha"), NO_ANSWERS)
+    else:
+        if not human_pairs:
+            notes["accuracy"] = NO_CLASS[by]
+        if not any(closeness.values()):
+            notes["closeness"] = NO_CLASS[by] if not classed else "No closeness answer yet."
+        if not pairs:
+            notes["confusion"] = NO_PAIRS
+        if all(value is None for value in alpha.values()):
+            notes["alpha"] = NO_ALPHA
     return {
         "raters": len({row["rater_id"] for row in rows}),
         "responses": len(rows),
         "classes": list(EXPRESSIONS),
+        "grouping": {"by": by, "stimuli": len(stimuli),
+                     "classed": len({a["stimulus"]["stimulus_id"] for a in classed}),
+                     "ties": sum(label is None for label in majority.values())},
         "accuracy": {"human": accuracy(human_pairs), "character": character},
         "confusion": {"rows": "human expression as perceived", "columns": "character expression as perceived",
                       "counts": confusion},
         "closeness": closeness,
-        "alpha": {
-            "human_label": krippendorff_alpha(units("human_label"), "nominal"),
-            "character_label": krippendorff_alpha(units("character_label"), "nominal"),
-            "closeness": krippendorff_alpha(units("closeness"), "ordinal"),
-        },
+        "alpha": alpha,
+        "notes": notes,
     }

@@ -90,11 +90,17 @@ async def rater_call(
 
 RaterCallDep = Annotated[RaterCall, Depends(rater_call)]
 UNKNOWN_RATER = "Unknown rater token (the session was deleted, or it never existed)."
+STUDY_CLOSED = ("This study has closed: it takes no more answers. The answers you gave are kept; thank you. "
+                "Please return to your platform.")
 
 
 def rater_request(call: RaterCall) -> tuple[RaterState, StudyPlan]:
-    """`ratings.begin_rater_request`, with an unknown token as the 401 it is."""
+    """`ratings.begin_rater_request`, with an unknown token as the 401 it is and a closed study as a 409."""
     try:
-        return begin_rater_request(call.session, call.token_hash)
+        rater, study = begin_rater_request(call.session, call.token_hash)
     except UnknownRater:
         raise HTTPException(401, UNKNOWN_RATER) from None
+    if study.status == "closed":
+        call.session.rollback()
+        raise HTTPException(409, STUDY_CLOSED)
+    return rater, study

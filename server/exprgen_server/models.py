@@ -25,6 +25,9 @@ from sqlalchemy import (
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
 RATER_STATUSES = ("active", "completed", "screened_out", "expired")
+STUDY_STATUSES = ("open", "paused", "closed")
+"""open: raters join and answer; paused: no new sessions, running ones go on to their end; closed: no new
+sessions and no more answers (what is stored stays, for the results and exports)."""
 QUESTIONS = ("character_label", "human_label", "closeness")
 """Asked in this order per assignment: the character's expression first, while the human face is not in view
 (so the answer is not primed), then the human's, then closeness with both shown."""
@@ -34,12 +37,18 @@ def utc_now() -> datetime:
     return datetime.now(timezone.utc)
 
 
+def as_utc(moment: datetime) -> datetime:
+    """SQLite gives back naive datetimes (stored as UTC); PostgreSQL gives aware ones."""
+    return moment if moment.tzinfo is not None else moment.replace(tzinfo=timezone.utc)
+
+
 class Base(DeclarativeBase):
     pass
 
 
 class Study(Base):
     __tablename__ = "studies"
+    __table_args__ = (CheckConstraint("status IN ('open', 'paused', 'closed')", name="ck_studies_status"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     title: Mapped[str] = mapped_column(String(200))
@@ -53,6 +62,7 @@ class Study(Base):
     completion_code: Mapped[str] = mapped_column(String(64))
     # A session with no request for this long expires: its open stimulus goes back to the pool.
     session_timeout_minutes: Mapped[int] = mapped_column(Integer, default=60)
+    status: Mapped[str] = mapped_column(String(10), default="open", server_default="open")  # STUDY_STATUSES
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
 
     stimuli: Mapped[list["Stimulus"]] = relationship(back_populates="study", cascade="all, delete-orphan")

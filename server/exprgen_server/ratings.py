@@ -26,7 +26,7 @@ Assignment is balanced and safe under concurrent raters:
 
 import random
 from dataclasses import dataclass, fields
-from datetime import datetime, timedelta, timezone
+from datetime import datetime, timedelta
 
 from sqlalchemy import (
     BigInteger,
@@ -53,6 +53,7 @@ from exprgen_server.models import (
     Response,
     Stimulus,
     Study,
+    as_utc,
     utc_now,
 )
 from exprgen_server.schemas import AnswerIn, Finish, NextOut, Progress, Task
@@ -118,6 +119,7 @@ class StudyPlan:
     attention_checks: list
     completion_code: str
     session_timeout_minutes: int
+    status: str  # models.STUDY_STATUSES
     stimuli_in_study: int  # counted when the request began
 
 
@@ -190,11 +192,6 @@ CANDIDATES = (
 
 def draw_order_seed() -> int:
     return random.SystemRandom().randrange(1, 1 << 61)
-
-
-def as_utc(moment: datetime) -> datetime:
-    """SQLite gives back naive datetimes (stored as UTC); PostgreSQL gives aware ones."""
-    return moment if moment.tzinfo is not None else moment.replace(tzinfo=timezone.utc)
 
 
 def _rater_and_plan(row) -> tuple[RaterState, StudyPlan]:

@@ -1,20 +1,24 @@
 """The API's request and reply bodies. Every field is bounded, so bad input is a 422 that names it."""
 
-from datetime import datetime
+from datetime import datetime, timezone
 from typing import Annotated, Literal
 
 from fastapi.responses import Response
-from pydantic import BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
 from exprgen_core.vocabulary import EXPRESSIONS, METHODS
 
 Expression = Literal[EXPRESSIONS]  # type: ignore[valid-type]
+StudyStatus = Literal["open", "paused", "closed"]  # models.STUDY_STATUSES
 Method = Literal[METHODS]  # type: ignore[valid-type]
 ShortText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)]
 LongText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=20_000)]
 PlatformId = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,100}$")]
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"  # Mechanical Turk's assignmentId while a worker previews
 IdempotencyKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
+# A time in a reply always carries its zone: SQLite gives stored times back without one (they are UTC).
+UtcTime = Annotated[datetime, AfterValidator(lambda moment: moment if moment.tzinfo else
+                                             moment.replace(tzinfo=timezone.utc))]
 SessionKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{43,128}$")]  # 256 random bits, base64url
 
 
@@ -30,27 +34,70 @@ class Strict(BaseModel):
 
 
 class AttentionCheck(Strict):
-    prompt: LongText = Field(description="an instruction with an obvious answer, e.g. 'Select Surprise.'")
-    answer: Expression
+    prompt: LongText = Field(description="an instruction with an obvious answer", examples=["Please select Surprise."])
+    answer: Expression = Field(description=f"the expression to pick: one of {', '.join(EXPRESSIONS)}",
+                               examples=["surprise"])
 
 
 class StudyCreate(Strict):
-    title: ShortText
-    instructions: LongText
-    consent_text: LongText
-    ratings_per_stimulus: int = Field(ge=1, le=1000, description="raters each stimulus needs")
-    stimuli_per_rater: int = Field(ge=1, le=1000)
+    """A study's settings (`exprgen study template` writes them as a commented TOML file)."""
+
+    title: ShortText = Field(description="what raters see at the top of every page", examples=["Expressions pilot"])
+    instructions: LongText = Field(description="shown before the first question",
+                                   examples=["You will see a cartoon character, then a person. Pick the expression "
+                                             "each shows, then say how close the two are."])
+    consent_text: LongText = Field(description="what a rater agrees to before starting",
+                                   examples=["I agree to take part in this study; my answers are stored without my "
+                                             "name."])
+    ratings_per_stimulus: int = Field(ge=1, le=1000, description="raters each stimulus needs", examples=[5])
+    stimuli_per_rater: int = Field(ge=1, le=1000, description="stimuli each rater is shown (three questions each)",
+                                   examples=[20])
     attention_check_every: int = Field(5, ge=1, le=1000, description="an attention check after every N stimuli")
-    attention_failures_allowed: int = Field(0, ge=0, le=100)
-    attention_checks: list[AttentionCheck] = Field(default_factory=list, max_length=100)
+    attention_failures_allowed: int = Field(0, ge=0, le=100, description="failed checks a rater may have before "
+                                            "the session ends politely and their answers are kept apart")
+    attention_checks: list[AttentionCheck] = Field(default_factory=list, max_length=100,
+                                                   description="asked in this order, one every "
+                                                   "attention_check_every stimuli")
     session_timeout_minutes: int = Field(60, ge=5, le=24 * 60, description="a session with no answer for this "
                                          "long expires and its open stimulus goes to other raters")
-    completion_code: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9]{4,64}$")]
+    completion_code: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9]{4,64}$")] = Field(
+        description="the platform's completion code, shown (and sent to Prolific or MTurk) at the end",
+        examples=["C0DE1234"])
+
+
+class StudyLinks(BaseModel):
+    """The study's rater link for each platform, with the parameters the page reads."""
+
+    prolific: str = Field(description="Prolific's study URL: it fills in {{%PROLIFIC_PID%}}, {{%STUDY_ID%}} and "
+                          "{{%SESSION_ID%}}")
+    mturk: str = Field(description="Mechanical Turk's ExternalQuestion URL: MTurk appends workerId, assignmentId, "
+                       "hitId and turkSubmitTo")
+    direct: str = Field(description="without a platform: replace PARTICIPANT with each participant's id")
 
 
 class StudyOut(StudyCreate):
     id: int
-    created_at: datetime
+    status: StudyStatus
+    created_at: UtcTime
+    links: StudyLinks
+
+
+class StudyStatusChange(Strict):
+    status: StudyStatus = Field(description="open: raters join and answer; paused: no new sessions, running ones "
+                                "go on; closed: no new sessions and no more answers")
+
+
+class StudySummary(BaseModel):
+    """One study in the list: its settings' headline and its progress."""
+
+    id: int
+    title: str
+    status: StudyStatus
+    created_at: UtcTime
+    stimuli: int
+    raters: int = Field(description="sessions started, of every status")
+    ratings_needed: int
+    ratings_completed: int
 
 
 class StudyPublic(BaseModel):
@@ -60,6 +107,8 @@ class StudyPublic(BaseModel):
     title: str
     instructions: str
     consent_text: str
+    status: StudyStatus = Field(description="open: raters may join; paused or closed: no new sessions")
+    notice: str | None = Field(description="what to tell a participant when the study takes no new ones")
     expressions: list[str]
 
 

@@ -2,7 +2,7 @@
 // whole Prolific session from consent to the completion code and the redirect, on a phone-sized screen,
 // answered with clicks and with the number keys; then the answers are checked on the server.
 import assert from 'node:assert/strict';
-import { mkdtempSync, rmSync } from 'node:fs';
+import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { after, before, test } from 'node:test';
@@ -164,7 +164,9 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   assert.deepEqual(exported.attention_checks.map((c) => c.passed), [true]);
 
   // The results page draws those answers and downloads the exports.
-  const results = await browser.newPage({ viewport: { width: 1200, height: 900 }, acceptDownloads: true });
+  // One context for the researcher's visits: what the page keeps on this device is shared by its tabs.
+  const researcher = await browser.newContext({ viewport: { width: 1200, height: 900 }, acceptDownloads: true });
+  const results = await researcher.newPage();
   results.on('pageerror', (error) => errors.push(error.message));
   await results.goto(`${origin}/results.html?study=${study.id}`);
   await results.fill('.results-token input', 'wrong-token');
@@ -172,8 +174,13 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   await results.getByText('Admin token missing or wrong').waitFor();
   await results.fill('.results-token input', ADMIN_TOKEN);
   await results.click('.results-token button');
-  await results.locator('.results-alpha').waitFor();
-  assert.match(await results.locator('.results-alpha').textContent(), /1 raters, 6 answers/);
+  await results.locator('.results-summary').waitFor();
+  assert.match(await results.locator('.results-summary').textContent(), /1 raters, 6 answers.*its known label/);
+  assert.deepEqual(await results.locator('h2').allTextContents(), ['Recognition accuracy (Table 2)',
+    'Person vs. character (Fig. 6)', 'Closeness (Fig. 8)', "Agreement between raters (Krippendorff's alpha)"]);
+  assert.deepEqual(await results.locator('.results-table tbody tr', { hasText: 'anger' }).locator('td')
+    .allTextContents(), ['100% (2/2)', '0% (0/1)', '0% (0/1)']); // Table 2: the person anger, both characters joy
+  assert.match(await results.locator('.results-reading').first().textContent(), /for the person in 100% of 2 answers/);
   // The charts' shapes are found by their tooltips, the <title> Plot gives each.
   const titled = (shape, title) => results.locator(`svg.results-chart ${shape}`,
     { has: results.locator('title', { hasText: title }) });
@@ -186,6 +193,64 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   assert.equal(await titled('circle', /^(ExprGen|Geometric), anger: 4\.00 \(n = 1\)$/).count(), 2);
   const [download] = await Promise.all([results.waitForEvent('download'), results.click('a[data-export="csv"]')]);
   assert.equal(download.suggestedFilename(), `study-${study.id}-responses.csv`);
+  // Each figure downloads as a standalone SVG (its legend written in) and as a PNG.
+  const [svg] = await Promise.all([results.waitForEvent('download'),
+    results.click('a[data-figure="accuracy"][data-format="svg"]')]);
+  assert.equal(svg.suggestedFilename(), `study-${study.id}-accuracy-by-known.svg`);
+  const svgText = readFileSync(await svg.path(), 'utf8');
+  assert.match(svgText, /^<svg[^>]*xmlns="http:\/\/www.w3.org\/2000\/svg"/);
+  assert.ok(['Human', 'ExprGen', 'Geometric'].every((label) => svgText.includes(`>${label}</text>`)), svgText);
+  const [pngDownload] = await Promise.all([results.waitForEvent('download'),
+    results.click('a[data-figure="closeness"][data-format="png"]')]);
+  const pngBytes = readFileSync(await pngDownload.path());
+  assert.deepEqual([...pngBytes.subarray(1, 4)], [...Buffer.from('PNG')]);
+  assert.ok(pngBytes.readUInt32BE(16) === 1440, `a PNG at twice the chart's 720 px, not ${pngBytes.readUInt32BE(16)}`);
+
+  // By the raters' majority label of the person (anger here, as known): the same figures, the address keeps it.
+  await results.check('input[name="by"][value="majority"]');
+  await results.getByText("classed by the raters' majority label of the person").waitFor();
+  assert.equal(new URL(results.url()).searchParams.get('by'), 'majority');
+  assert.match(await results.locator('.results-reading').first().textContent(), /how far raters agree/);
+
+  // Remembered on this device: a later visit shows the results without asking; forgetting asks again.
+  await results.check('input[name="remember"]');
+  await results.click('.results-token button[type="submit"]');
+  await results.locator('.results-summary').waitFor();
+  const later = await researcher.newPage();
+  await later.goto(`${origin}/results.html?study=${study.id}`);
+  await later.locator('.results-summary').waitFor();
+  await later.click('text=Forget token');
+  await later.reload();
+  await later.locator('.results-token input[name="token"]').waitFor();
+  assert.equal(await later.locator('.results-summary').count(), 0);
+  await later.close();
   assert.deepEqual(errors, []);
-  await results.close();
+  await researcher.close();
 });
+
+test("a paused study turns new raters away before consent; an empty study's results say what each figure needs",
+  async () => {
+    const study = await api('POST', '/api/studies', {
+      title: 'Paused study', instructions: 'Pick.', consent_text: 'I agree.', ratings_per_stimulus: 1,
+      stimuli_per_rater: 1, completion_code: CODE,
+    });
+    const paused = await api('PATCH', `/api/studies/${study.id}`, { status: 'paused' });
+    assert.equal(paused.status, 'paused');
+    const page = await browser.newPage();
+    const errors = [];
+    page.on('pageerror', (error) => errors.push(error.message));
+    await page.goto(`${origin}/rate.html?study=${study.id}&participant=late`);
+    await page.getByText('This study is paused: it takes no new participants just now.').waitFor();
+    assert.equal(await page.locator('[data-action="agree"]').count(), 0);
+
+    await page.goto(`${origin}/results.html?study=${study.id}`);
+    await page.fill('.results-token input[name="token"]', ADMIN_TOKEN);
+    await page.click('.results-token button[type="submit"]');
+    await page.locator('.results-note').first().waitFor();
+    const notes = await page.locator('.results-note').allTextContents();
+    assert.equal(notes.length, 4);
+    assert.ok(notes.every((note) => note.startsWith('No answers yet')), notes.join(' | '));
+    assert.equal(await page.locator('svg.results-chart').count(), 0); // no empty axes
+    assert.deepEqual(errors, []);
+    await page.close();
+  });

@@ -1,5 +1,6 @@
 """Fixtures shared by the Python tests."""
 
+import json
 import shutil
 import socket
 import subprocess
@@ -42,6 +43,26 @@ def quick_hcnn_run(tmp_path_factory, exprgen_command) -> Path:
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     return out / "last.pt"
+
+
+@pytest.fixture(scope="module")
+def photos(tmp_path_factory):
+    """A folder with a phone-like photo of one face (face.jpg, with EXIF), a photo without one (empty.png), a
+    consent record (consent.json) and the test admin token (admin.token)."""
+    from PIL import Image as PILImage
+
+    from face_photos import faces, photo
+    from study_client import ADMIN_TOKEN, ARTIST, CONSENT
+
+    folder = tmp_path_factory.mktemp("study-photos")
+    [face] = faces(1)
+    metadata = PILImage.Exif()
+    metadata[ARTIST] = "the phone's owner"
+    photo([(face, 330, 110, 240, 0.0)]).save(folder / "face.jpg", exif=metadata.tobytes())
+    photo([]).save(folder / "empty.png")
+    (folder / "consent.json").write_text(json.dumps(CONSENT))
+    (folder / "admin.token").write_text(ADMIN_TOKEN + "\n")
+    return folder
 
 
 @pytest.fixture(scope="session")

@@ -4,8 +4,13 @@ import io
 import itertools
 import os
 import json
+import threading
+import time
 import uuid
+from contextlib import contextmanager
 from types import SimpleNamespace
+
+import uvicorn
 
 from fastapi.testclient import TestClient
 from PIL import Image
@@ -17,6 +22,8 @@ from exprgen_server.main import create_app
 
 ADMIN_TOKEN = "test-admin-token-0123456789abcdef"
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+ARTIST = 0x013B  # an EXIF tag, standing for everything a phone writes into its photos
+RENDER_SIZE = 96  # small renders: the software WebGL shares the test machine's cores
 CONSENT = {"subject": "p-017", "given_at": "2026-11-02T10:00:00Z", "scope": "shown to raters in perceptual studies",
            "document": "ExprGen consent form v2"}
 
@@ -112,5 +119,34 @@ def app_client(settings: Settings) -> TestClient:
 
 def count(client: TestClient, model) -> int:
     """How many rows of `model` the app's database holds."""
-    with client.app.state.session_factory() as session:
+    return stored(client.app, model)
+
+
+def clean_env(**extra) -> dict:
+    """This environment without the server settings a developer may have set, plus `extra`."""
+    env = {key: value for key, value in os.environ.items() if key not in ("EXPRGEN_ADMIN_TOKEN", "DATABASE_URL")}
+    return env | extra
+
+
+@contextmanager
+def study_server(settings, port):
+    """The real app under uvicorn on 127.0.0.1:port, in a thread; yields (its URL, the app)."""
+    app = create_app(settings)
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "the study server did not start"
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}", app
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
+
+
+def stored(app, model) -> int:
+    """How many rows of `model` the database of `app` (a running server's, say) holds."""
+    with app.state.session_factory() as session:
         return session.scalar(select(func.count()).select_from(model))

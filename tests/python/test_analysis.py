@@ -4,15 +4,17 @@ results endpoint over a study run through the API, on SQLite and PostgreSQL."""
 import pytest
 from sqlalchemy import select
 
-from exprgen_server.analysis import analyse, krippendorff_alpha, student_t_quantile
+from exprgen_server.analysis import NO_ANSWERS, NO_CLASS, analyse, krippendorff_alpha, student_t_quantile
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.models import Assignment
 
 from study_client import ADMIN, answer_for, app_client, join, make_settings, study_body, upload
 
 # The study: two human images (joy, anger), each with Mira by both methods; two raters answer every stimulus
-# (human label, character label, closeness); a third was screened out and must not count.
+# (human label, character label, closeness); a third was screened out and must not count. The raters' majority
+# label of each person is their known label (joy 4 of 4, anger 3 of 4).
 STIMULI = {1: ("joy", "exprgen"), 2: ("joy", "geometric"), 3: ("anger", "exprgen"), 4: ("anger", "geometric")}
+HUMAN_IMAGE = {1: 1, 2: 1, 3: 2, 4: 2}
 ANSWERS = {
     "r1": {1: ("joy", "joy", 5), 2: ("joy", "neutral", 2), 3: ("anger", "anger", 4), 4: ("anger", "disgust", 3)},
     "r2": {1: ("joy", "joy", 4), 2: ("joy", "joy", 3), 3: ("disgust", "anger", 5), 4: ("anger", "anger", 1)},
@@ -22,13 +24,13 @@ ANSWERS = {
 SCREENED_OUT = {"r3"}
 
 
-def rows() -> list[dict]:
+def rows(labelled: bool = True) -> list[dict]:
     out = []
     for rater, answers in ANSWERS.items():
         for stimulus_id, (human, character, closeness) in answers.items():
             known, method = STIMULI[stimulus_id]
-            base = {"rater_id": rater, "stimulus_id": stimulus_id, "known_label": known, "method": method,
-                    "excluded": rater in SCREENED_OUT}
+            base = {"rater_id": rater, "stimulus_id": stimulus_id, "human_image_id": HUMAN_IMAGE[stimulus_id],
+                    "known_label": known if labelled else None, "method": method, "excluded": rater in SCREENED_OUT}
             out.append(base | {"question": "human_label", "label": human, "closeness": None})
             out.append(base | {"question": "character_label", "label": character, "closeness": None})
             out.append(base | {"question": "closeness", "label": None, "closeness": closeness})
@@ -84,7 +86,41 @@ def check_tables(result: dict) -> None:
 
 
 def test_tables_of_the_known_study():
-    check_tables(analyse(rows()))
+    result = analyse(rows())
+    check_tables(result)
+    assert result["notes"] == {} and result["grouping"] == {"by": "known", "stimuli": 4, "classed": 4, "ties": 0}
+
+
+def test_an_unlabelled_study_says_why_its_class_tables_are_empty_and_reads_by_the_raters_majority():
+    by_known = analyse(rows(labelled=False))
+    assert all(cell["total"] == 0 for cell in by_known["accuracy"]["human"].values())
+    assert by_known["closeness"] == {"exprgen": {}, "geometric": {}}
+    assert by_known["notes"] == {"accuracy": NO_CLASS["known"], "closeness": NO_CLASS["known"]}
+    assert "--label" in NO_CLASS["known"] and "majority" in NO_CLASS["known"]
+    # Confusion and alpha need no class: the same as the labelled study's.
+    assert by_known["confusion"] == analyse(rows())["confusion"] and by_known["alpha"] == analyse(rows())["alpha"]
+    by_majority = analyse(rows(labelled=False), by="majority")
+    check_tables(by_majority)
+    assert by_majority["notes"] == {} and by_majority["grouping"]["classed"] == 4
+
+
+def test_a_tie_gives_a_person_no_majority():
+    tied = [row | {"label": "fear"} if (row["rater_id"], row["stimulus_id"], row["question"]) in
+            {("r1", 3, "human_label"), ("r1", 4, "human_label")} else row for row in rows(labelled=False)]
+    result = analyse(tied, by="majority")  # person 2: anger 1, disgust 1, fear 2 of 4 answers -> fear
+    assert result["accuracy"]["human"]["fear"] == cell(2, 4) and result["grouping"]["ties"] == 0
+    tied = [row | {"label": "joy"} if (row["rater_id"], row["question"]) == ("r2", "human_label")
+            and row["stimulus_id"] in (3, 4) else row for row in tied]
+    result = analyse(tied, by="majority")  # person 2: fear 2, joy 2: no class
+    assert result["grouping"] == {"by": "majority", "stimuli": 4, "classed": 2, "ties": 1}
+    assert {c for c, v in result["accuracy"]["human"].items() if v["total"]} == {"joy"}
+
+
+def test_a_study_without_answers_says_so_for_every_table():
+    result = analyse([])
+    assert result["notes"] == dict.fromkeys(("accuracy", "confusion", "closeness", "alpha"), NO_ANSWERS)
+    with pytest.raises(ValueError, match="known, majority"):
+        analyse([], by="label")
 
 
 def test_student_t_quantile_agrees_with_scipy():
@@ -144,5 +180,9 @@ def test_results_endpoint_over_a_study_run_through_the_api(database_url, tmp_pat
         response = client.get(f"/api/studies/{study_id}/results", headers=ADMIN)
         assert response.status_code == 200
         check_tables(response.json())
+        by_majority = client.get(f"/api/studies/{study_id}/results?by=majority", headers=ADMIN).json()
+        check_tables(by_majority)
+        assert by_majority["grouping"]["by"] == "majority"
+        assert client.get(f"/api/studies/{study_id}/results?by=vote", headers=ADMIN).status_code == 422
         assert client.get(f"/api/studies/{study_id}/results").status_code == 401
         assert client.get("/api/studies/999/results", headers=ADMIN).status_code == 404

@@ -80,3 +80,15 @@ def test_the_thin_lock_holds_everything_its_packages_need():
                 assert distribution_key(requirement.name) in serve, f"{name} needs {requirement}"
     # The extras pyproject asks for (psycopg[binary]) as well.
     assert "psycopg-binary" in serve
+
+
+def test_the_study_admin_commands_run_on_the_thin_install(tmp_path, free_port):
+    # A researcher who ran only `npm start` manages studies; only add-stimuli (it renders) needs the full install.
+    template = run_thin("import sys; from exprgen_core.cli import main; sys.exit(main(['study', 'template']))")
+    assert template.returncode == 0, template.stderr
+    assert "completion_code = " in template.stdout and "[[attention_checks]]" in template.stdout
+    (tmp_path / "token").write_text("x" * 24)
+    listing = run_thin(f"import sys; from exprgen_core.cli import main; sys.exit(main(['study', 'list', '--server', "
+                       f"'http://127.0.0.1:{free_port}', '--token-file', {str(tmp_path / 'token')!r}]))")
+    assert listing.returncode == 2
+    assert f"cannot reach the study server at http://127.0.0.1:{free_port}" in listing.stderr, listing.stderr

@@ -70,6 +70,8 @@ def test_admin_endpoints_need_the_token(client, headers):
     calls = [
         ("POST", "/api/studies", {"json": study_body()}),
         ("GET", f"/api/studies/{study_id}", {}),
+        ("GET", "/api/studies", {}),
+        ("PATCH", f"/api/studies/{study_id}", {"json": {"status": "closed"}}),
         ("GET", f"/api/studies/{study_id}/responses.csv", {}),
         ("GET", f"/api/studies/{study_id}/responses.json", {}),
         ("DELETE", f"/api/studies/{study_id}/raters/prolific/someone", {}),
@@ -80,6 +82,8 @@ def test_admin_endpoints_need_the_token(client, headers):
         assert "Admin token" in response.json()["detail"]
     assert upload(client, study_id, headers=headers).status_code == 401
     assert count(client, Study) == 1 and count(client, Stimulus) == 1
+    with client.app.state.session_factory() as session:
+        assert session.scalars(select(Study.status)).one() == "open"
 
 
 def test_admin_api_is_off_without_a_token(database_url, tmp_path):
@@ -100,10 +104,84 @@ def test_create_monitor_and_public_study(client):
     assert monitor["stimuli"] == [] and monitor["raters"] == {"active": 0, "completed": 0, "screened_out": 0, "expired": 0}
     public = client.get(f"/api/studies/{study['id']}/public").json()
     assert public == {"id": study["id"], "title": "Pilot", "instructions": "Pick the expression you see.",
-                      "consent_text": "I agree to take part.", "expressions": list(EXPRESSIONS)}
+                      "consent_text": "I agree to take part.", "status": "open", "notice": None,
+                      "expressions": list(EXPRESSIONS)}
     assert "completion_code" not in public
     for path in ("/api/studies/999", "/api/studies/999/public"):
         assert client.get(path, headers=ADMIN).status_code == 404
+
+
+def test_created_study_names_its_platform_links_and_times_carry_their_zone(client):
+    study = client.post("/api/studies", json=study_body(), headers=ADMIN).json()
+    page = f"http://testserver/rate.html?study={study['id']}"
+    assert study["status"] == "open" and study["links"] == {
+        "prolific": f"{page}&PROLIFIC_PID={{{{%PROLIFIC_PID%}}}}&STUDY_ID={{{{%STUDY_ID%}}}}"
+                    f"&SESSION_ID={{{{%SESSION_ID%}}}}",
+        "mturk": page, "direct": f"{page}&participant=PARTICIPANT"}
+    monitor = client.get(f"/api/studies/{study['id']}", headers=ADMIN).json()
+    for created in (study["created_at"], monitor["study"]["created_at"]):
+        assert created.endswith(("Z", "+00:00")), created  # SQLite stores none; the reply says UTC
+
+
+def test_list_studies_newest_first_with_their_progress(client):
+    first = new_study(client, n_humans=2)
+    second = new_study(client, n_humans=0, title="Second")
+    run_session(client, join(client, first))
+    listed = client.get("/api/studies", headers=ADMIN).json()
+    assert [(s["id"], s["title"], s["status"]) for s in listed] == [(second, "Second", "open"), (first, "Pilot", "open")]
+    assert {k: listed[1][k] for k in ("stimuli", "raters", "ratings_needed", "ratings_completed")} == {
+        "stimuli": 2, "raters": 1, "ratings_needed": 4, "ratings_completed": 2}
+
+
+def test_a_paused_study_takes_no_new_raters_and_lets_running_sessions_finish(client):
+    study_id = new_study(client, n_humans=2)
+    running = client.post(f"/api/studies/{study_id}/sessions", json={
+        "consent": True, "participant": "early", "session_key": "k" * 43})
+    assert running.status_code == 201
+    paused = client.patch(f"/api/studies/{study_id}", json={"status": "paused"}, headers=ADMIN)
+    assert paused.status_code == 200 and paused.json()["status"] == "paused"
+    public = client.get(f"/api/studies/{study_id}/public").json()
+    assert public["status"] == "paused" and "try again later" in public["notice"]
+    late = client.post(f"/api/studies/{study_id}/sessions", json={"consent": True, "participant": "late"})
+    assert late.status_code == 409 and late.json()["detail"] == public["notice"]
+    assert count(client, Rater) == 1
+    # The running session resumes (a reloaded page) and answers to its end.
+    resumed = client.post(f"/api/studies/{study_id}/sessions", json={
+        "consent": True, "participant": "early", "session_key": "k" * 43})
+    assert resumed.status_code == 200 and resumed.json()["resumed"] is True
+    finish, tasks = run_session(client, type("R", (), {"headers": {"X-Rater-Token": "k" * 43}}))
+    assert finish["status"] == "completed" and len(tasks) == 2 * 3 + 1  # two stimuli, one attention check
+    assert client.patch(f"/api/studies/{study_id}", json={"status": "open"}, headers=ADMIN).json()["status"] == "open"
+    assert client.post(f"/api/studies/{study_id}/sessions",
+                       json={"consent": True, "participant": "late"}).status_code == 201
+
+
+def test_a_closed_study_takes_no_raters_answers_or_stimuli_and_keeps_what_it_has(client):
+    study_id = new_study(client, n_humans=2)
+    rater = join(client, study_id)
+    task = client.post("/api/tasks/next", headers=rater.headers).json()["task"]
+    assert client.post("/api/answers", json=answer_for(task), headers=rater.headers).status_code == 200
+    assert client.patch(f"/api/studies/{study_id}", json={"status": "closed"}, headers=ADMIN).status_code == 200
+    task = client.post("/api/tasks/next", headers=rater.headers)
+    assert task.status_code == 409 and "closed" in task.json()["detail"]
+    refused = client.post("/api/answers", json=answer_for({"kind": "human_label", "assignment_id": 1}),
+                          headers=rater.headers)
+    assert refused.status_code == 409 and "answers you gave are kept" in refused.json()["detail"]
+    started = client.post(f"/api/studies/{study_id}/sessions", json={"consent": True, "participant": "late"})
+    assert started.status_code == 409 and "closed" in started.json()["detail"]
+    added = upload(client, study_id)
+    assert added.status_code == 409 and f"exprgen study open {study_id}" in added.json()["detail"]
+    assert (count(client, Response), count(client, Rater), count(client, Stimulus)) == (1, 1, 2)
+    assert len(client.get(f"/api/studies/{study_id}/responses.json", headers=ADMIN).json()["responses"]) == 1
+
+
+@pytest.mark.parametrize("body", [{"status": "finished"}, {}, {"status": "open", "title": "x"}])
+def test_bad_status_change_is_422_and_changes_nothing(client, body):
+    study_id = new_study(client, n_humans=0)
+    reply = client.patch(f"/api/studies/{study_id}", json=body, headers=ADMIN)
+    assert reply.status_code == 422
+    assert client.get(f"/api/studies/{study_id}", headers=ADMIN).json()["study"]["status"] == "open"
+    assert client.patch("/api/studies/999", json={"status": "paused"}, headers=ADMIN).status_code == 404
 
 
 @pytest.mark.parametrize("change, field", [

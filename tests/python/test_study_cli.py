@@ -3,47 +3,25 @@ refusals, and `exprgen db upgrade`."""
 
 import io
 import json
-import os
 import subprocess
-import threading
-import time
-from contextlib import contextmanager
 
 import httpx
 import pytest
-import uvicorn
 from PIL import Image as PILImage
-from sqlalchemy import func, inspect, select
+from sqlalchemy import inspect, select
 
 from exprgen_core.manifest import read_manifest
 from exprgen_core.paths import MODELS_DIR
 from exprgen_core.vocabulary import METHODS
 from exprgen_server.cli import newest_revision
 from exprgen_server.db import create_db_engine
-from exprgen_server.main import create_app
 from exprgen_server.models import HumanImage, Image, Stimulus
 from exprgen_server.schemas import Consent
 
-from study_client import ADMIN, ADMIN_TOKEN, CONSENT, make_settings, study_body
+from study_client import ADMIN, ARTIST, CONSENT, RENDER_SIZE, clean_env, make_settings, stored, study_body, \
+    study_server
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
-ARTIST = 0x013B  # an EXIF tag, standing for everything a phone writes into its photos
-RENDER_SIZE = 96  # small renders: the software WebGL shares the test machine's cores
-
-
-@pytest.fixture(scope="module")
-def photos(tmp_path_factory):
-    from face_photos import faces, photo
-
-    folder = tmp_path_factory.mktemp("study-photos")
-    [face] = faces(1)
-    metadata = PILImage.Exif()
-    metadata[ARTIST] = "the phone's owner"
-    photo([(face, 330, 110, 240, 0.0)]).save(folder / "face.jpg", exif=metadata.tobytes())
-    photo([]).save(folder / "empty.png")
-    (folder / "consent.json").write_text(json.dumps(CONSENT))
-    (folder / "admin.token").write_text(ADMIN_TOKEN + "\n")
-    return folder
 
 
 @pytest.fixture(scope="module")
@@ -58,30 +36,6 @@ def transfer_rigs(photos, exprgen_command):
     return rigs
 
 
-def clean_env(**extra) -> dict:
-    """This environment without the server settings a developer may have set, plus `extra`."""
-    env = {key: value for key, value in os.environ.items() if key not in ("EXPRGEN_ADMIN_TOKEN", "DATABASE_URL")}
-    return env | extra
-
-
-@contextmanager
-def study_server(settings, port):
-    """The real app under uvicorn on 127.0.0.1:port, in a thread; yields (its URL, the app)."""
-    app = create_app(settings)
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 30
-    while not server.started:
-        assert thread.is_alive() and time.monotonic() < deadline, "the study server did not start"
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}", app
-    finally:
-        server.should_exit = True
-        thread.join(timeout=10)
-
-
 @pytest.fixture
 def server(database_url, tmp_path, free_port):
     """A running server with one empty study: (URL, app, study id)."""
@@ -94,11 +48,6 @@ def server(database_url, tmp_path, free_port):
 def add_stimuli(exprgen_command, *args, env=None):
     return subprocess.run([*exprgen_command, "study", "add-stimuli", *map(str, args)], capture_output=True,
                           text=True, timeout=600, env=env or clean_env())
-
-
-def stored(app, model) -> int:
-    with app.state.session_factory() as session:
-        return session.scalar(select(func.count()).select_from(model))
 
 
 # ---- add-stimuli

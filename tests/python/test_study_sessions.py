@@ -18,7 +18,8 @@ from sqlalchemy import MetaData, func, insert, select, update
 from exprgen_server.cli import newest_revision
 from exprgen_server.db import begin_write, create_db_engine, migrate, upgrade
 from exprgen_server.models import Assignment, HumanImage, Image, Rater, Response, Stimulus, Study, utc_now
-from exprgen_server.ratings import ORDER_MODULUS, STIMULI, as_utc, order_key, order_params
+from exprgen_server.models import as_utc
+from exprgen_server.ratings import ORDER_MODULUS, STIMULI, order_key, order_params
 from exprgen_server.uploads import pixel_digest
 
 from study_client import ADMIN, CONSENT, answer_for, app_client, count, join, make_settings, new_study, \
@@ -489,6 +490,7 @@ def test_migration_0002_carries_raters_and_pictures_over_from_0001(database_url,
             assert as_utc(carried.last_seen_at) == latest
             assert 1 < carried.order_seed < 1 << 61  # drawn, not the column's placeholder default
             assert session.get(Study, study).session_timeout_minutes == 60
+            assert session.get(Study, study).status == "open"  # 0003: every study took raters before
             digests = [session.get(HumanImage, human).pixel_sha256 for human in humans]
         assert digests == [pixel_digest(face), None, pixel_digest(other_face)]  # the later copy keeps NULL
 

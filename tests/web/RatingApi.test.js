@@ -37,6 +37,9 @@ describe('RatingApi', () => {
     expect(key).toMatch(/^[A-Za-z0-9_-]{43}$/);
     expect(calls[0].body).toEqual({ consent: true, PROLIFIC_PID: 'p1', session_key: key });
     const again = new RatingApi(4, { fetch, storage });
+    expect(again.hasSession({ PROLIFIC_PID: 'p1' })).toBe(true); // what lets a reload past a paused study
+    expect(again.hasSession({ PROLIFIC_PID: 'p2' })).toBe(false);
+    expect(new RatingApi(5, { fetch, storage }).hasSession({ PROLIFIC_PID: 'p1' })).toBe(false);
     expect(await again.start({ PROLIFIC_PID: 'p1' })).toEqual({ preview: false, resumed: true });
     expect(calls[1].body.session_key).toBe(key);
     await again.next();

@@ -9,7 +9,7 @@ from fastapi.responses import Response as HTTPResponse
 from sqlalchemy import select
 
 from exprgen_server.deps import AdminDep, SessionDep
-from exprgen_server.models import Assignment, AttentionCheckOutcome, HumanImage, Rater, Response, Stimulus
+from exprgen_server.models import Assignment, AttentionCheckOutcome, HumanImage, Rater, Response, Stimulus, as_utc
 from exprgen_server.routes.studies import get_study
 
 router = APIRouter(prefix="/studies/{study_id}/responses", tags=["exports"])
@@ -35,7 +35,8 @@ def response_rows(session, study_id: int) -> list[dict]:
          "excluded": rater.status == "screened_out", "stimulus_id": stimulus.id,
          "human_image_id": stimulus.human_image_id, "known_label": known_label, "character": stimulus.character,
          "method": stimulus.method, "position": assignment.position, "question": response.question,
-         "label": response.label, "closeness": response.closeness, "answered_at": response.answered_at.isoformat()}
+         "label": response.label, "closeness": response.closeness,
+         "answered_at": as_utc(response.answered_at).isoformat()}
         for response, rater, assignment, stimulus, known_label in rows
     ]
 
@@ -50,7 +51,7 @@ def export_json(study_id: int, session: SessionDep, _admin: AdminDep) -> dict:
         .order_by(AttentionCheckOutcome.id)
     ).all()
     checks = [{"rater_id": o.rater_id, "platform_rater_id": pid, "check_index": o.check_index, "answer": o.answer,
-               "passed": o.passed, "answered_at": o.answered_at.isoformat()} for o, pid in outcomes]
+               "passed": o.passed, "answered_at": as_utc(o.answered_at).isoformat()} for o, pid in outcomes]
     return {"study_id": study_id, "responses": response_rows(session, study_id), "attention_checks": checks}
 
 

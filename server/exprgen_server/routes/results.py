@@ -1,8 +1,10 @@
 """Results (admin): a study's tables (accuracy, confusion, closeness, agreement; see `analysis`)."""
 
-from fastapi import APIRouter
+from typing import Literal
 
-from exprgen_server.analysis import analyse
+from fastapi import APIRouter, Query
+
+from exprgen_server.analysis import GROUPINGS, analyse
 from exprgen_server.deps import AdminDep, SessionDep
 from exprgen_server.routes.exports import response_rows
 from exprgen_server.routes.studies import get_study
@@ -11,6 +13,9 @@ router = APIRouter(prefix="/studies/{study_id}/results", tags=["results"])
 
 
 @router.get("")
-def study_results(study_id: int, session: SessionDep, _admin: AdminDep) -> dict:
+def study_results(study_id: int, session: SessionDep, _admin: AdminDep,
+                  by: Literal[GROUPINGS] = Query("known", description=(  # type: ignore[valid-type]
+                      "each stimulus's class: its known label, or the expression most raters saw in the person"))
+                  ) -> dict:
     get_study(session, study_id)
-    return {"study_id": study_id, **analyse(response_rows(session, study_id))}
+    return {"study_id": study_id, **analyse(response_rows(session, study_id), by)}

@@ -49,11 +49,15 @@ def session_reply(study: StudyPublic, token: str | None, *, resumed: bool = Fals
 @router.post("", status_code=201, response_model=SessionOut)
 def start_session(study_id: int, body: SessionStart, session: SessionDep, request: Request) -> HTTPResponse:
     public = read_public_study(session, study_id)
+    token = body.session_key or secrets.token_urlsafe(32)
+    # A paused study lets its running sessions go on (a reloaded page resumes); a closed one takes no answers.
+    if (body.session_key and not body.preview and public.status != "closed"
+            and resumed_session(session, study_id, body, token)):
+        return session_reply(public, token, resumed=True)
+    if public.status != "open":
+        raise HTTPException(409, public.notice)
     if body.preview:  # nothing stored: the worker has not accepted the HIT yet
         return session_reply(public, token=None)
-    token = body.session_key or secrets.token_urlsafe(32)
-    if body.session_key and resumed_session(session, study_id, body, token):
-        return session_reply(public, token, resumed=True)
     client = request.client.host if request.client else "unknown"
     retry_after = request.app.state.session_start_limiter.retry_after(client)
     if retry_after is not None:

@@ -66,6 +66,9 @@ def upload_stimuli(
     known_label: Annotated[str | None, Form(description="the expression, for an image from a labelled set")] = None,
 ) -> UploadOut:
     study = get_study(session, study_id)
+    if study.status == "closed":
+        raise HTTPException(409, f"Study {study_id} is closed: it takes no new stimuli. Open it again first "
+                                 f"(`exprgen study open {study_id}`, or PATCH it with status open).")
     if known_label is not None and known_label not in EXPRESSIONS:
         raise invalid("known_label", f"{known_label!r} is not one of {', '.join(EXPRESSIONS)}")
     consent_record = parse_json_field("consent", consent, TypeAdapter(Consent))

@@ -1,13 +1,25 @@
-"""Studies: create and monitor (admin), and what a rater may read of one before joining."""
+"""Studies: create, list, monitor, open, pause and close (admin), and what a rater may read of one before
+joining."""
 
-from fastapi import APIRouter, HTTPException
+from urllib.parse import urlencode
+
+from fastapi import APIRouter, HTTPException, Request
 from sqlalchemy import bindparam, func, select
 
 from exprgen_server.db import begin_write
 from exprgen_server.deps import AdminDep, SessionDep
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.models import RATER_STATUSES, Assignment, HumanImage, Rater, Response, Stimulus, Study
-from exprgen_server.schemas import Monitor, StimulusOut, StudyCreate, StudyOut, StudyPublic
+from exprgen_server.schemas import (
+    Monitor,
+    StimulusOut,
+    StudyCreate,
+    StudyLinks,
+    StudyOut,
+    StudyPublic,
+    StudyStatusChange,
+    StudySummary,
+)
 
 router = APIRouter(prefix="/studies", tags=["studies"])
 
@@ -41,18 +53,52 @@ def stimuli_out(session, study_id: int) -> list[StimulusOut]:
     ]
 
 
+def study_links(request: Request, study_id: int) -> StudyLinks:
+    """The rater page's address for each platform, on the server as this request reached it."""
+    page = f"{str(request.base_url).rstrip('/')}/rate.html?study={study_id}"
+    # Prolific's placeholders keep their braces and percent signs: Prolific replaces them as written.
+    prolific = "&".join(f"{name}={{{{%{name}%}}}}" for name in ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID"))
+    return StudyLinks(prolific=f"{page}&{prolific}", mturk=page,
+                      direct=f"{page}&{urlencode({'participant': 'PARTICIPANT'})}")
+
+
+def study_out(study: Study, request: Request) -> StudyOut:
+    return StudyOut.model_validate({
+        **{name: getattr(study, name) for name in StudyOut.model_fields if name != "links"},
+        "links": study_links(request, study.id)})
+
+
+def ratings_completed(stimuli: list[StimulusOut], per_stimulus: int) -> int:
+    return sum(min(s.completed_count, per_stimulus) for s in stimuli)
+
+
 @router.post("", status_code=201, response_model=StudyOut)
-def create_study(body: StudyCreate, session: SessionDep, _admin: AdminDep) -> Study:
+def create_study(body: StudyCreate, session: SessionDep, _admin: AdminDep, request: Request) -> StudyOut:
     begin_write(session)
     study = Study(**body.model_dump(exclude={"attention_checks"}),
                   attention_checks=[check.model_dump() for check in body.attention_checks])
     session.add(study)
     session.commit()
-    return study
+    return study_out(study, request)
+
+
+@router.get("", response_model=list[StudySummary])
+def list_studies(session: SessionDep, _admin: AdminDep) -> list[StudySummary]:
+    """Every study, newest first, with how far its ratings have come."""
+    raters = dict(session.execute(select(Rater.study_id, func.count()).group_by(Rater.study_id)).all())
+    summaries = []
+    for study in session.scalars(select(Study).order_by(Study.id.desc())):
+        stimuli = stimuli_out(session, study.id)
+        summaries.append(StudySummary(
+            id=study.id, title=study.title, status=study.status, created_at=study.created_at,
+            stimuli=len(stimuli), raters=raters.get(study.id, 0),
+            ratings_needed=len(stimuli) * study.ratings_per_stimulus,
+            ratings_completed=ratings_completed(stimuli, study.ratings_per_stimulus)))
+    return summaries
 
 
 @router.get("/{study_id}", response_model=Monitor)
-def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep) -> Monitor:
+def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep, request: Request) -> Monitor:
     study = get_study(session, study_id)
     stimuli = stimuli_out(session, study_id)
     statuses = dict(session.execute(
@@ -63,16 +109,31 @@ def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep) -> Monit
         .where(Rater.study_id == study_id)
     )
     return Monitor(
-        study=StudyOut.model_validate(study, from_attributes=True),
+        study=study_out(study, request),
         stimuli=stimuli,
         raters={status: statuses.get(status, 0) for status in RATER_STATUSES},
         responses=responses,
         ratings_needed=len(stimuli) * study.ratings_per_stimulus,
-        ratings_completed=sum(min(s.completed_count, study.ratings_per_stimulus) for s in stimuli),
+        ratings_completed=ratings_completed(stimuli, study.ratings_per_stimulus),
     )
 
 
-PUBLIC_STUDY = select(Study.id, Study.title, Study.instructions, Study.consent_text).where(
+@router.patch("/{study_id}", response_model=StudyOut)
+def change_study_status(study_id: int, body: StudyStatusChange, session: SessionDep, _admin: AdminDep,
+                        request: Request) -> StudyOut:
+    """Open, pause or close the study (any of them from any other: a closed study can be opened again)."""
+    begin_write(session)
+    study = get_study(session, study_id)
+    study.status = body.status
+    session.commit()
+    return study_out(study, request)
+
+
+NOT_OPEN = {
+    "paused": "This study is paused: it takes no new participants just now. Please try again later.",
+    "closed": "This study has closed: it takes no new participants. Thank you for your interest.",
+}
+PUBLIC_STUDY = select(Study.id, Study.title, Study.instructions, Study.consent_text, Study.status).where(
     Study.id == bindparam("study_id"))
 
 
@@ -81,7 +142,7 @@ def read_public_study(session, study_id: int) -> StudyPublic:
     row = session.execute(PUBLIC_STUDY, {"study_id": study_id}).one_or_none()
     if row is None:
         raise HTTPException(404, f"No study {study_id}.")
-    return StudyPublic(**row._mapping, expressions=list(EXPRESSIONS))
+    return StudyPublic(**row._mapping, notice=NOT_OPEN.get(row.status), expressions=list(EXPRESSIONS))
 
 
 @router.get("/{study_id}/public", response_model=StudyPublic)

@@ -2,9 +2,14 @@
 dependency of this project.
 
     server = StudyServer("http://127.0.0.1:8000", token)
+    server.create_study(settings)    # the new study, with its platform links
+    server.studies()                 # every study, newest first
     server.study(3)                  # the study's monitor; StudyServerError when it cannot be had
+    server.set_status(3, "paused")   # open, paused or closed
     server.upload_stimuli(3, stimuli, consent, source="photo.jpg", known_label="joy")
                                      # the server's reply: {"human_image_id", "stimuli": [...]}
+    server.results(3, by="majority") # the tables of the results page
+    server.export(3, "csv")          # every response, as the file's bytes
 """
 
 from __future__ import annotations
@@ -15,7 +20,7 @@ import urllib.request
 import uuid
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
-from urllib.parse import urlsplit
+from urllib.parse import urlencode, urlsplit
 
 from exprgen_core.errors import UserError
 
@@ -28,7 +33,7 @@ TIMEOUT_S = 120  # an upload is a few MB to a server that decodes and checks eve
 FIXES = {
     401: "check --token-file or EXPRGEN_ADMIN_TOKEN against the server's EXPRGEN_ADMIN_TOKEN",
     403: "the server's admin API is off until EXPRGEN_ADMIN_TOKEN is set there",
-    404: "check --study (create the study first with POST /api/studies)",
+    404: "check the study's id (`exprgen study list` lists them; `exprgen study create` makes one)",
 }
 
 
@@ -86,8 +91,25 @@ class StudyServer:
         self.url = url.rstrip("/")
         self._token = token
 
+    def create_study(self, settings: dict) -> dict:
+        return self._request("POST", "/api/studies", json.dumps(settings).encode(), "application/json")
+
+    def studies(self) -> list[dict]:
+        return self._request("GET", "/api/studies")
+
     def study(self, study_id: int) -> dict:
         return self._request("GET", f"/api/studies/{study_id}")
+
+    def set_status(self, study_id: int, status: str) -> dict:
+        return self._request("PATCH", f"/api/studies/{study_id}", json.dumps({"status": status}).encode(),
+                             "application/json")
+
+    def results(self, study_id: int, by: str = "known") -> dict:
+        return self._request("GET", f"/api/studies/{study_id}/results?{urlencode({'by': by})}")
+
+    def export(self, study_id: int, format: str) -> bytes:
+        """Every response of the study as the server's CSV or JSON file."""
+        return self._request("GET", f"/api/studies/{study_id}/responses.{format}", raw=True)
 
     def upload_stimuli(self, study_id: int, stimuli: Stimuli, consent: dict, source: str,
                        known_label: str | None = None) -> dict:
@@ -102,14 +124,16 @@ class StudyServer:
         body, content_type = multipart(fields, files)
         return self._request("POST", f"/api/studies/{study_id}/stimuli", body, content_type)
 
-    def _request(self, method: str, path: str, body: bytes | None = None, content_type: str | None = None) -> dict:
-        headers = {"Authorization": f"Bearer {self._token}", "Accept": "application/json"}
+    def _request(self, method: str, path: str, body: bytes | None = None, content_type: str | None = None,
+                 raw: bool = False):
+        headers = {"Authorization": f"Bearer {self._token}", "Accept": "*/*" if raw else "application/json"}
         if content_type:
             headers["Content-Type"] = content_type
         request = urllib.request.Request(self.url + path, data=body, method=method, headers=headers)
         try:
             with urllib.request.urlopen(request, timeout=TIMEOUT_S) as response:
-                return json.loads(response.read())
+                data = response.read()
+                return data if raw else json.loads(data)
         except urllib.error.HTTPError as error:
             fix = FIXES.get(error.code)
             raise StudyServerError(f"{method} {path} refused ({error.code}): {server_message(error.read())}"

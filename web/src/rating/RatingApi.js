@@ -71,13 +71,27 @@ export class RatingApi {
    * @returns {Promise<{preview: boolean, resumed: boolean}>}
    */
   async start(params) {
-    const storageKey = `exprgen-rater-${this.studyId}-${JSON.stringify(params)}`;
+    const storageKey = this.#sessionStorageKey(params);
     const sessionKey = this.#storage?.getItem(storageKey) ?? RatingApi.drawSessionKey();
     this.#storage?.setItem(storageKey, sessionKey);
     const reply = await this.#request('POST', `/api/studies/${this.studyId}/sessions`,
       { consent: true, ...params, session_key: sessionKey });
     if (!reply.preview) this.token = reply.token;
     return { preview: reply.preview, resumed: Boolean(reply.resumed) };
+  }
+
+  /**
+   * Whether this tab started a session with these parameters (a reload, which a paused study lets go on).
+   *
+   * @param {Object<string, string>} params - The platform's parameters, as in the link.
+   * @returns {boolean}
+   */
+  hasSession(params) {
+    return (this.#storage?.getItem(this.#sessionStorageKey(params)) ?? null) !== null;
+  }
+
+  #sessionStorageKey(params) {
+    return `exprgen-rater-${this.studyId}-${JSON.stringify(params)}`;
   }
 
   /**

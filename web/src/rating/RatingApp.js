@@ -83,6 +83,10 @@ export class RatingApp {
       this.#message(`This study cannot be opened: ${error.message.replace('RatingApi: ', '')}`);
       return;
     }
+    if (study.notice && !this.api.hasSession(this.params)) { // paused or closed: no new participant
+      this.#message(study.notice);
+      return;
+    }
     const title = document.createElement('h1');
     title.textContent = study.title;
     const text = document.createElement('p');
