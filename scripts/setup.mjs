@@ -236,9 +236,11 @@ function test() {
     {
       name: 'python (pytest)',
       command: VENV_PYTHON,
-      args: ['-m', 'pytest', '--durations=15'],
-      // pytest exits 5 when it collected no test: that is a failure here. --durations: the slowest tests, so
-      // the suite's time is visible where it is spent.
+      args: ['-m', 'pytest', '-n', '2', '--dist', 'loadgroup', '--durations=15'],
+      // pytest exits 5 when it collected no test: that is a failure here. Two processes (pytest-xdist): the
+      // quick training runs (one xdist_group, in one process) take two threads while most other tests, which
+      // wait on servers and subprocesses, use about one core. --durations: the slowest tests, so the suite's
+      // time is visible where it is spent.
     },
     {
       name: 'web units (vitest)',

@@ -17,6 +17,7 @@ from exprgen_server.ratelimit import RateLimiter
 from exprgen_server.routes import answers, exports, health, raters, results, sessions, stimuli, studies, tasks
 from exprgen_server.security_headers import FILE_HEADERS, PAGE_HEADERS, ApiHeaders
 from exprgen_server.static import CROSS_ORIGIN_ISOLATION, StaticFolder
+from exprgen_server.supervision import die_with_parent
 from exprgen_server.validation import validation_error_reply
 
 logger = logging.getLogger("exprgen_server")
@@ -104,5 +105,6 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
 def __getattr__(name: str):
     """`exprgen_server.main:app` for uvicorn, built on first use (importing this module stays cheap)."""
     if name == "app":
+        die_with_parent()  # a worker of `exprgen serve --workers N`: not one that outlives its supervisor
         return create_app(get_settings(), freeze_after_start=True)
     raise AttributeError(name)

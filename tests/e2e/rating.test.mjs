@@ -1,15 +1,17 @@
-// The rater's page in Chromium against the real server (`exprgen serve` over a fresh SQLite database): a
-// whole Prolific session from consent to the completion code and the redirect, on a phone-sized screen,
-// answered with clicks and with the number keys; then the answers are checked on the server.
+// A whole study against the real server (`exprgen serve` over a fresh SQLite database): created with
+// `exprgen study create` from the template, one Prolific session in Chromium's rater page from consent to the
+// completion code and the redirect, on a phone-sized screen, answered with clicks and with the number keys;
+// then the answers checked in `exprgen study export` and `exprgen study results` and on the results page.
 import assert from 'node:assert/strict';
-import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { execFileSync } from 'node:child_process';
+import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { after, before, test } from 'node:test';
 import { crc32, deflateSync } from 'node:zlib';
 import { chromium } from 'playwright-core';
 
-import { CHROMIUM, CHROMIUM_ARGS, startServer } from './harness.mjs';
+import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, startServer } from './harness.mjs';
 
 const ADMIN_TOKEN = 'e2e-admin-token-0123456789abcdef';
 const ADMIN = { Authorization: `Bearer ${ADMIN_TOKEN}` };
@@ -53,6 +55,16 @@ async function api(method, path, body) {
   return reply;
 }
 
+/** `exprgen study ACTION ...` against the test server, with the admin token from a file; its output. */
+function studyCli(...args) {
+  const tokenFile = join(databaseDir, 'admin.token');
+  writeFileSync(tokenFile, ADMIN_TOKEN);
+  const env = { ...process.env };
+  delete env.EXPRGEN_ADMIN_TOKEN;
+  return execFileSync(EXPRGEN, ['study', ...args, '--server', origin, '--token-file', tokenFile],
+    { encoding: 'utf8', env });
+}
+
 before(async () => {
   databaseDir = mkdtempSync(join(tmpdir(), 'exprgen-rating-e2e-'));
   server = await startServer({
@@ -70,11 +82,16 @@ after(async () => {
 });
 
 test('a whole Prolific session on a phone: consent, instructions, every question, a reload, code, redirect', async () => {
-  const study = await api('POST', '/api/studies', {
+  const settings = Object.entries({
     title: 'E2E study', instructions: 'Pick what you see.', consent_text: 'I agree to take part in this test.',
-    ratings_per_stimulus: 1, stimuli_per_rater: 2, attention_check_every: 1,
-    attention_checks: [{ prompt: 'Please select surprise.', answer: 'surprise' }], completion_code: CODE,
-  });
+    ratings_per_stimulus: 1, stimuli_per_rater: 2, attention_check_every: 1, completion_code: CODE,
+    prompt: 'Please select surprise.',
+  }).reduce((text, [name, value]) => text.replace(new RegExp(`^${name} = .*$`, 'm'), `${name} = ${JSON.stringify(value)}`),
+    execFileSync(EXPRGEN, ['study', 'template'], { encoding: 'utf8' }));
+  writeFileSync(join(databaseDir, 'study.toml'), settings);
+  const created = studyCli('create', join(databaseDir, 'study.toml'));
+  const study = { id: Number(/^study (\d+) created \(open\)/.exec(created)[1]) };
+  assert.match(created, new RegExp(`Prolific: ${origin}/rate.html\\?study=${study.id}&PROLIFIC_PID=`));
   const form = new FormData();
   form.append('human_image', new Blob([png(32, [220, 180, 150])], { type: 'image/png' }), 'face.png');
   form.append('renders', new Blob([png(32, [40, 90, 200])], { type: 'image/png' }), 'exprgen.png');
@@ -162,6 +179,12 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   ]);
   assert.ok(exported.responses.every((r) => r.platform_rater_id === 'e2erater' && !r.excluded));
   assert.deepEqual(exported.attention_checks.map((c) => c.passed), [true]);
+  // The same answers through the terminal: the export's file and Table 2's row for anger.
+  studyCli('export', String(study.id), '--out', join(databaseDir, 'answers.csv'));
+  const csvRows = readFileSync(join(databaseDir, 'answers.csv'), 'utf8').trim().split('\n');
+  assert.equal(csvRows.length, 1 + 6);
+  assert.ok(csvRows.slice(1).every((row) => row.includes(',e2erater,') && row.includes(',anger,')), csvRows.join('\n'));
+  assert.match(studyCli('results', String(study.id)), /^ {2}anger +100% \(2\/2\) +0% \(0\/1\) +0% \(0\/1\)$/m);
 
   // The results page draws those answers and downloads the exports.
   // One context for the researcher's visits: what the page keeps on this device is shared by its tabs.

@@ -1,6 +1,7 @@
 """Fixtures shared by the Python tests."""
 
 import json
+import os
 import shutil
 import socket
 import subprocess
@@ -8,6 +9,11 @@ import sys
 from pathlib import Path
 
 import pytest
+
+# NumPy's BLAS on one thread in the test processes: their matrices are small, and `npm test` runs two pytest
+# processes beside training runs, where BLAS threads that spin for work only take the cores from them (a morph
+# of two faces, hundreds of small solves, took twice as long beside a training run with two BLAS threads).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
 def pytest_configure(config):
@@ -37,8 +43,8 @@ def exprgen_command() -> list[str]:
 def quick_hcnn_run(tmp_path_factory, exprgen_command) -> Path:
     """One `exprgen train hcnn --quick` run's checkpoint, shared by the HCNN's tests and the quick pipeline's."""
     out = tmp_path_factory.mktemp("hcnn-quick")
-    # Two threads: the suite runs nothing else meanwhile (one thread takes 1.5 minutes on a CPU without native
-    # bfloat16).
+    # Two threads (one takes 1.5 minutes on a CPU without native bfloat16): beside them, `npm test`'s other
+    # pytest process runs tests that mostly wait.
     result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "2", "--out", str(out)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]

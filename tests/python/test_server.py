@@ -6,6 +6,7 @@ import hashlib
 import http.client
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -669,3 +670,54 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
         except subprocess.TimeoutExpired:
             server.kill()
             server.wait()
+
+
+def start_serve(command: list[str], env: dict, port: int) -> subprocess.Popen:
+    """`command` (an `exprgen serve`) started, once it answers /api/health on `port`."""
+    server = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    deadline = time.monotonic() + 30
+    while True:
+        assert server.poll() is None, f"exprgen serve exited:\n{server.stdout.read()}"
+        try:
+            connection = http.client.HTTPConnection("127.0.0.1", port, timeout=5)
+            connection.request("GET", "/api/health")
+            if connection.getresponse().status == 200:
+                return server
+        except OSError:
+            pass
+        finally:
+            connection.close()
+        assert time.monotonic() < deadline, "exprgen serve did not answer within 30 s"
+        time.sleep(0.1)
+
+
+def test_workers_end_with_a_killed_supervisor_and_the_server_restarts_at_once(site, free_port, exprgen_command):
+    env = {**os.environ, "EXPRGEN_MODELS_DIR": str(site.models), "EXPRGEN_WEB_DIST_DIR": str(site.dist),
+           "DATABASE_URL": f"sqlite:///{site.root / 'serve' / 'db.sqlite3'}"}
+    command = [*exprgen_command, "serve", "--host", "127.0.0.1", "--port", str(free_port), "--workers", "2"]
+    server = start_serve(command, env, free_port)
+    commands = {pid: Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace")
+                for pid in child_processes(server.pid)}
+    workers = [pid for pid, line in commands.items()
+               if "multiprocessing.spawn" in line and "resource_tracker" not in line]
+    assert len(workers) == 2, workers
+
+    def running(pid: int) -> bool:
+        try:
+            return Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()[0] != "Z"
+        except OSError:
+            return False
+
+    try:
+        server.kill()  # SIGKILL: the supervisor cannot stop its workers itself
+        server.wait()
+        deadline = time.monotonic() + 15
+        while any(map(running, workers)):
+            assert time.monotonic() < deadline, "the workers outlived their supervisor by 15 s"
+            time.sleep(0.1)
+        again = start_serve(command, env, free_port)  # the port is free: no "address already in use"
+        again.terminate()
+        again.wait(timeout=10)
+    finally:
+        for pid in filter(running, workers):
+            os.kill(pid, signal.SIGKILL)

@@ -19,6 +19,9 @@ from exprgen.stages.fcnn import FcnnTrainConfig, Side, triplet_masks
 from exprgen.stages.inputs import sure_classes
 from exprgen.stages.pipeline import PipelineConfig
 
+# One process of `pytest -n 2` takes every test of the quick training runs, which they share (conftest.py).
+pytestmark = pytest.mark.xdist_group("quick-training")
+
 
 @pytest.fixture(scope="module")
 def quick_pipeline(tmp_path_factory, exprgen_command, quick_hcnn_run):
@@ -30,7 +33,7 @@ def quick_pipeline(tmp_path_factory, exprgen_command, quick_hcnn_run):
     runs = root / "runs"
     (runs / "hcnn").mkdir(parents=True)
     shutil.copy(quick_hcnn_run, runs / "hcnn" / "last.pt")
-    # Two threads: the suite runs nothing else meanwhile.
+    # Two threads, as the HCNN's quick run (conftest.py).
     result = subprocess.run([*exprgen_command, "train", "all", "--quick", "--threads", "2", "--runs", str(runs),
                              "--models-dir", str(models)], capture_output=True, text=True, timeout=1500)
     assert result.returncode == 0, result.stderr[-3000:]

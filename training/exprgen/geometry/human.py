@@ -10,6 +10,7 @@ region of interest is 1.5 times the detector's box) follows from the crop's side
     points = face_set_points("fer2013-train")    # the same for a data set, cached under var/data
 """
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -104,14 +105,23 @@ class CropLandmarker:
         self.close()
 
 
-def crop_points(crops: np.ndarray, models_dir: Path = MODELS_DIR) -> np.ndarray:
+def crop_points(crops: np.ndarray, models_dir: Path = MODELS_DIR, threads: int = 1) -> np.ndarray:
     """(N, S, S) gray or (N, S, S, 3) RGB uint8 aligned crops -> (N, 24, 2) points in LANDMARKS order, crop
-    pixels. One thread, as the machine is shared; a progress bar from PROGRESS_FROM crops on."""
+    pixels. `threads` face meshes of one onnxruntime thread each, on contiguous shares of the crops (one by
+    default, as the machine is often shared); a progress bar from PROGRESS_FROM crops on."""
     points = np.empty((len(crops), len(LANDMARKS), 2))
-    with CropLandmarker(threads=1, models_dir=models_dir) as landmarker:
-        for i, crop in enumerate(tqdm(crops, desc="face mesh", unit=" faces", leave=False,
-                                      disable=len(crops) < PROGRESS_FROM)):
-            points[i] = human_points(landmarker.landmarks(crop))
+    shares = np.array_split(np.arange(len(crops)), max(1, min(threads, len(crops))))
+    with tqdm(total=len(crops), desc="face mesh", unit=" faces", leave=False,
+              disable=len(crops) < PROGRESS_FROM) as progress:
+        def measure(indices: np.ndarray) -> None:
+            # onnxruntime lets go of the GIL while it runs, so the threads' meshes run side by side.
+            with CropLandmarker(threads=1, models_dir=models_dir) as landmarker:
+                for i in indices:
+                    points[i] = human_points(landmarker.landmarks(crops[i]))
+                    progress.update()
+
+        with ThreadPoolExecutor(len(shares)) as pool:
+            list(pool.map(measure, shares))  # list(): a share's exception is raised here
     return points
 
 

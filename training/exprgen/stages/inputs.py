@@ -215,6 +215,7 @@ def _with_geometry(humans: HumanImages, cache: Path) -> HumanImages:
         with np.load(cache) as cached:
             if str(cached["key"]) == key:
                 return replace(humans, features=cached["features"])
-    features = geometric_features(crop_points(humans.images))
+    # As many meshes as the training has threads: nothing else runs while the stages prepare their data.
+    features = geometric_features(crop_points(humans.images, threads=torch.get_num_threads()))
     save_npz(cache, key=key, features=features)
     return replace(humans, features=features)
