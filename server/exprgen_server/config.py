@@ -26,8 +26,9 @@ class Settings(BaseSettings):
     models_dir: Path = Field(MODELS_DIR, validation_alias="EXPRGEN_MODELS_DIR")
     web_dist_dir: Path = Field(WEB_DIST_DIR, validation_alias="EXPRGEN_WEB_DIST_DIR")
     database_url: str = Field(f"sqlite:///{DEFAULT_DATABASE_PATH}", validation_alias="DATABASE_URL")
-    # SQLite only: "normal" or "full"; what each keeps after a power cut is in db.create_db_engine.
-    sqlite_synchronous: Literal["normal", "full"] = Field("normal", validation_alias="EXPRGEN_SQLITE_SYNCHRONOUS")
+    # SQLite only: "full" (an acknowledged answer survives a power cut) or "normal" (it survives the server being
+    # killed, not a power cut); db.create_db_engine says what each keeps and costs.
+    sqlite_synchronous: Literal["normal", "full"] = Field("full", validation_alias="EXPRGEN_SQLITE_SYNCHRONOUS")
     environment: Literal["development", "production"] = Field("development", validation_alias="EXPRGEN_ENV")
     # The admin API's bearer token. Empty (the default) disables the admin API; production refuses to start
     # without one of at least MIN_ADMIN_TOKEN_LENGTH characters.

@@ -32,7 +32,7 @@ SQLITE_BUSY_TIMEOUT_MS = 5000
 WRITE = "exprgen_write"  # the execution option that makes a SQLite transaction BEGIN IMMEDIATE
 
 
-def create_db_engine(database_url: str, sqlite_synchronous: Literal["normal", "full"] = "normal") -> Engine:
+def create_db_engine(database_url: str, sqlite_synchronous: Literal["normal", "full"] = "full") -> Engine:
     """An engine for `database_url`; for a SQLite file, its folder is created first.
 
     `sqlite_synchronous` (SQLite only): "normal" syncs the WAL to disk at checkpoints, not at every commit. A

@@ -444,6 +444,7 @@ def test_sqlite_gets_wal_and_foreign_keys(tmp_path):
     with engine.connect() as connection:
         assert connection.execute(text("PRAGMA journal_mode")).scalar_one() == "wal"
         assert connection.execute(text("PRAGMA foreign_keys")).scalar_one() == 1
+        assert connection.execute(text("PRAGMA synchronous")).scalar_one() == 2  # FULL: every commit synced
     engine.dispose()
     assert (tmp_path / "new" / "folder" / "db.sqlite3").exists()
 
@@ -507,6 +508,7 @@ def test_settings_defaults_and_environment(monkeypatch):
     assert defaults.models_dir.name == "models"
     assert defaults.web_dist_dir.parts[-2:] == ("web", "dist")
     assert defaults.database_url.startswith("sqlite:///") and defaults.database_url.endswith("var/exprgen.sqlite3")
+    assert defaults.sqlite_synchronous == "full"  # an acknowledged answer survives a power cut
 
     monkeypatch.setenv("HOST", "0.0.0.0")
     monkeypatch.setenv("PORT", "9123")
