@@ -7,14 +7,16 @@ For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/
    THINK is 4 s by default: looking at a face or a character and picking one of seven expressions, or a
    closeness from 1 to 5; `--think 2` is the stress case of raters clicking through twice as fast.
    Prints p50/p99 latency of the requests, requests per second, and errors (any reply but 200/201).
-2. Crash: the same load; after KILL_AFTER seconds the server gets SIGKILL and is started again on the same
-   port and database. Raters retry requests that got no reply, with the same idempotency key. Then every
-   answer that got a success reply must be stored exactly once.
+2. Crash: the same load; after KILL_AFTER seconds a process of the first server gets SIGKILL (--kill: its main
+   process, then started again on the same port and database at once; one of its --workers, which uvicorn's
+   supervisor replaces; or all of them, then started again). Raters retry requests that got no reply, with
+   the same idempotency key. Then every answer that got a success reply must be stored exactly once.
 Bounded: at most --raters raters (default 500) and --time-limit seconds per run (default 300).
 
     .venv/bin/python benchmarks/ratings_load.py [--raters 500] [--think 4] [--backends sqlite,postgresql]
-        [--servers 2]  (server processes over one database, as `exprgen serve --workers 2` runs them, requests
-                        spread over them in turn; the crash kills one of them)
+        [--servers 2]  (server processes over one database, requests spread over them in turn)
+        [--workers 2]  (each server is `exprgen serve --workers 2`)  [--kill main|worker|all]
+        [--phases load,crash]
 """
 
 import argparse
@@ -67,9 +69,10 @@ def free_port() -> int:
 class Server:
     """`exprgen serve` on 127.0.0.1:port over database_url; can be killed and started again."""
 
-    def __init__(self, database_url: str, port: int, log: Path) -> None:
+    def __init__(self, database_url: str, port: int, log: Path, workers: int = 1) -> None:
         self.port = port
         self.log = log
+        self.workers = workers
         self.env = {**os.environ, "DATABASE_URL": database_url, "EXPRGEN_ADMIN_TOKEN": ADMIN_TOKEN,
                     "EXPRGEN_RATER_REQUESTS_PER_MINUTE": "600",
                     "EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE": "100000"}  # every rater comes from 127.0.0.1
@@ -78,7 +81,8 @@ class Server:
     def start(self) -> None:
         exprgen = Path(sys.executable).parent / "exprgen"
         self.process = subprocess.Popen(
-            [str(exprgen), "serve", "--host", "127.0.0.1", "--port", str(self.port)], env=self.env,
+            [str(exprgen), "serve", "--host", "127.0.0.1", "--port", str(self.port), "--workers", str(self.workers)],
+            env=self.env,
             stdout=subprocess.DEVNULL, stderr=self.log.open("ab"))
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
@@ -91,9 +95,35 @@ class Server:
                 time.sleep(0.1)
         sys.exit("ratings_load.py: exprgen serve did not answer within 60 s")
 
-    def kill(self) -> None:
+    def worker_pids(self) -> list[int]:
+        """The worker processes of `--workers N` (uvicorn's, multiprocessing children of the main process)."""
+        pids = []
+        for stat in Path("/proc").glob("[0-9]*/stat"):
+            try:
+                parent = int(stat.read_text().rpartition(")")[2].split()[1])
+                line = (stat.parent / "cmdline").read_bytes().decode(errors="replace")
+            except OSError:
+                continue
+            if parent == self.process.pid and "multiprocessing.spawn" in line and "resource_tracker" not in line:
+                pids.append(int(stat.parent.name))
+        return pids
+
+    def kill(self, what: str = "main") -> None:
+        """SIGKILL of the main process, of one worker, or of all; waits until the killed processes are gone."""
+        if what == "worker":
+            os.kill(self.worker_pids()[0], signal.SIGKILL)
+            return
+        workers = self.worker_pids()
+        for pid in workers if what == "all" else []:
+            os.kill(pid, signal.SIGKILL)
         self.process.send_signal(signal.SIGKILL)
         self.process.wait()
+        deadline = time.monotonic() + 15  # a main process's workers end with it (exprgen_server.supervision)
+        while any(Path(f"/proc/{pid}").exists() and "Z" not in Path(f"/proc/{pid}/stat").read_text().split()[2]
+                  for pid in workers):
+            if time.monotonic() > deadline:
+                sys.exit(f"ratings_load.py: workers {workers} outlived their killed main process by 15 s")
+            time.sleep(0.05)
 
     def stop(self) -> None:
         if self.process and self.process.poll() is None:
@@ -243,8 +273,8 @@ def percentile(values: list[float], q: float) -> float:
 
 
 def run_backend(name: str, database_url: str, args) -> None:
-    for phase in ("load", "crash"):
-        servers = [Server(database_url, free_port(), args.log) for _ in range(args.servers)]
+    for phase in args.phases.split(","):
+        servers = [Server(database_url, free_port(), args.log, args.workers) for _ in range(args.servers)]
         try:
             for server in servers:
                 server.start()
@@ -254,10 +284,15 @@ def run_backend(name: str, database_url: str, args) -> None:
             if phase == "crash":
                 load.record_latency = False
 
+                back_after = []
+
                 async def crash_midway():
                     await asyncio.sleep(args.kill_after)
-                    await asyncio.to_thread(servers[0].kill)
-                    await asyncio.to_thread(servers[0].start)
+                    killed = time.perf_counter()
+                    await asyncio.to_thread(servers[0].kill, args.kill)
+                    if args.kill != "worker":  # uvicorn's supervisor replaces a worker itself
+                        await asyncio.to_thread(servers[0].start)
+                        back_after.append(time.perf_counter() - killed)
 
                 async def both():
                     await asyncio.gather(load.run(args.raters), crash_midway())
@@ -271,7 +306,8 @@ def run_backend(name: str, database_url: str, args) -> None:
         finally:
             for server in servers:
                 server.stop()
-        name_servers = f"{name}x{args.servers}" if args.servers > 1 else name
+        name_servers = (f"{name}x{args.servers}" if args.servers > 1 else name) + (
+            f"/w{args.workers}" if args.workers > 1 else "")
         if phase == "load":
             lat = sorted(latency for _, latency in load.latencies)
             arriving = [latency for sent, latency in load.latencies if sent < args.ramp]
@@ -289,7 +325,9 @@ def run_backend(name: str, database_url: str, args) -> None:
             counts = stored_keys(database_url)
             missing = [key for key in load.acknowledged if counts.get(key, 0) == 0]
             twice = [key for key, n in counts.items() if n > 1]
-            print(f"{name_servers:12s} crash: SIGKILL of a server after {args.kill_after:.0f} s, restarted; "
+            restarted = ("its supervisor replaced it" if args.kill == "worker" else
+                         f"restarted, answering again {back_after[0]:.1f} s after the kill")
+            print(f"{name_servers:12s} crash: SIGKILL of {args.kill} after {args.kill_after:.0f} s, {restarted}; "
                   f"{len(load.acknowledged)} acknowledged answers: {len(missing)} missing, {len(twice)} stored twice; "
                   f"{load.finished} raters finished, {load.lost_starts} lost their session start in the crash; "
                   f"errors {len(load.errors)} {load.errors[:3]}")
@@ -321,9 +359,17 @@ def main() -> None:
     parser.add_argument("--backends", default="sqlite,postgresql")
     parser.add_argument("--servers", type=int, default=1,
                         help="server processes over the one database, requests spread over them in turn")
+    parser.add_argument("--workers", type=int, default=1, help="each server's `exprgen serve --workers`")
+    parser.add_argument("--kill", choices=("main", "worker", "all"), default="main",
+                        help="what the crash run kills of the first server (worker needs --workers 2 or more)")
+    parser.add_argument("--phases", default="load,crash", help="load, crash or both (default: %(default)s)")
     args = parser.parse_args()
     if not 1 <= args.raters <= 500:
         sys.exit("ratings_load.py: --raters must be 1 to 500")
+    if args.kill == "worker" and args.workers < 2:
+        sys.exit("ratings_load.py: --kill worker needs --workers 2 or more")
+    if not set(args.phases.split(",")) <= {"load", "crash"}:
+        sys.exit(f"ratings_load.py: --phases is load, crash or load,crash, not {args.phases!r}")
     backends = args.backends.split(",")
     with tempfile.TemporaryDirectory(prefix="exprgen-load-") as folder:
         args.log = Path(folder) / "server.log"
