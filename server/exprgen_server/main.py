@@ -14,7 +14,18 @@ from exprgen_server.body_limit import BodyLimit
 from exprgen_server.config import Settings, get_settings
 from exprgen_server.db import Schema, create_db_engine, create_session_factory
 from exprgen_server.ratelimit import RateLimiter
-from exprgen_server.routes import answers, exports, health, raters, results, sessions, stimuli, studies, tasks
+from exprgen_server.routes import (
+    answers,
+    exports,
+    health,
+    raters,
+    results,
+    sessions,
+    stimuli,
+    studies,
+    tasks,
+)
+from exprgen_server.routes.unmatched import UnmatchedApi
 from exprgen_server.security_headers import FILE_HEADERS, PAGE_HEADERS, ApiHeaders
 from exprgen_server.static import CROSS_ORIGIN_ISOLATION, StaticFolder
 from exprgen_server.supervision import die_with_parent
@@ -96,6 +107,7 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
         html=True,
         missing_message=NOT_BUILT.format(dist=settings.web_dist_dir),
     )
+    app.mount("/api", UnmatchedApi(app), name="api-unmatched")  # what no router takes, before the static files
     app.mount("/models", models, name="models")
     app.mount("/embed", embed, name="embed")
     app.mount("/", web, name="web")

@@ -4,6 +4,7 @@ from datetime import datetime, timezone
 from typing import Annotated, Literal
 
 from fastapi.responses import Response
+from fastapi import Path
 from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StringConstraints, model_validator
 
 from exprgen_core.vocabulary import EXPRESSIONS, METHODS
@@ -16,6 +17,8 @@ LongText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1,
 PlatformId = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,100}$")]
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"  # Mechanical Turk's assignmentId while a worker previews
 IdempotencyKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
+# A row's id in a path: a 64-bit integer, as the databases store it (a larger one is a 422, not an overflow).
+RowId = Annotated[int, Path(ge=1, le=2**63 - 1)]
 # A time in a reply always carries its zone: SQLite gives stored times back without one (they are UTC).
 UtcTime = Annotated[datetime, AfterValidator(lambda moment: moment if moment.tzinfo else
                                              moment.replace(tzinfo=timezone.utc))]
@@ -27,6 +30,31 @@ def json_reply(body: BaseModel, status_code: int = 200) -> Response:
     `response_model` again before serializing it, a measurable share of the CPU of the raters' hot path (an
     answer, the next question). The endpoint still declares `response_model`, for the API's schema."""
     return Response(body.model_dump_json(), status_code=status_code, media_type="application/json")
+
+
+class ErrorReply(BaseModel):
+    """Every refusal: FastAPI's `detail`, a sentence (or, for a 422, where each problem is and what it is)."""
+
+    detail: str | list[dict]
+
+
+ERRORS = {
+    400: "the body is not JSON (or not a multipart form, for an upload)",
+    401: "the admin token (Authorization: Bearer) or the rater token (X-Rater-Token) is missing or wrong",
+    403: "the admin API is off: the server has no EXPRGEN_ADMIN_TOKEN",
+    404: "no such study, stimulus, rater or assignment",
+    409: "the request conflicts with what is stored (a closed or paused study, a question not asked now, a "
+         "picture the study holds already, ...)",
+    413: "the body is over its route's limit (it is refused before it is read)",
+    422: "a field is missing or out of its bounds",
+    429: "too many requests; the Retry-After header says when to try again",
+    503: "the database does not answer",
+}
+
+
+def errors(*statuses: int) -> dict[int, dict]:
+    """An endpoint's (or a router's) refusals, for its OpenAPI `responses`."""
+    return {status: {"model": ErrorReply, "description": ERRORS[status]} for status in statuses}
 
 
 class Strict(BaseModel):

@@ -315,7 +315,6 @@ def test_head(client, path):
         "/assets/app-zzz999.js",
         "/assets/",
         "/assets",
-        "/api/nope",
         "/models",
         "/models/",
         "/models/characters",
@@ -330,6 +329,17 @@ def test_unknown_paths_are_404(client, path):
     response = client.get(path)
     assert response.status_code == 404
     assert response.json() == {"detail": "Not Found"}
+
+
+def test_the_api_answers_for_its_paths_that_no_endpoint_takes(client):
+    # Not the static files' answer (which was a 503 while the app was not built): the API's own.
+    missing = client.get("/api/nope")
+    assert missing.status_code == 404 and "/api/openapi.json" in missing.json()["detail"]
+    for method in ("OPTIONS", "TRACE", "PUT", "DELETE"):
+        wrong = client.request(method, "/api/studies/3")
+        assert wrong.status_code == 405, method
+        assert wrong.headers["allow"] == "GET, HEAD, PATCH" and wrong.headers["cache-control"] == "no-store"
+    assert client.request("QUERY", "/api/health").headers["allow"] == "GET, HEAD"
 
 
 def test_other_methods(client):

@@ -13,9 +13,9 @@ from exprgen_server.ratings import (
     save,
     stored_answer,
 )
-from exprgen_server.schemas import AnswerIn, AnswerOut, json_reply
+from exprgen_server.schemas import AnswerIn, AnswerOut, errors, json_reply
 
-router = APIRouter(prefix="/answers", tags=["answers"])
+router = APIRouter(prefix="/answers", tags=["answers"], responses=errors(400, 401, 409, 413, 422, 429))
 
 
 @router.post("", response_model=AnswerOut)

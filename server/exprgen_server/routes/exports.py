@@ -9,10 +9,11 @@ from fastapi.responses import Response as HTTPResponse
 from sqlalchemy import select
 
 from exprgen_server.deps import AdminDep, SessionDep
+from exprgen_server.schemas import RowId, errors
 from exprgen_server.models import Assignment, AttentionCheckOutcome, HumanImage, Rater, Response, Stimulus, as_utc
 from exprgen_server.routes.studies import get_study
 
-router = APIRouter(prefix="/studies/{study_id}/responses", tags=["exports"])
+router = APIRouter(prefix="/studies/{study_id}/responses", tags=["exports"], responses=errors(401, 403, 404, 422))
 
 COLUMNS = ("response_id", "rater_id", "platform", "platform_rater_id", "rater_status", "excluded",
            "stimulus_id", "human_image_id", "known_label", "character", "method", "position", "question",
@@ -42,7 +43,7 @@ def response_rows(session, study_id: int) -> list[dict]:
 
 
 @router.get(".json")
-def export_json(study_id: int, session: SessionDep, _admin: AdminDep) -> dict:
+def export_json(study_id: RowId, session: SessionDep, _admin: AdminDep) -> dict:
     get_study(session, study_id)
     outcomes = session.execute(
         select(AttentionCheckOutcome, Rater.platform_rater_id)
@@ -55,8 +56,9 @@ def export_json(study_id: int, session: SessionDep, _admin: AdminDep) -> dict:
     return {"study_id": study_id, "responses": response_rows(session, study_id), "attention_checks": checks}
 
 
-@router.get(".csv")
-def export_csv(study_id: int, session: SessionDep, _admin: AdminDep) -> HTTPResponse:
+@router.get(".csv", response_class=HTTPResponse,
+            responses={200: {"content": {"text/csv": {}}, "description": "every response, one row each"}})
+def export_csv(study_id: RowId, session: SessionDep, _admin: AdminDep) -> HTTPResponse:
     get_study(session, study_id)
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=COLUMNS, lineterminator="\n")

@@ -9,7 +9,8 @@ from exprgen_server.db import ping
 router = APIRouter()
 
 
-@router.get("/health")
+@router.get("/health", responses={503: {"description": "the database cannot be reached", "content": {
+    "application/json": {"example": {"status": "error", "database": "unreachable", "detail": "..."}}}}})
 def health(request: Request):
     try:
         ping(request.app.state.engine)

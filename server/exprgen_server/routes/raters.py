@@ -6,15 +6,16 @@ from fastapi import APIRouter, HTTPException
 from sqlalchemy import delete, func, select
 
 from exprgen_server.deps import AdminDep, SessionDep
+from exprgen_server.schemas import RowId, errors
 from exprgen_server.models import Rater, Response
 from exprgen_server.ratings import lock_rater, release_assignments
 from exprgen_server.routes.studies import get_study
 
-router = APIRouter(prefix="/studies/{study_id}/raters", tags=["raters"])
+router = APIRouter(prefix="/studies/{study_id}/raters", tags=["raters"], responses=errors(401, 403, 404, 422))
 
 
 @router.delete("/{platform}/{platform_rater_id}")
-def delete_rater(study_id: int, platform: Literal["prolific", "mturk", "direct"], platform_rater_id: str,
+def delete_rater(study_id: RowId, platform: Literal["prolific", "mturk", "direct"], platform_rater_id: str,
                  session: SessionDep, _admin: AdminDep) -> dict:
     get_study(session, study_id)
     rater_id = session.scalar(select(Rater.id).where(

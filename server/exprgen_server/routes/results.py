@@ -6,14 +6,15 @@ from fastapi import APIRouter, Query
 
 from exprgen_server.analysis import GROUPINGS, analyse
 from exprgen_server.deps import AdminDep, SessionDep
+from exprgen_server.schemas import RowId, errors
 from exprgen_server.routes.exports import response_rows
 from exprgen_server.routes.studies import get_study
 
-router = APIRouter(prefix="/studies/{study_id}/results", tags=["results"])
+router = APIRouter(prefix="/studies/{study_id}/results", tags=["results"], responses=errors(401, 403, 404, 422))
 
 
 @router.get("")
-def study_results(study_id: int, session: SessionDep, _admin: AdminDep,
+def study_results(study_id: RowId, session: SessionDep, _admin: AdminDep,
                   by: Literal[GROUPINGS] = Query("known", description=(  # type: ignore[valid-type]
                       "each stimulus's class: its known label, or the expression most raters saw in the person"))
                   ) -> dict:

@@ -19,9 +19,10 @@ from exprgen_server.deps import SessionDep, hash_token
 from exprgen_server.models import Rater, utc_now
 from exprgen_server.ratings import draw_order_seed
 from exprgen_server.routes.studies import read_public_study
-from exprgen_server.schemas import SessionOut, SessionStart, StudyPublic, json_reply
+from exprgen_server.schemas import RowId, SessionOut, SessionStart, StudyPublic, errors, json_reply
 
-router = APIRouter(prefix="/studies/{study_id}/sessions", tags=["sessions"])
+router = APIRouter(prefix="/studies/{study_id}/sessions", tags=["sessions"],
+                   responses=errors(400, 404, 409, 413, 422, 429))
 
 ALREADY_STARTED = ("This participant has already started this study (each may take it once); continue in the "
                    "browser tab where you started.")
@@ -47,7 +48,7 @@ def session_reply(study: StudyPublic, token: str | None, *, resumed: bool = Fals
 
 
 @router.post("", status_code=201, response_model=SessionOut)
-def start_session(study_id: int, body: SessionStart, session: SessionDep, request: Request) -> HTTPResponse:
+def start_session(study_id: RowId, body: SessionStart, session: SessionDep, request: Request) -> HTTPResponse:
     public = read_public_study(session, study_id)
     token = body.session_key or secrets.token_urlsafe(32)
     # A paused study lets its running sessions go on (a reloaded page resumes); a closed one takes no answers.

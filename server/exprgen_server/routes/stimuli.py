@@ -18,10 +18,11 @@ from exprgen_server.deps import AdminDep, SessionDep, SettingsDep
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.models import HumanImage, Image, Stimulus
 from exprgen_server.routes.studies import get_study, stimuli_out
-from exprgen_server.schemas import Consent, RenderInfo, UploadOut
+from exprgen_server.schemas import Consent, RenderInfo, RowId, UploadOut, errors
 from exprgen_server.uploads import CheckedImage, UploadRejected, check_image
 
-router = APIRouter(prefix="/studies/{study_id}/stimuli", tags=["stimuli"])
+router = APIRouter(prefix="/studies/{study_id}/stimuli", tags=["stimuli"],
+                   responses=errors(400, 401, 403, 404, 409, 413, 422))
 
 MAX_RENDERS = 64
 RENDER_INFOS = TypeAdapter(list[RenderInfo])
@@ -54,7 +55,7 @@ def parse_json_field(field: str, text: str, adapter: TypeAdapter):
 
 @router.post("", status_code=201, response_model=UploadOut)
 def upload_stimuli(
-    study_id: int,
+    study_id: RowId,
     session: SessionDep,
     settings: SettingsDep,
     _admin: AdminDep,

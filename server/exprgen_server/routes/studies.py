@@ -11,6 +11,7 @@ from exprgen_server.deps import AdminDep, SessionDep
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.models import RATER_STATUSES, Assignment, HumanImage, Rater, Response, Stimulus, Study
 from exprgen_server.schemas import (
+    RowId,
     Monitor,
     StimulusOut,
     StudyCreate,
@@ -19,6 +20,7 @@ from exprgen_server.schemas import (
     StudyPublic,
     StudyStatusChange,
     StudySummary,
+    errors,
 )
 
 router = APIRouter(prefix="/studies", tags=["studies"])
@@ -72,7 +74,7 @@ def ratings_completed(stimuli: list[StimulusOut], per_stimulus: int) -> int:
     return sum(min(s.completed_count, per_stimulus) for s in stimuli)
 
 
-@router.post("", status_code=201, response_model=StudyOut)
+@router.post("", status_code=201, response_model=StudyOut, responses=errors(400, 401, 403, 413, 422))
 def create_study(body: StudyCreate, session: SessionDep, _admin: AdminDep, request: Request) -> StudyOut:
     begin_write(session)
     study = Study(**body.model_dump(exclude={"attention_checks"}),
@@ -82,7 +84,7 @@ def create_study(body: StudyCreate, session: SessionDep, _admin: AdminDep, reque
     return study_out(study, request)
 
 
-@router.get("", response_model=list[StudySummary])
+@router.get("", response_model=list[StudySummary], responses=errors(401, 403))
 def list_studies(session: SessionDep, _admin: AdminDep) -> list[StudySummary]:
     """Every study, newest first, with how far its ratings have come."""
     raters = dict(session.execute(select(Rater.study_id, func.count()).group_by(Rater.study_id)).all())
@@ -97,8 +99,8 @@ def list_studies(session: SessionDep, _admin: AdminDep) -> list[StudySummary]:
     return summaries
 
 
-@router.get("/{study_id}", response_model=Monitor)
-def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep, request: Request) -> Monitor:
+@router.get("/{study_id}", response_model=Monitor, responses=errors(401, 403, 404, 422))
+def monitor_study(study_id: RowId, session: SessionDep, _admin: AdminDep, request: Request) -> Monitor:
     study = get_study(session, study_id)
     stimuli = stimuli_out(session, study_id)
     statuses = dict(session.execute(
@@ -118,8 +120,8 @@ def monitor_study(study_id: int, session: SessionDep, _admin: AdminDep, request:
     )
 
 
-@router.patch("/{study_id}", response_model=StudyOut)
-def change_study_status(study_id: int, body: StudyStatusChange, session: SessionDep, _admin: AdminDep,
+@router.patch("/{study_id}", response_model=StudyOut, responses=errors(400, 401, 403, 404, 413, 422))
+def change_study_status(study_id: RowId, body: StudyStatusChange, session: SessionDep, _admin: AdminDep,
                         request: Request) -> StudyOut:
     """Open, pause or close the study (any of them from any other: a closed study can be opened again)."""
     begin_write(session)
@@ -145,6 +147,6 @@ def read_public_study(session, study_id: int) -> StudyPublic:
     return StudyPublic(**row._mapping, notice=NOT_OPEN.get(row.status), expressions=list(EXPRESSIONS))
 
 
-@router.get("/{study_id}/public", response_model=StudyPublic)
-def public_study(study_id: int, session: SessionDep) -> StudyPublic:
+@router.get("/{study_id}/public", response_model=StudyPublic, responses=errors(404, 422))
+def public_study(study_id: RowId, session: SessionDep) -> StudyPublic:
     return read_public_study(session, study_id)

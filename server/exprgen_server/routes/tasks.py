@@ -9,12 +9,12 @@ from sqlalchemy import bindparam, case, select
 from exprgen_server.deps import UNKNOWN_RATER, RaterCallDep, rater_request
 from exprgen_server.models import Assignment, HumanImage, Image, Rater, Response, Stimulus
 from exprgen_server.ratings import next_step, save
-from exprgen_server.schemas import NextOut, json_reply
+from exprgen_server.schemas import NextOut, RowId, errors, json_reply
 
-router = APIRouter(prefix="/tasks", tags=["tasks"])
+router = APIRouter(prefix="/tasks", tags=["tasks"], responses=errors(401, 422, 429))
 
 
-@router.post("/next", response_model=NextOut)
+@router.post("/next", response_model=NextOut, responses=errors(409))
 def next_task(call: RaterCallDep) -> HTTPResponse:
     """POST because asking may claim a stimulus for this rater; asking again returns the same question."""
     rater, study = rater_request(call)
@@ -46,8 +46,10 @@ TASK_IMAGE = (
 )
 
 
-@router.get("/{assignment_id}/images/{role}")
-def task_image(assignment_id: int, role: Literal["human", "character"], call: RaterCallDep) -> HTTPResponse:
+@router.get("/{assignment_id}/images/{role}", response_class=HTTPResponse, responses={
+    200: {"content": {"image/png": {}, "image/jpeg": {}, "image/webp": {}}, "description": "the image"},
+    **errors(404, 409)})
+def task_image(assignment_id: RowId, role: Literal["human", "character"], call: RaterCallDep) -> HTTPResponse:
     found = call.session.execute(
         TASK_IMAGE, {"assignment_id": assignment_id, "role": role, "token_hash": call.token_hash}).one_or_none()
     if found is None:
