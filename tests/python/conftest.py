@@ -43,9 +43,10 @@ def exprgen_command() -> list[str]:
 def quick_hcnn_run(tmp_path_factory, exprgen_command) -> Path:
     """One `exprgen train hcnn --quick` run's checkpoint, shared by the HCNN's tests and the quick pipeline's."""
     out = tmp_path_factory.mktemp("hcnn-quick")
-    # Two threads (one takes 1.5 minutes on a CPU without native bfloat16): beside them, `npm test`'s other
-    # pytest process runs tests that mostly wait.
-    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "2", "--out", str(out)],
+    # One thread: this runs first, while `npm test`'s other pytest process starts its own heavy tests, and two
+    # torch threads beside them wait on each other (on a fresh clone: 231 s on two threads where one thread
+    # alone takes 90 s and two 69 s).
+    result = subprocess.run([*exprgen_command, "train", "hcnn", "--quick", "--threads", "1", "--out", str(out)],
                             capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stderr[-2000:]
     return out / "last.pt"

@@ -49,7 +49,7 @@ def test_checkpoint_carries_its_configuration(quick_hcnn_run):
     assert HcnnConfig.from_dict(checkpoint["model_config"]) == HcnnConfig()
     assert TrainConfig.from_dict(checkpoint["train_config"]) == TrainConfig.quick()
     assert [e["epoch"] for e in checkpoint["history"]] == list(range(1, TrainConfig.quick().epochs + 1))
-    assert checkpoint["command"] == "exprgen train hcnn --quick --threads 2"  # the recipe, without --out
+    assert checkpoint["command"] == "exprgen train hcnn --quick --threads 1"  # the recipe, without --out
 
 
 @needs_data

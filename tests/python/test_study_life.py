@@ -1,6 +1,7 @@
 """A whole rating study through `exprgen study` against a real server on loopback: a settings file from the
-template, create, add stimuli, raters answering (through the API, as the rater page does), pause, results,
-export, copy, close; and the refusals of each action. The pages' side is tests/e2e/rating.test.mjs."""
+template, create, add stimuli, raters answering (one through the API, one on the rater page in Chromium),
+pause, results, export, copy, close; and the refusals of each action. The results page is checked in
+tests/e2e/rating.test.mjs."""
 
 import csv
 import io
@@ -11,6 +12,7 @@ import subprocess
 import httpx
 import pytest
 
+from exprgen_core.paths import WEB_DIST_DIR
 from exprgen_server.models import Assignment, Response, Study
 
 from study_client import RENDER_SIZE, answer_for, clean_env, make_settings, stored, study_server
@@ -42,11 +44,45 @@ def answer_everything(url: str, token: str, human: str, character_label, closene
     assert step["finish"]["status"] == "completed", step
 
 
+def answer_on_the_rater_page(link: str, human: str, character: str, closeness: int) -> None:
+    """A rater in Chromium on the rater page: consent, instructions, every question with its buttons (the person
+    as `human`, every character as `character`, closeness by its number key), to the completion code."""
+    from playwright.sync_api import sync_playwright
+
+    from exprgen.render.renderer import CHROMIUM, CHROMIUM_ARGS
+
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
+        try:
+            page = browser.new_page()
+            errors = []
+            page.on("pageerror", lambda error: errors.append(str(error)))
+            page.goto(link)
+            page.click('[data-action="agree"]')
+            page.click('[data-action="begin"]')
+            while True:
+                page.wait_for_selector(".rating-task[data-kind] button, .rating-code strong")
+                if page.locator(".rating-code strong").count():
+                    break
+                task = page.locator(".rating-task[data-kind]")
+                kind, done = task.get_attribute("data-kind"), page.locator(".rating-progress").get_attribute("data-done")
+                if kind == "closeness":
+                    page.keyboard.press(str(closeness))
+                else:
+                    label = {"human_label": human, "character_label": character, "attention": "surprise"}[kind]
+                    task.locator(f'button[data-value="{label}"]').click()
+                page.wait_for_function("done => document.querySelector('.rating-code') || "
+                                       "document.querySelector('.rating-progress')?.dataset.done !== done", arg=done)
+            assert errors == []
+        finally:
+            browser.close()
+
+
 @pytest.fixture
 def running(tmp_path, free_port):
-    """A server over a fresh SQLite database and the token file: (URL, app, token file)."""
+    """A server (the built pages too) over a fresh SQLite database, and the token file: (URL, app, token file)."""
     token = tmp_path / "admin.token"
-    settings = make_settings(f"sqlite:///{tmp_path / 'studies.sqlite3'}", tmp_path)
+    settings = make_settings(f"sqlite:///{tmp_path / 'studies.sqlite3'}", tmp_path, web_dist_dir=WEB_DIST_DIR)
     token.write_text(settings.admin_token.get_secret_value())
     with study_server(settings, free_port) as (url, app):
         yield url, app, token
@@ -83,19 +119,18 @@ def test_a_whole_study_from_the_template_to_its_figures(running, photos, tmp_pat
     stimuli = monitor.json()["stimuli"]
     assert len(stimuli) == 8  # four characters by two methods
 
-    # Two raters cover the eight stimuli, each answering as the export is checked below.
+    # Two raters cover the eight stimuli, answering as the export is checked below.
     method_of_stimulus = {s["id"]: s["method"] for s in stimuli}
 
     def method_of(assignment_id: int) -> str:
         with app.state.session_factory() as session:
             return method_of_stimulus[session.get(Assignment, assignment_id).stimulus_id]
 
-    for participant, seen, closeness in (("a", {"exprgen": "joy", "geometric": "neutral"}, 5),
-                                         ("b", {"exprgen": "joy", "geometric": "joy"}, 2)):
-        started = start(url, study_id, participant)
-        assert started.status_code == 201, started.text
-        answer_everything(url, started.json()["token"], "joy", lambda assignment: seen[method_of(assignment)],
-                          closeness)
+    seen_by_a = {"exprgen": "joy", "geometric": "neutral"}
+    started = start(url, study_id, "a")
+    assert started.status_code == 201, started.text
+    answer_everything(url, started.json()["token"], "joy", lambda assignment: seen_by_a[method_of(assignment)], 5)
+    answer_on_the_rater_page(f"{page}&participant=b", human="joy", character="joy", closeness=2)
 
     # Paused: no new rater, the figures still there.
     paused = study(exprgen_command, "pause", study_id, *common)
@@ -108,7 +143,7 @@ def test_a_whole_study_from_the_template_to_its_figures(running, photos, tmp_pat
     assert "2 completed" in shown.stdout and "8, 8 with a known label" in shown.stdout
 
     # The export holds every answer as given: rater a saw ExprGen's characters as joy and the geometric ones as
-    # neutral (closeness 5), rater b every character as joy (closeness 2), both the person as joy.
+    # neutral (closeness 5), rater b, on the page, every character as joy (closeness 2), both the person as joy.
     out = tmp_path / "responses.csv"
     exported = study(exprgen_command, "export", study_id, *common, "--out", out)
     assert exported.returncode == 0, exported.stderr
