@@ -101,6 +101,7 @@ class StudyLinks(BaseModel):
     mturk: str = Field(description="Mechanical Turk's ExternalQuestion URL: MTurk appends workerId, assignmentId, "
                        "hitId and turkSubmitTo")
     direct: str = Field(description="without a platform: replace PARTICIPANT with each participant's id")
+    results: str = Field(description="the results page, for the researchers (it asks for the admin token)")
 
 
 class StudyOut(StudyCreate):

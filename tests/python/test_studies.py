@@ -117,7 +117,8 @@ def test_created_study_names_its_platform_links_and_times_carry_their_zone(clien
     assert study["status"] == "open" and study["links"] == {
         "prolific": f"{page}&PROLIFIC_PID={{{{%PROLIFIC_PID%}}}}&STUDY_ID={{{{%STUDY_ID%}}}}"
                     f"&SESSION_ID={{{{%SESSION_ID%}}}}",
-        "mturk": page, "direct": f"{page}&participant=PARTICIPANT"}
+        "mturk": page, "direct": f"{page}&participant=PARTICIPANT",
+        "results": f"http://testserver/results.html?study={study['id']}"}
     monitor = client.get(f"/api/studies/{study['id']}", headers=ADMIN).json()
     for created in (study["created_at"], monitor["study"]["created_at"]):
         assert created.endswith(("Z", "+00:00")), created  # SQLite stores none; the reply says UTC

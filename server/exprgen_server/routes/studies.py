@@ -56,12 +56,15 @@ def stimuli_out(session, study_id: int) -> list[StimulusOut]:
 
 
 def study_links(request: Request, study_id: int) -> StudyLinks:
-    """The rater page's address for each platform, on the server as this request reached it."""
-    page = f"{str(request.base_url).rstrip('/')}/rate.html?study={study_id}"
+    """The rater page's address for each platform, and the results page's, on the server as this request
+    reached it."""
+    base = str(request.base_url).rstrip("/")
+    page = f"{base}/rate.html?study={study_id}"
     # Prolific's placeholders keep their braces and percent signs: Prolific replaces them as written.
     prolific = "&".join(f"{name}={{{{%{name}%}}}}" for name in ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID"))
     return StudyLinks(prolific=f"{page}&{prolific}", mturk=page,
-                      direct=f"{page}&{urlencode({'participant': 'PARTICIPANT'})}")
+                      direct=f"{page}&{urlencode({'participant': 'PARTICIPANT'})}",
+                      results=f"{base}/results.html?study={study_id}")
 
 
 def study_out(study: Study, request: Request) -> StudyOut:

@@ -32,10 +32,10 @@ MAX_SIZE = 1024
 
 
 DEFAULT_SERVER = "http://127.0.0.1:8000"
-STATUS_CHANGES = {
+STATUS_MEANINGS = {
     "open": "raters may join and answer",
-    "pause": "no new sessions; running ones go on to their end",
-    "close": "no new sessions and no more answers; everything stored stays for the results and exports",
+    "paused": "no new sessions; running ones go on to their end",
+    "closed": "no new sessions and no more answers; everything stored stays for the results and exports",
 }
 STATUS_OF_ACTION = {"open": "open", "pause": "paused", "close": "closed"}
 
@@ -74,10 +74,10 @@ def add_study_command(commands: argparse._SubParsersAction) -> None:
                       help="print the study's settings as a file for `exprgen study create` instead (to copy it)")
     show.set_defaults(run=_show)
 
-    for action, meaning in STATUS_CHANGES.items():
-        change = actions.add_parser(action, parents=[server], help=f"{action} a study: {meaning}")
+    for action, status in STATUS_OF_ACTION.items():
+        change = actions.add_parser(action, parents=[server], help=f"{action} a study: {STATUS_MEANINGS[status]}")
         change.add_argument("study", type=int, metavar="ID")
-        change.set_defaults(run=_change_status, status=STATUS_OF_ACTION[action])
+        change.set_defaults(run=_change_status, status=status)
 
     results = actions.add_parser("results", parents=[server], help="the figures of the results page, as text",
                                  description="Recognition accuracy per class (the paper's Table 2), closeness "
@@ -212,12 +212,11 @@ def _server(args: argparse.Namespace) -> StudyServer:
 
 def _print_links(study: dict) -> None:
     links = study["links"]
-    results = links["mturk"].replace("/rate.html?", "/results.html?")
     print(f"  Prolific: {links['prolific']}")
     print(f"  MTurk:    {links['mturk']}  (ExternalQuestion: MTurk adds workerId, assignmentId, hitId, "
           "turkSubmitTo)")
     print(f"  direct:   {links['direct']}  (PARTICIPANT: each participant's id)")
-    print(f"  results:  {results}")
+    print(f"  results:  {links['results']}")
 
 
 def _template(args: argparse.Namespace) -> int:
@@ -264,7 +263,7 @@ def _show(args: argparse.Namespace) -> int:
         sys.stdout.write(settings_toml(study, f"The settings of study {study['id']} ({study['title']}), for "
                                               "`exprgen study create THIS_FILE` (a copy without its stimuli)."))
         return 0
-    print(f"study {study['id']}: {study['title']!r}, {study['status']} ({STATUS_CHANGES[_action(study['status'])]})")
+    print(f"study {study['id']}: {study['title']!r}, {study['status']} ({STATUS_MEANINGS[study['status']]})")
     print(f"  ratings:   {_progress(monitor['ratings_completed'], monitor['ratings_needed'])} "
           f"({study['ratings_per_stimulus']} per stimulus), {monitor['responses']} answers")
     print("  raters:    " + ", ".join(f"{count} {status.replace('_', ' ')}"
@@ -280,13 +279,9 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
-def _action(status: str) -> str:
-    return next(action for action, of in STATUS_OF_ACTION.items() if of == status)
-
-
 def _change_status(args: argparse.Namespace) -> int:
     study = _server(args).set_status(args.study, args.status)
-    print(f"study {study['id']}: {study['status']} ({STATUS_CHANGES[_action(study['status'])]})")
+    print(f"study {study['id']}: {study['status']} ({STATUS_MEANINGS[study['status']]})")
     return 0
 
 
