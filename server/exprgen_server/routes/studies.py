@@ -73,8 +73,10 @@ def study_out(study: Study, request: Request) -> StudyOut:
         "links": study_links(request, study.id)})
 
 
-def ratings_completed(stimuli: list[StimulusOut], per_stimulus: int) -> int:
-    return sum(min(s.completed_count, per_stimulus) for s in stimuli)
+def rating_progress(stimuli: list[StimulusOut], per_stimulus: int) -> dict[str, int]:
+    """The ratings a study's plan needs and those done (a stimulus's ratings past the plan do not count)."""
+    return {"ratings_needed": len(stimuli) * per_stimulus,
+            "ratings_completed": sum(min(s.completed_count, per_stimulus) for s in stimuli)}
 
 
 @router.post("", status_code=201, response_model=StudyOut, responses=errors(400, 401, 403, 413, 422))
@@ -97,8 +99,7 @@ def list_studies(session: SessionDep, _admin: AdminDep) -> list[StudySummary]:
         summaries.append(StudySummary(
             id=study.id, title=study.title, status=study.status, created_at=study.created_at,
             stimuli=len(stimuli), raters=raters.get(study.id, 0),
-            ratings_needed=len(stimuli) * study.ratings_per_stimulus,
-            ratings_completed=ratings_completed(stimuli, study.ratings_per_stimulus)))
+            **rating_progress(stimuli, study.ratings_per_stimulus)))
     return summaries
 
 
@@ -118,8 +119,7 @@ def monitor_study(study_id: RowId, session: SessionDep, _admin: AdminDep, reques
         stimuli=stimuli,
         raters={status: statuses.get(status, 0) for status in RATER_STATUSES},
         responses=responses,
-        ratings_needed=len(stimuli) * study.ratings_per_stimulus,
-        ratings_completed=ratings_completed(stimuli, study.ratings_per_stimulus),
+        **rating_progress(stimuli, study.ratings_per_stimulus),
     )
 
 
