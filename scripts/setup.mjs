@@ -8,15 +8,17 @@
 //                                                pyproject.toml; a full install serves start too
 //   npm packages node_modules/.exprgen-stamp   <- package-lock.json
 //   web build    web/dist/.exprgen-stamp       <- every file under web/ (but web/dist), package-lock.json
+//   models' brotli and gzip  var/encoded-models/.exprgen-stamp  <- every file under models/
 // `test` also makes sure Debian's chromium is at /usr/bin/chromium (the browser tests drive it) and Debian's
 // postgresql is in /usr/lib/postgresql (the API tests start a server of their own).
 
 import { spawn, spawnSync } from 'node:child_process';
 import { createHash } from 'node:crypto';
-import { existsSync, readdirSync, readFileSync, writeFileSync } from 'node:fs';
+import { existsSync, mkdirSync, readdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { constants } from 'node:os';
 import { dirname, join, relative } from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { compressed, contentHash, ENCODINGS, isCompressible } from '../web/build/precompress.js';
 
 const ROOT = join(dirname(fileURLToPath(import.meta.url)), '..');
 const VENV = join(ROOT, '.venv');
@@ -28,6 +30,9 @@ const WEB_DIST = join(WEB, 'dist');
 const VITE_CONFIG = join(WEB, 'vite.config.js');
 // The embeddable widget: its own bundle in web/dist/embed (with the onnxruntime files it loads), built after the app.
 const VITE_WIDGET_CONFIG = join(WEB, 'vite.widget.config.js');
+const MODELS = join(ROOT, 'models');
+// The models' compressed variants, named by content hash: the server's default EXPRGEN_MODELS_ENCODED_DIR.
+const MODELS_ENCODED = join(ROOT, 'var', 'encoded-models');
 const CHROMIUM = '/usr/bin/chromium';
 const POSTGRESQL = '/usr/lib/postgresql';
 const STAMP = '.exprgen-stamp';
@@ -164,6 +169,31 @@ function ensureWebBuild() {
 }
 
 /**
+ * The brotli and gzip variants of the committed models (ONNX, .glb, the manifest), for the server to send
+ * by Accept-Encoding: .glb and the manifest shrink by half and more, the networks' float weights by 8 to
+ * 14%, the face detector's by half. They live outside models/, so git holds no generated copies, and are
+ * named by content, so a model changed later (`exprgen characters build`, training) is sent as it is, not
+ * as a stale variant, until the next set-up. Variants of files no longer in models/ are removed.
+ */
+function ensureEncodedModels() {
+  const files = filesUnder(MODELS, []).filter((file) => isCompressible(file));
+  const hash = hashFiles(files);
+  if (stampMatches(MODELS_ENCODED, hash)) return;
+  log(`compressing models/ into ${relative(ROOT, MODELS_ENCODED)} (brotli and gzip, by content hash)...`);
+  mkdirSync(MODELS_ENCODED, { recursive: true });
+  const wanted = new Set([STAMP]);
+  for (const file of files) {
+    const bytes = readFileSync(file);
+    compressed(bytes, MODELS_ENCODED);
+    for (const suffix of Object.keys(ENCODINGS)) wanted.add(`${contentHash(bytes)}${suffix}`);
+  }
+  for (const name of readdirSync(MODELS_ENCODED)) {
+    if (!wanted.has(name)) rmSync(join(MODELS_ENCODED, name), { force: true });
+  }
+  writeStamp(MODELS_ENCODED, hash);
+}
+
+/**
  * Make sure a Debian package is installed (apt-get, as root), judged by a path it provides. `apt-get update`
  * runs once per set-up, before the first install.
  */
@@ -194,6 +224,7 @@ function install({ forTests }) {
   ensurePython({ full: forTests });
   ensureNodeModules();
   ensureWebBuild();
+  ensureEncodedModels();
   if (forTests) {
     ensureDebianPackage('chromium', CHROMIUM, 'for the browser tests');
     ensureDebianPackage('postgresql', POSTGRESQL, 'for the API tests, which start their own server');

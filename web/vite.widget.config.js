@@ -4,6 +4,7 @@ import { dirname, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { defaultClientConditions, defineConfig } from 'vite';
 import { manifestValidatorPlugin } from './build/manifestValidatorPlugin.js';
+import { precompressPlugin } from './build/precompressPlugin.js';
 
 const webDir = fileURLToPath(new URL('.', import.meta.url));
 const onnxRuntimeDir = dirname(createRequire(import.meta.url).resolve('onnxruntime-web/wasm'));
@@ -37,7 +38,7 @@ function emitOnnxRuntime() {
 export default defineConfig({
   root: webDir,
   publicDir: false,
-  plugins: [emitOnnxRuntime(), manifestValidatorPlugin()],
+  plugins: [emitOnnxRuntime(), manifestValidatorPlugin(), precompressPlugin()],
   resolve: {
     // onnxruntime-web's wasm-only build, as the app's, in its variant that fetches the WebAssembly from
     // `wasmPaths` instead of bundling it.

@@ -5,6 +5,10 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parents[2]
 MODELS_DIR = REPO_ROOT / "models"
 CHARACTERS_DIR = MODELS_DIR / "characters"
+# Sample avatars in other people's conventions (an ARKit head, VRM files): `exprgen characters build` writes them.
+AVATARS_DIR = MODELS_DIR / "avatars"
+# ARKit's 52 blendshape names and how the primary's rig drives them; the web app reads the same file.
+ARKIT_SHAPES_PATH = Path(__file__).resolve().parent / "arkit.json"
 MANIFEST_PATH = MODELS_DIR / "manifest.json"
 WEB_DIST_DIR = REPO_ROOT / "web" / "dist"
 SHARED_DIR = REPO_ROOT.parent / "shared"

@@ -10,6 +10,7 @@ from pydantic_settings import BaseSettings, SettingsConfigDict
 from exprgen_core.paths import MODELS_DIR, REPO_ROOT, WEB_DIST_DIR
 
 DEFAULT_DATABASE_PATH = REPO_ROOT / "var" / "exprgen.sqlite3"
+DEFAULT_MODELS_ENCODED_DIR = REPO_ROOT / "var" / "encoded-models"
 MIN_ADMIN_TOKEN_LENGTH = 24
 
 
@@ -25,6 +26,9 @@ class Settings(BaseSettings):
     port: int = Field(8000, ge=0, le=65535, validation_alias="PORT")
     models_dir: Path = Field(MODELS_DIR, validation_alias="EXPRGEN_MODELS_DIR")
     web_dist_dir: Path = Field(WEB_DIST_DIR, validation_alias="EXPRGEN_WEB_DIST_DIR")
+    # The models' brotli and gzip variants, named by content hash (static.StaticFolder's `encoded_dir`): the
+    # set-up writes them, so that models/ holds only what is committed.
+    models_encoded_dir: Path = Field(DEFAULT_MODELS_ENCODED_DIR, validation_alias="EXPRGEN_MODELS_ENCODED_DIR")
     database_url: str = Field(f"sqlite:///{DEFAULT_DATABASE_PATH}", validation_alias="DATABASE_URL")
     # SQLite only: "full" (an acknowledged answer survives a power cut) or "normal" (it survives the server being
     # killed, not a power cut); db.create_db_engine says what each keeps and costs.

@@ -92,6 +92,7 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
         headers=FILE_HEADERS | {"Cross-Origin-Resource-Policy": "cross-origin"},
         cors=True,
         missing_message=f"No models folder at {settings.models_dir}.",
+        encoded_dir=settings.models_encoded_dir,
     )
     # The widget (<exprgen-character>) is loaded by other origins' pages, isolated ones included.
     embed = StaticFolder(

@@ -10,6 +10,13 @@ One ASGI app, `StaticFolder`, mounted once per folder with its own policy:
   content-hashed names into `assets/`), `no-cache` (always revalidate) for everything else.
 - `headers` are sent on every answer of the folder (cross-origin isolation for the app, CORP for models);
   `cors=True` adds `Access-Control-Allow-Origin: *` and answers preflight `OPTIONS`.
+- Compressed variants, chosen by `Accept-Encoding` (encodings.choose): a file's `NAME.br` / `NAME.gz` sibling
+  (the build writes them into web/dist), else, with `encoded_dir`, `encoded_dir/TAG.br` / `TAG.gz` where TAG
+  is the file's content hash, its ETag's (the set-up writes the models' there, outside the committed folder;
+  keyed by content, an entry made for an older version of a file is never sent for the new one). A variant
+  is used only where it is smaller than the file. Each is a representation of its own: its own ETag (of its
+  bytes), `Content-Encoding`, and ranges in its bytes; every answer for a file that has variants says
+  `Vary: Accept-Encoding`, so a shared cache keeps them apart.
 """
 
 import hashlib
@@ -21,6 +28,8 @@ from pathlib import Path
 import anyio.to_thread
 from starlette.responses import FileResponse, JSONResponse, Response
 from starlette.types import Receive, Scope, Send
+
+from exprgen_server.encodings import IDENTITY, SUFFIXES, choose
 
 IMMUTABLE = "public, max-age=31536000, immutable"
 REVALIDATE = "no-cache"
@@ -39,6 +48,7 @@ CONTENT_TYPES = {
     ".bin": "application/octet-stream",
     ".glb": "model/gltf-binary",
     ".gltf": "model/gltf+json",
+    ".vrm": "model/gltf-binary",  # a VRM avatar is a .glb with the VRM extension
     ".png": "image/png",
     ".jpg": "image/jpeg",
     ".jpeg": "image/jpeg",
@@ -76,8 +86,10 @@ class StaticFolder:
         cors: bool = False,
         html: bool = False,
         missing_message: str | None = None,
+        encoded_dir: Path | None = None,
     ) -> None:
         self.root = Path(root)
+        self.encoded_dir = Path(encoded_dir) if encoded_dir is not None else None
         self.headers = {"X-Content-Type-Options": "nosniff", **(headers or {}), **(CORS if cors else {})}
         self.immutable_dirs = immutable_dirs
         self.cors = cors
@@ -105,16 +117,25 @@ class StaticFolder:
         path, stat_result, name = found
         if method not in READ_METHODS:
             return self._error(405, "Method Not Allowed", {"Allow": "GET, HEAD, OPTIONS"})
-        etag = await anyio.to_thread.run_sync(self._etag, path, stat_result)
+        variants = await anyio.to_thread.run_sync(self._variants, path, stat_result)
+        coding = choose(header(scope, "accept-encoding"), list(variants))
+        served, served_stat = variants.get(coding, (path, stat_result))
+        etag = await anyio.to_thread.run_sync(self._etag, served, served_stat)
+        # Either file's change is a change of what this answer holds.
+        mtime = max(stat_result.st_mtime, served_stat.st_mtime)
         headers = {
             **self.headers,
             "Cache-Control": IMMUTABLE if self._is_immutable(segments) else REVALIDATE,
             "ETag": etag,
-            "Last-Modified": formatdate(stat_result.st_mtime, usegmt=True),
+            "Last-Modified": formatdate(mtime, usegmt=True),
         }
-        if not_modified(scope, etag, stat_result.st_mtime):
+        if variants:
+            headers["Vary"] = "Accept-Encoding"
+        if coding != IDENTITY:
+            headers["Content-Encoding"] = coding
+        if not_modified(scope, etag, mtime):
             return Response(status_code=304, headers=headers)
-        return FileResponse(path, headers=headers, media_type=content_type(name), stat_result=stat_result)
+        return FileResponse(served, headers=headers, media_type=content_type(name), stat_result=served_stat)
 
     # ---- which file
     @staticmethod
@@ -148,16 +169,22 @@ class StaticFolder:
                 candidates.append(self.root.joinpath(*names[:-1], names[-1] + ".html"))
         root = self.root.resolve()
         for candidate in candidates:
-            try:
-                resolved = candidate.resolve(strict=True)
-                if not resolved.is_relative_to(root):
-                    continue
-                stat_result = resolved.stat()
-            except (OSError, ValueError, RuntimeError):
-                continue
-            if stat.S_ISREG(stat_result.st_mode):
-                return resolved, stat_result, candidate
+            found = regular_file_inside(candidate, root)
+            if found is not None:
+                return *found, candidate
         return None
+
+    def _variants(self, path: Path, stat_result: os.stat_result) -> dict[str, tuple[Path, os.stat_result]]:
+        """The compressed variants of the file at `path` (resolved), by coding, best first (see the module)."""
+        variants = {}
+        for coding, suffix in SUFFIXES.items():
+            found = regular_file_inside(path.with_name(path.name + suffix), self.root.resolve())
+            if found is None and self.encoded_dir is not None:
+                tag = self._etag(path, stat_result).strip('"')
+                found = regular_file_inside(self.encoded_dir / f"{tag}{suffix}", self.encoded_dir.resolve())
+            if found is not None and found[1].st_size < stat_result.st_size:
+                variants[coding] = found
+        return variants
 
     def _is_immutable(self, segments: list[str]) -> bool:
         return len(segments) > 1 and segments[0] in self.immutable_dirs
@@ -192,6 +219,18 @@ class StaticFolder:
     def _error(self, status_code: int, detail: str, extra: dict[str, str] | None = None) -> Response:
         headers = {**self.headers, "Cache-Control": "no-store", **(extra or {})}
         return JSONResponse({"detail": detail}, status_code=status_code, headers=headers)
+
+
+def regular_file_inside(candidate: Path, root: Path) -> tuple[Path, os.stat_result] | None:
+    """(the real file, its stat) if `candidate` is, symlinks followed, a regular file inside `root` (resolved)."""
+    try:
+        resolved = candidate.resolve(strict=True)
+        if not resolved.is_relative_to(root):
+            return None
+        stat_result = resolved.stat()
+    except (OSError, ValueError, RuntimeError):
+        return None
+    return (resolved, stat_result) if stat.S_ISREG(stat_result.st_mode) else None
 
 
 def route_path(scope: Scope) -> str:

@@ -16,6 +16,7 @@ import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, PYTHON, ROOT, freePort, recordWebm, s
 
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
 const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
+const ARKIT = JSON.parse(readFileSync(`${ROOT}core/exprgen_core/arkit.json`, 'utf8'));
 // Software WebGL draws four characters slowly; loading them all takes seconds, not milliseconds.
 const LOAD_TIMEOUT_MS = 60_000;
 
@@ -373,7 +374,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     // A file that is not glTF is refused with a message, not thrown away silently.
     await page.locator('.model-file-picker input').setInputFiles({ name: 'notes.txt', mimeType: 'text/plain', buffer: Buffer.from('hi') });
     assert.equal(await panel(page, 'file').getAttribute('data-state'), 'error');
-    assert.match(await panel(page, 'file').locator('.message').textContent(), /"notes\.txt" is not a glTF file/);
+    assert.match(await panel(page, 'file').locator('.message').textContent(), /"notes\.txt" is not a glTF or VRM file/);
 
     // Dropped on the page, the same file opens too.
     await page.evaluate((base64) => {
@@ -417,6 +418,102 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     if (ARKIT_NAMES[strongest]) {
       assert.ok(Math.abs(await morphWeight(page, 'file', ARKIT_NAMES[strongest]) - mira[strongest]) < 1e-6, strongest);
     }
+
+    // The generator's head with all 52 of ARKit's shapes: each is its controls' sum, the 21 Mira has none for at 0.
+    const before = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
+    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await head.locator('.subtitle').textContent(),
+      'Opened from your computer · ARKit blendshapes: 31 of its 52 follow the face through Mira\'s rig');
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'two-faces.png'));
+    await page.waitForFunction(
+      (previous) => JSON.stringify(window.exprgenViewer.panel('mira').model.getRig()) !== JSON.stringify(previous)
+        && [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+      before,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+    const [miraNow, generated] = await page.evaluate(() => ['mira', 'file'].map((key) => window.exprgenViewer.panel(key).model.getRig()));
+    assert.deepEqual(Object.keys(generated), Object.keys(ARKIT.shapes));
+    for (const [shape, { from }] of Object.entries(ARKIT.shapes)) {
+      const weight = Math.min(1, Math.max(0, Object.entries(from).reduce((sum, [control, factor]) => sum + factor * miraNow[control], 0)));
+      assert.ok(Math.abs(generated[shape] - weight) < 1e-6, `${shape}: ${generated[shape]}, from Mira's rig ${weight}`);
+    }
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
+  test('a VRM avatar, 1.0 or 0.x, follows a photo by its expressions with no set-up; a broken one is refused', async () => {
+    const page = await openViewer('?characters=mira');
+    const openAvatar = async (name, buffer = readFileSync(`${ROOT}models/avatars/${name}`)) => {
+      await page.locator('.model-file-picker input').setInputFiles({ name, mimeType: 'model/gltf-binary', buffer });
+      await page.waitForFunction(() => ['ready', 'error'].includes(window.exprgenViewer.panel('file')?.state), null, { timeout: LOAD_TIMEOUT_MS });
+      await settle(page);
+    };
+    await page.evaluate(() => {
+      window.photoTransfers = 0;
+      window.exprgenViewer.photos.addEventListener('transfer', () => { window.photoTransfers += 1; });
+    });
+    const readPhoto = async () => {
+      const count = await page.evaluate(() => window.photoTransfers);
+      await page.locator('.photo-picker input').setInputFiles(join(photos, 'two-faces.png'));
+      await page.waitForFunction((before) => window.photoTransfers > before, count, { timeout: LOAD_TIMEOUT_MS });
+      await page.waitForFunction(
+        () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+        null,
+        { timeout: LOAD_TIMEOUT_MS },
+      );
+      await settle(page);
+    };
+    const rigs = () => page.evaluate(() => {
+      const viewer = window.exprgenViewer;
+      const mira = viewer.panel('mira').model.getRig();
+      return { mira, file: viewer.panel('file').model.getRig(), driven: viewer.fileDriver.rigFromPrimary(mira) };
+    });
+    // The toolbar's sample opens as a file of the user's own would.
+    await page.locator('.sample-avatars button[data-file="mira.vrm"]').click();
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await panel(page, 'file').locator('h2').textContent(), 'mira.vrm');
+    await openAvatar('mira.vrm');
+    const moves = 'its expressions for anger, disgust, fear, joy, sadness, surprise and its blinkLeft, blinkRight, aa, ou';
+    assert.equal(await panel(page, 'file').locator('.subtitle').textContent(),
+      `Opened from your computer · VRM 1.0 avatar: ${moves} follow the face through Mira's rig`);
+    const sliders = await panel(page, 'file').locator('input[type=range]').evaluateAll((inputs) => inputs.map((input) => input.name));
+    for (const expression of ['happy', 'angry', 'sad', 'surprised', 'blink', 'aa', 'disgust', 'fear']) {
+      assert.ok(sliders.includes(expression), `no slider for ${expression}: ${sliders}`);
+    }
+    const rest = await canvasPixels(page, 'file');
+    assert.ok(luminanceVariance(rest) > 100, 'the avatar\'s canvas looks blank');
+
+    await readPhoto();
+    const vrm1 = await rigs();
+    assert.ok(Object.values(vrm1.mira).some((value) => value > 0.05), `the photo left Mira near rest: ${JSON.stringify(vrm1.mira)}`);
+    for (const [expression, value] of Object.entries(vrm1.driven)) {
+      assert.ok(Math.abs(vrm1.file[expression] - value) < 1e-6, `${expression}: ${vrm1.file[expression]}, driven ${value}`);
+    }
+    assert.ok(Object.values(vrm1.file).some((value) => value > 0.1), `the avatar stayed at rest: ${JSON.stringify(vrm1.file)}`);
+    const changed = changedPixels(rest, await canvasPixels(page, 'file'));
+    assert.ok(changed > 200, `the avatar's expression changed ${changed} pixels`);
+
+    // The same avatar as a VRM 0.x file (three-vrm names its presets as 1.0's) follows the same photo alike.
+    await openAvatar('mira-vrm0.vrm');
+    assert.match(await panel(page, 'file').locator('.subtitle').textContent(), /^Opened from your computer · VRM 0\.x avatar: /);
+    await readPhoto();
+    const vrm0 = await rigs();
+    for (const [expression, value] of Object.entries(vrm1.file)) {
+      assert.ok(Math.abs((vrm0.file[expression] ?? Number.NaN) - value) < 1e-6, `${expression}: 0.x ${vrm0.file[expression]}, 1.0 ${value}`);
+    }
+
+    // A file that says it is a VRM but has no avatar in it gets the reason.
+    const broken = readFileSync(`${ROOT}models/avatars/mira.vrm`);
+    const jsonLength = broken.readUInt32LE(12);
+    const json = JSON.parse(broken.subarray(20, 20 + jsonLength).toString('utf8'));
+    delete json.extensions.VRMC_vrm.humanoid;
+    const text = Buffer.from(JSON.stringify(json).padEnd(jsonLength, ' '), 'utf8');
+    assert.equal(text.length, jsonLength);
+    await openAvatar('broken.vrm', Buffer.concat([broken.subarray(0, 20), text, broken.subarray(20 + jsonLength)]));
+    assert.equal(await panel(page, 'file').getAttribute('data-state'), 'error');
+    assert.equal(await panel(page, 'file').locator('.message').textContent(), 'CharacterModel: the file says it is a '
+      + 'VRM (its VRMC_vrm extension), but its avatar could not be read from it (three-vrm found no meta or humanoid)');
     assert.deepEqual(page.errors, []);
     await page.close();
   });
@@ -1045,6 +1142,30 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     await page.close();
   });
 
+  test('a `src` VRM avatar, 1.0 or 0.x, follows a picture by its expressions', async () => {
+    const page = await openEmbedder([['vrm1', 'mira.vrm'], ['vrm0', 'mira-vrm0.vrm']].map(([id, file]) => `<exprgen-character `
+      + `id="${id}" src="${origin}/models/avatars/${file}" photo="/photos/two-faces.png"></exprgen-character>`).join(''));
+    await page.waitForFunction(() => window.widgetEvents.filter((event) => event.type === 'transfer').length === 2, null, { timeout: LOAD_TIMEOUT_MS });
+    await settledWidget(page, 'vrm0');
+    await settledWidget(page, 'vrm1');
+    const [vrm1, vrm0] = [await rigOf(page, 'vrm1'), await rigOf(page, 'vrm0')];
+    const [event] = (await eventsOf(page, 'vrm1')).filter((candidate) => candidate.type === 'transfer');
+    const top = Object.entries(event.detail.expression).sort((a, b) => b[1] - a[1])[0][0];
+    assert.equal(top, 'joy', `the picture reads as ${JSON.stringify(event.detail.expression)}`);
+    assert.ok(vrm1.happy > 0.5, `a joyful face gives happy ${vrm1.happy}`);
+    for (const expression of ['angry', 'sad', 'surprised', 'disgust', 'fear']) {
+      assert.ok(vrm1[expression] < vrm1.happy / 4, `${expression} ${vrm1[expression]} beside happy ${vrm1.happy}`);
+    }
+    assert.deepEqual(event.detail.rig, vrm1, 'the event carries the avatar\'s own rig');
+    assert.deepEqual(Object.keys(vrm0).sort(), Object.keys(vrm1).sort());
+    for (const [expression, value] of Object.entries(vrm1)) {
+      assert.ok(Math.abs(vrm0[expression] - value) < 1e-6, `${expression}: 0.x ${vrm0[expression]}, 1.0 ${value}`);
+    }
+    assert.deepEqual((await page.evaluate(() => window.widgetEvents)).filter((candidate) => candidate.type === 'error'), []);
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+
   test('a `src` .glb given a `pose-map` follows a picture through it; a map for another rig is refused', async () => {
     // Python's pose map reads the same saved map (exprgen transfer --pose-map).
     const mapFile = join(photos, 'robot-map.json');
@@ -1185,7 +1306,7 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     // A glTF of the page's own has no transfer network: the reason, and its rig stays.
     await settledWidget(page, 'robot');
     const robot = await failure({ id: 'robot', url: '/photos/one-face.png' });
-    assert.match(robot.thrown, /^exprgen-character: faces drive the characters of the manifest, a glTF whose morph targets carry ARKit's blendshape names, or a glTF given a `pose-map`; this `src` has none of these/);
+    assert.match(robot.thrown, /^exprgen-character: faces drive the characters of the manifest, a glTF whose morph targets carry ARKit's blendshape names, a VRM avatar with VRM's expression presets, or a glTF given a `pose-map`; this `src` has none of these/);
     assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 0, Sad: 0 });
     assert.deepEqual(page.errors, []);
     await page.close();

@@ -55,6 +55,8 @@ def site(tmp_path: Path) -> SimpleNamespace:
     (models / "manifest.json").write_text('{"classes": []}')
     (models / "characters" / "mira.glb").write_bytes(b"glTF\x02\0\0\0" + bytes(range(256)) * 8)
     (models / "net.onnx").write_bytes(b"\x08\x07onnx")
+    (models / "avatars").mkdir()
+    (models / "avatars" / "mira.vrm").write_bytes(b"glTF\x02\0\0\0" + bytes(range(64)))
     (models / ".hidden.json").write_text("{}")
     (models / "escape.txt").symlink_to(tmp_path / "secret.txt")
     (models / "escape-dir").symlink_to(tmp_path / "outside", target_is_directory=True)
@@ -159,6 +161,7 @@ def test_unhashed_files_outside_assets_are_revalidated(client):
         ("/assets/ort-wasm-simd-threaded-0a1b2c.wasm", "application/wasm"),
         ("/assets/style-9f8e7d.css", "text/css; charset=utf-8"),
         ("/models/characters/mira.glb", "model/gltf-binary"),
+        ("/models/avatars/mira.vrm", "model/gltf-binary"),
         ("/models/net.onnx", "application/octet-stream"),
         ("/models/manifest.json", "application/json"),
     ],

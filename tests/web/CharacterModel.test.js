@@ -118,4 +118,39 @@ describe('CharacterModel', () => {
     const garbage = new TextEncoder().encode('glTF but not really').buffer;
     await expect(CharacterModel.load(garbage)).rejects.toThrow(/^CharacterModel: could not load the file: /);
   });
+
+  it('rigs a VRM avatar by its expressions, 1.0 and 0.x alike, and frames its face', async () => {
+    const [vrm1, vrm0] = await Promise.all(['mira.vrm', 'mira-vrm0.vrm']
+      .map((file) => CharacterModel.load(bytesOf(new URL(`models/avatars/${file}`, repo)))));
+    for (const model of [vrm1, vrm0]) {
+      const names = model.parameters.map((parameter) => parameter.name);
+      expect(names).toEqual(expect.arrayContaining(['happy', 'angry', 'sad', 'surprised', 'blinkLeft', 'aa', 'disgust', 'fear']));
+      expect(model.keyPoses).toEqual([]);
+      expect(() => model.setRig({ grin: 1 })).toThrow(/^CharacterModel: unknown parameter "grin"; known parameters: /);
+      model.setRig({ happy: 1 });
+      expect(model.getRig().happy).toBe(1);
+      expect(model.getRig().sad).toBe(0);
+      const [face] = model.morphMeshes;
+      expect(face.morphTargetInfluences.some((weight) => weight > 0)).toBe(true);
+      model.setRig({});
+      expect(face.morphTargetInfluences.every((weight) => weight === 0)).toBe(true);
+    }
+    expect([vrm1.vrm.isVrm0, vrm0.vrm.isVrm0]).toEqual([false, true]);
+    // The 0.x file faces -Z; turned as three-vrm turns it, it stands where the 1.0 file does.
+    expect(vrm0.view.target[0]).toBeCloseTo(vrm1.view.target[0], 5);
+    expect(vrm0.view.target[2]).toBeCloseTo(vrm1.view.target[2], 5);
+    // The view frames the face (0.27 m tall), not the avatar's whole height.
+    expect(vrm1.view.distance).toBeLessThan(1.5);
+  });
+
+  it('says what is wrong with a file that claims to be a VRM but holds no avatar', async () => {
+    const bytes = new Uint8Array(bytesOf(new URL('models/avatars/mira.vrm', repo)));
+    const view = new DataView(bytes.buffer);
+    const length = view.getUint32(12, true);
+    const json = JSON.parse(new TextDecoder().decode(bytes.subarray(20, 20 + length)));
+    delete json.extensions.VRMC_vrm.humanoid;
+    bytes.set(new TextEncoder().encode(JSON.stringify(json).padEnd(length, ' ')), 20);
+    await expect(CharacterModel.load(bytes.buffer)).rejects.toThrow('CharacterModel: the file says it is a VRM (its '
+      + 'VRMC_vrm extension), but its avatar could not be read from it (three-vrm found no meta or humanoid)');
+  });
 });

@@ -252,19 +252,23 @@ class ActionField:
         self._move(d, lower_lip, (0.0, 0.025, 0.03))
         return d
 
-    def au26(self) -> np.ndarray:
-        """Jaw drop: the lower face, lower lip, lower teeth and tongue rotate about a hinge near the ears."""
+    def jaw(self) -> tuple[np.ndarray, np.ndarray]:
+        """How far the jaw carries each vertex (0 to 1), and the jaw's hinge: what every jaw move shares."""
         model = self.model
         center = model.anchors["mouth_center"]
         hinge = center + np.array([0.0, 0.32, -0.95])
-        angle = np.radians(model.spec.jaw_angle_deg)
         below = smoothstep(center[1] + 0.08, center[1] - 0.3, self.p[:, 1])
         front = smoothstep(hinge[2] - 0.3, hinge[2] + 0.4, self.p[:, 2])
         far_from_mouth = below * front
         weight = np.where(self.soft, self.mouth * self.jaw_lip + (1.0 - self.mouth) * far_from_mouth, 0.0)
         weight = np.where(self.cavity & (self.mouth > 0.999) & np.isnan(model.face.labels["beta"]), 0.5, weight)
         jaw_parts = (self.region == Region.TEETH_LOWER) | (self.region == Region.TONGUE)
-        weight = np.where(jaw_parts, 1.0, weight)
+        return np.where(jaw_parts, 1.0, weight), hinge
+
+    def au26(self) -> np.ndarray:
+        """Jaw drop: the lower face, lower lip, lower teeth and tongue rotate about a hinge near the ears."""
+        weight, hinge = self.jaw()
+        angle = np.radians(self.model.spec.jaw_angle_deg)
         rel = self.p - hinge
         cos, sin = np.cos(angle), np.sin(angle)
         rotated = np.stack([rel[:, 0], rel[:, 1] * cos - rel[:, 2] * sin, rel[:, 1] * sin + rel[:, 2] * cos], -1)

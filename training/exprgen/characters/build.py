@@ -4,16 +4,14 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from exprgen.characters.actions import action_deltas
-from exprgen.characters.face import FaceBuilder, HeadShape
-from exprgen.characters.geometry import merge, vertex_normals
-from exprgen.characters.glb import GlbWriter, MaterialData, MeshData
+from exprgen.characters.arkit_head import build_arkit_head
+from exprgen.characters.glb import GlbWriter, MeshData
 from exprgen.characters.landmarks import find_landmarks
 from exprgen_core.vocabulary import EXPRESSIONS
+from exprgen.characters.meshes import body_meshes, character_materials, face_model, part_mesh
 from exprgen.characters.rig import key_poses, morph_targets
 from exprgen.characters.specs import CHARACTERS, CharacterSpec
+from exprgen.characters.vrm import build_vrm
 from exprgen_core.files import write_atomically
 from exprgen_core.manifest import update_manifest
 
@@ -26,6 +24,7 @@ class BuiltCharacter:
     spec: CharacterSpec
     glb: bytes
     description: dict  # what goes into scene.extras.exprgen and the manifest
+    meshes: list[MeshData]  # what the GLB holds, for the VRM avatars that re-place them
 
     @property
     def file_name(self) -> str:
@@ -33,15 +32,9 @@ class BuiltCharacter:
 
 
 def build_character(spec: CharacterSpec) -> BuiltCharacter:
-    accessories = spec.accessories(HeadShape(spec.face))
-    model = FaceBuilder(spec.face).build(moving_parts=accessories.moving, static_parts=accessories.static)
-    deltas = action_deltas(model, accessories.actions)
+    model, deltas = face_model(spec)
     controls = list(spec.controls)
     targets = morph_targets(controls, deltas)  # [controls, vertices, 3]
-
-    face = model.face
-    rest_normals = vertex_normals(face.positions, face.triangles)
-    target_normals = np.stack([vertex_normals(face.positions + t, face.triangles) - rest_normals for t in targets])
 
     poses = key_poses(controls, deltas, spec.pose_extras)
     view = spec.face
@@ -56,31 +49,15 @@ def build_character(spec: CharacterSpec) -> BuiltCharacter:
         "view": {"target": list(view.view_target), "distance": view.view_distance, "fov": view.view_fov},
     }
 
+    meshes = [part_mesh("face", model.face, 0, [c.name for c in controls], targets),
+              part_mesh("eyes", model.eyes, material=1)] + body_meshes(model)
     writer = GlbWriter()
-    writer.add_material(MaterialData("skin", spec.look.roughness, spec.look.metalness, double_sided=False))
-    writer.add_material(MaterialData("eyes", spec.look.eye_roughness, 0.0, double_sided=False))
-    writer.add_mesh(
-        MeshData(
-            name="face",
-            positions=face.positions,
-            normals=rest_normals,
-            colours=face.colours,
-            triangles=face.triangles,
-            material=0,
-            target_names=[c.name for c in controls],
-            target_positions=targets,
-            target_normals=target_normals,
-        )
-    )
-    eyes = model.eyes
-    writer.add_mesh(MeshData("eyes", eyes.positions, vertex_normals(eyes.positions, eyes.triangles), eyes.colours,
-                             eyes.triangles, material=1))
-    if model.static_parts:
-        body = merge(model.static_parts)
-        writer.add_mesh(MeshData("body", body.positions, vertex_normals(body.positions, body.triangles),
-                                 body.colours, body.triangles, material=0))
+    for material in character_materials(spec):
+        writer.add_material(material)
+    for mesh in meshes:
+        writer.add_mesh(mesh)
     glb = writer.write(spec.name, {"exprgen": description})
-    return BuiltCharacter(spec, glb, description)
+    return BuiltCharacter(spec, glb, description, meshes)
 
 
 def manifest_entry(built: BuiltCharacter) -> dict:
@@ -116,7 +93,27 @@ def write_characters(models_dir: Path) -> list[Path]:
     )
     readme = models_dir / "characters" / "README.md"
     write_atomically(readme, rig_reference(built).encode())
-    return written + [manifest_path, readme]
+    primary = next(c for c in built if c.spec.role == "primary")
+    return written + [manifest_path, readme] + write_avatars(models_dir, primary)
+
+
+def write_avatars(models_dir: Path, primary: BuiltCharacter) -> list[Path]:
+    """Write the sample avatars into models_dir/avatars (not in the manifest: the app offers them as files a
+    user might bring). Returns the paths written."""
+    avatars = {
+        "arkit-head.glb": build_arkit_head(primary.spec),
+        "mira.vrm": build_vrm(primary.spec, primary.meshes, primary.description["keyPoses"], "1.0"),
+        "mira-vrm0.vrm": build_vrm(primary.spec, primary.meshes, primary.description["keyPoses"], "0.x"),
+    }
+    (models_dir / "avatars").mkdir(parents=True, exist_ok=True)
+    written = []
+    for name, data in avatars.items():
+        if len(data) > MAX_GLB_BYTES:
+            raise RuntimeError(f"characters: avatars/{name} is {len(data)} bytes, over 2 MiB")
+        path = models_dir / "avatars" / name
+        write_atomically(path, data)
+        written.append(path)
+    return written
 
 
 def rig_reference(built: list[BuiltCharacter]) -> str:

@@ -141,16 +141,29 @@ class GlbWriter:
         self.gltf.nodes.append(gl.Node(name=mesh.name, mesh=len(self.gltf.meshes) - 1))
         return len(self.gltf.nodes) - 1
 
-    def write(self, scene_name: str, scene_extras: dict) -> bytes:
-        """Pack the GLB. The JSON is serialised here rather than by pygltflib, which drops empty
-        values (an empty neutral rig `{}` must survive in the extras)."""
-        self.gltf.scenes = [gl.Scene(name=scene_name, nodes=list(range(len(self.gltf.nodes))))]
+    def add_node(self, name: str, translation=None, children: list[int] = ()) -> int:
+        """A node without a mesh (a bone, a root), placed relative to its parent."""
+        self.gltf.nodes.append(gl.Node(name=name, children=list(children) or None,
+                                       translation=None if translation is None else [float(v) for v in translation]))
+        return len(self.gltf.nodes) - 1
+
+    def write(self, scene_name: str, scene_extras: dict | None = None, roots: list[int] | None = None,
+              extensions: dict | None = None) -> bytes:
+        """Pack the GLB: `roots` are the scene's nodes (default: every node), `extensions` the document's
+        own (VRM's), each named in extensionsUsed. The JSON is serialised here rather than by pygltflib,
+        which drops empty values (an empty neutral rig `{}` must survive in the extras)."""
+        roots = list(range(len(self.gltf.nodes))) if roots is None else roots
+        self.gltf.scenes = [gl.Scene(name=scene_name, nodes=roots)]
         self.gltf.scene = 0
         while len(self.blob) % 4:
             self.blob.append(0)
         self.gltf.buffers = [gl.Buffer(byteLength=len(self.blob))]
         document = json.loads(self.gltf.to_json())
-        document["scenes"][0]["extras"] = scene_extras
+        if scene_extras is not None:
+            document["scenes"][0]["extras"] = scene_extras
+        if extensions:
+            document["extensionsUsed"] = sorted(extensions)
+            document["extensions"] = extensions
         text = json.dumps(document, separators=(",", ":")).encode()
         text += b" " * (-len(text) % 4)
         chunks = (

@@ -28,7 +28,7 @@ canvas { display: block; width: 100%; height: 100%; }
  * Attributes (each mirrored by a property of the camelCase name):
  * - `character`: a character's name in the manifest (`mira`).
  * - `manifest`: the manifest's URL; default the models of the server this script came from.
- * - `src`: a .glb's URL, shown instead of a manifest character.
+ * - `src`: a .glb's or a .vrm's URL, shown instead of a manifest character.
  *
  * Events (CustomEvents, not bubbling):
  * - `load`: `{character, parameters}` once a character is on screen.
@@ -239,7 +239,8 @@ export class CharacterElement extends HTMLElement {
     if (!src && !character) {
       this.#release();
       this.#view.release();
-      this.#fail('exprgen-character: set the `character` attribute to a character\'s name (or `src` to a .glb URL)');
+      this.#fail('exprgen-character: set the `character` attribute to a character\'s name (or `src` to a .glb or '
+        + '.vrm URL)');
       return false;
     }
     this.#setState('loading', `Loading ${character || src}…`);

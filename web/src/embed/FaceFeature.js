@@ -3,6 +3,7 @@ import { FrameLoop } from '../face/FrameLoop.js';
 import { Manifest } from '../Manifest.js';
 import { ArkitRig } from '../rigs/ArkitRig.js';
 import { PoseMap } from '../rigs/PoseMap.js';
+import { VrmRig } from '../rigs/VrmRig.js';
 
 const STYLE = `
 .face-inputs { position: absolute; top: 0.4rem; right: 0.4rem; display: flex; gap: 0.3rem; }
@@ -42,13 +43,14 @@ const KEEPS = 'The character keeps its expression.';
  *   expression; a value out of range is refused at the next picture, with its notice.
  * - `pose-map` (property `poseMap`): with `src`, the URL of a pose map saved in the viewer (PoseMap) for that
  *   glTF's rig, which faces then drive through the primary's rig. A glTF whose morph targets carry ARKit's
- *   blendshape names needs none (ArkitRig).
+ *   blendshape names needs none (ArkitRig), nor does a VRM avatar (`src="avatar.vrm"`, VRM 1.0 or 0.x: its
+ *   expression presets, VrmRig).
  * - `showPhoto(source)`, `startCamera()`, `stopCamera()`: the same from the page's code.
  *
  * Each picture or camera frame read dispatches `transfer` (a CustomEvent whose `detail` is a
  * {@link FaceTransferDetail}). A picture without a face, one that cannot be read, a camera that cannot be
- * used, or a character the networks do not drive (a `src` glTF with neither ARKit's names nor a
- * `pose-map`, or a map that is not for it) gets a notice and an `error` event, and the character keeps its
+ * used, or a character the networks do not drive (a `src` glTF with neither ARKit's names, VRM's presets nor
+ * a `pose-map`, or a map that is not for it) gets a notice and an `error` event, and the character keeps its
  * expression; a frame without a face gets a notice only. The networks load at the first
  * picture or frame (about 20 MB: WebAssembly and models), once per page.
  *
@@ -281,7 +283,7 @@ export const FaceFeature = (Base) => class extends Base {
 
   /** @param {import('../stage/CharacterModel.js').CharacterModel} model */
   onModelLoad(model) {
-    this.#arkit = this.src ? ArkitRig.bind(model.parameters.map((parameter) => parameter.name)) : null;
+    this.#arkit = this.src && !model.vrm ? ArkitRig.bind(model.parameters.map((parameter) => parameter.name)) : null;
     super.onModelLoad(model);
     if (this.photo) this.#showPhotoAttribute();
   }
@@ -308,10 +310,16 @@ export const FaceFeature = (Base) => class extends Base {
   async #driverOf(model) {
     if (!this.src) return null;
     if (this.poseMap) return this.#poseMapOf(model);
+    if (model.vrm) {
+      const { primary } = await Manifest.load(this.manifest);
+      const vrm = primary?.name === VrmRig.PRIMARY
+        ? VrmRig.bind(model.parameters.map((parameter) => parameter.name), primary) : null;
+      if (vrm) return vrm;
+    }
     if (this.#arkit) return this.#arkit;
     throw new Error('exprgen-character: faces drive the characters of the manifest, a glTF whose morph targets '
-      + 'carry ARKit\'s blendshape names, or a glTF given a `pose-map`; this `src` has none of these (pose it in '
-      + 'the viewer and save its map, or set `character`)');
+      + 'carry ARKit\'s blendshape names, a VRM avatar with VRM\'s expression presets, or a glTF given a '
+      + '`pose-map`; this `src` has none of these (pose it in the viewer and save its map, or set `character`)');
   }
 
   /** The `pose-map` attribute's map for `model`, fetched once per URL and character. */

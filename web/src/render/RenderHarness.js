@@ -44,14 +44,17 @@ export class RenderHarness {
    *
    * @param {string} name - The character's name in the manifest.
    * @param {number} size - Width and height of the images, in pixels.
+   * @param {{manifest?: Manifest}} [options] - `manifest`: one the page has loaded already (default: the
+   *   harness loads the server's, once).
    * @returns {Promise<{name: string, parameters: string[], size: number}>} What was loaded.
    * @throws {Error} `RenderHarness: ...` for a bad size; `Manifest: ...` for an unknown character;
    *   `CharacterModel: ...` when its file does not load.
    */
-  async load(name, size) {
+  async load(name, size, { manifest } = {}) {
     if (!Number.isInteger(size) || size < 1 || size > MAX_SIZE) {
       throw new RangeError(`RenderHarness: size must be a whole number of pixels in [1, ${MAX_SIZE}], got ${size}`);
     }
+    if (manifest) this.#manifest = manifest;
     this.#manifest ??= await Manifest.load();
     const entry = this.#manifest.character(name);
     const model = await CharacterModel.load(this.#manifest.fileUrl(entry));

@@ -29,17 +29,21 @@ export class PoseMap {
   /**
    * Fits the map from the user's poses.
    *
-   * @param {{primary: Object, parameters: string[], poses: Object<string, Object<string, number>>}} options -
+   * @param {{primary: Object, parameters: string[], poses: Object<string, Object<string, number>>,
+   *   moves?: Object<string, {controls: Object<string, number>, rig: Object<string, number>}>}} options -
    *   `primary`: the primary's manifest entry (its `name`, `parameters` and `keyPoses`); `parameters`: the
-   *   user's character's parameter names; `poses`: class to the user's rig for it (at least one).
+   *   user's character's parameter names; `poses`: class to the user's rig for it (at least one pose or
+   *   move); `moves`: moves of the primary's beside its expressions (a blink, an open jaw), each the primary's
+   *   controls at full and the character's rig for it, read in the same mix, so that a blink is the
+   *   character's blink rather than a little sadness (VrmRig; not saved by `toJSON`).
    * @returns {PoseMap}
    * @throws {Error} `PoseMap: ...` for no pose, a class the primary has no key pose of, an unknown parameter
    *   or a value outside [0, 1].
    */
-  static fit({ primary, parameters, poses }) {
+  static fit({ primary, parameters, poses, moves = {} }) {
     const classes = [...new Set(primary.keyPoses.map((pose) => pose.class))];
     const entries = Object.entries(poses ?? {});
-    if (entries.length === 0) throw new Error('PoseMap: pose the character for at least one expression first');
+    if (entries.length === 0 && Object.keys(moves).length === 0) throw new Error('PoseMap: pose the character for at least one expression first');
     const known = new Set(parameters);
     for (const [name, rig] of entries) {
       if (!classes.includes(name)) {
@@ -67,6 +71,10 @@ export class PoseMap {
       return controls.map((control) => strongest.rig[control] ?? 0);
     });
     const outputs = classes.map((name) => parameters.map((parameter) => poses[name]?.[parameter] ?? 0));
+    for (const { controls: moved, rig } of Object.values(moves)) {
+      atoms.push(controls.map((control) => moved[control] ?? 0));
+      outputs.push(parameters.map((parameter) => rig[parameter] ?? 0));
+    }
     return new PoseMap(primary.name, controls, [...parameters], structuredClone(Object.fromEntries(entries)),
       atoms, outputs);
   }
@@ -103,8 +111,10 @@ export class PoseMap {
    * @param {string[]} controls - The primary's parameter names, in its rig order.
    * @param {string[]} parameters - The character's parameter names.
    * @param {Object<string, Object<string, number>>} poses - The poses the map was made from.
-   * @param {number[][]} atoms - (classes x controls) the primary's strongest key pose of each class.
-   * @param {number[][]} outputs - (classes x parameters) the user's pose of each class (rest where none).
+   * @param {number[][]} atoms - (classes x controls) the primary's strongest key pose of each class, then
+   *   its moves.
+   * @param {number[][]} outputs - (classes x parameters) the user's pose of each class (rest where none),
+   *   then the character's rig of each move.
    */
   constructor(primary, controls, parameters, poses, atoms, outputs) {
     /**

@@ -1,5 +1,8 @@
-/** File name endings the picker accepts: self-contained glTF (a .gltf only if its buffers are embedded). */
-const ACCEPTED = ['.glb', '.gltf'];
+/**
+ * File name endings the picker accepts: self-contained glTF (a .gltf only if its buffers are embedded), and
+ * VRM avatars (a .vrm is a .glb with the VRM extension).
+ */
+const ACCEPTED = ['.glb', '.gltf', '.vrm'];
 
 /**
  * Lets the user open a glTF file of their own with a file input; files dropped on the page come through
@@ -8,7 +11,7 @@ const ACCEPTED = ['.glb', '.gltf'];
 export class ModelFilePicker {
   /**
    * @param {function(File): void} onFile - Called with each file the user picks or drops.
-   * @param {function(string): void} onRefused - Called with a message when a file is not glTF.
+   * @param {function(string): void} onRefused - Called with a message when a file is not glTF or VRM.
    */
   constructor(onFile, onRefused) {
     /**
@@ -19,7 +22,7 @@ export class ModelFilePicker {
     this.element = document.createElement('label');
     this.element.className = 'model-file-picker';
     const text = document.createElement('span');
-    text.textContent = 'Open a .glb with morph targets (or drop it on the page)';
+    text.textContent = 'Open a .glb with morph targets or a .vrm avatar (or drop it on the page)';
 
     /**
      * The file input.
@@ -68,13 +71,13 @@ export class ModelFilePicker {
   }
 
   /**
-   * Opens a glTF file; anything else is refused with a message.
+   * Opens a glTF or VRM file; anything else is refused with a message.
    *
    * @param {File} file - A file the user picked or dropped.
    */
   offer(file) {
     const name = file.name.toLowerCase();
     if (ACCEPTED.some((ending) => name.endsWith(ending))) this.#onFile(file);
-    else this.#onRefused(`"${file.name}" is not a glTF file; open a ${ACCEPTED.join(' or ')} file`);
+    else this.#onRefused(`"${file.name}" is not a glTF or VRM file; open a ${ACCEPTED.join(', ')} file`);
   }
 }

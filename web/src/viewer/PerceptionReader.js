@@ -55,7 +55,7 @@ export class PerceptionReader {
     this.#harness ??= new RenderHarness(document.createElement('canvas'));
     if (this.#loaded !== character) {
       this.#loaded = null;
-      await this.#harness.load(character, RENDER_SIZE);
+      await this.#harness.load(character, RENDER_SIZE, { manifest: transfer.manifest });
       this.#loaded = character;
     }
     const rgba = Uint8Array.fromBase64(this.#harness.render([rig]));

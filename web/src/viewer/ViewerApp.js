@@ -1,6 +1,7 @@
 import { FrameLoop } from '../face/FrameLoop.js';
 import { Manifest } from '../Manifest.js';
 import { ArkitRig } from '../rigs/ArkitRig.js';
+import { VrmRig } from '../rigs/VrmRig.js';
 import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
 import { FileDrop } from './FileDrop.js';
@@ -8,6 +9,7 @@ import { ModelFilePicker } from './ModelFilePicker.js';
 import { PerceptionReader } from './PerceptionReader.js';
 import { PhotoPanel } from './PhotoPanel.js';
 import { PoseTeacher } from './PoseTeacher.js';
+import { SampleAvatars } from './SampleAvatars.js';
 import { TakeRecorder } from './TakeRecorder.js';
 
 /** Key of the panel that shows the user's own file. */
@@ -22,7 +24,9 @@ const READING_DELAY_MS = 150;
  * opens. A file dropped on the page goes to the photo panel if it is an image, else to the glTF panel. Once
  * a character's rig changes (a photo, a key pose, a slider), its panel says how the rig reads to the SCNN.
  * A file whose morph targets carry ARKit's blendshape names follows the face too, through the primary's rig
- * (ArkitRig); any other file follows it once the user has posed it for an expression or more (PoseTeacher).
+ * (ArkitRig), and so does a VRM avatar, by its expressions (VrmRig); any other file follows it once the user
+ * has posed it for an expression or more (PoseTeacher). The sample avatars (an ARKit head, VRM 1.0 and 0.x)
+ * open from the toolbar as if they were the user's own files.
  * The camera's performance can be recorded as a take, and downloaded as JSON or animated glTF.
  */
 export class ViewerApp {
@@ -77,19 +81,25 @@ export class ViewerApp {
       (file) => this.openFile(file),
       (message) => this.#filePanel('Your file').showError(message),
     );
+    this.#samples = new SampleAvatars(
+      manifestUrl,
+      (file) => this.openFile(file),
+      (message) => this.#filePanel('Sample avatar').showError(message),
+    );
     this.#drop = new FileDrop((file) => (PhotoPanel.accepts(file) ? this.openPhoto(file) : this.#picker.offer(file)));
   }
 
   #manifestUrl;
   #requested;
   #picker;
+  #samples;
   #drop;
   #photoArea = null;
   #grid = null;
   #transfer = null;
   #reader = new PerceptionReader(() => this.#transferNetworks());
   #readingTimers = new Map();
-  /** The file panel and what drives it from the primary's rig: an ArkitRig, or a PoseTeacher's map. */
+  /** The file panel and what drives it from the primary's rig: a VrmRig, an ArkitRig, or a PoseTeacher's map. */
   #fileRig = null;
 
   /**
@@ -100,13 +110,14 @@ export class ViewerApp {
   connect(root) {
     const toolbar = document.createElement('div');
     toolbar.className = 'viewer-toolbar';
-    toolbar.append(this.#picker.element);
+    toolbar.append(this.#picker.element, this.#samples.element);
     this.#photoArea = document.createElement('div');
     this.#photoArea.className = 'photo-area';
     this.#grid = document.createElement('div');
     this.#grid.className = 'panels';
     root.append(this.#photoArea, toolbar, this.#grid);
     this.#picker.connect();
+    this.#samples.connect();
     this.#drop.connect(root.ownerDocument.body);
     this.ready = this.#loadCharacters();
   }
@@ -122,9 +133,19 @@ export class ViewerApp {
   }
 
   /**
+   * What drives the file panel's character from the primary's rig (a VrmRig, an ArkitRig or a PoseTeacher's
+   * PoseMap: `primary` and `rigFromPrimary(rig)`); null while no file is open or nothing drives it.
+   *
+   * @type {?{primary: string, rigFromPrimary: function(Object<string, number>): Object<string, number>}}
+   */
+  get fileDriver() {
+    return this.#fileRig?.driver() ?? null;
+  }
+
+  /**
    * Shows a glTF file in the file panel, replacing the previous file.
    *
-   * @param {File} file - A .glb (or self-contained .gltf) file.
+   * @param {File} file - A .glb, a self-contained .gltf, or a .vrm avatar.
    * @returns {Promise<boolean>} Whether it is on screen.
    */
   async openFile(file) {
@@ -138,11 +159,17 @@ export class ViewerApp {
     }
     if (!(await panel.load(bytes))) return false;
     const parameters = panel.model.parameters.map((parameter) => parameter.name);
-    const arkit = ArkitRig.bind(parameters);
     const primary = this.manifest?.primary;
-    if (arkit) {
+    const vrm = panel.model.vrm && primary?.name === VrmRig.PRIMARY ? VrmRig.bind(parameters, primary) : null;
+    const arkit = panel.model.vrm ? null : ArkitRig.bind(parameters);
+    const title = primary?.title ?? primary?.name;
+    if (vrm) {
+      this.#fileRig = { panel, driver: () => vrm };
+      panel.subtitle = `Opened from your computer · VRM ${panel.model.vrm.isVrm0 ? '0.x' : '1.0'} avatar: its `
+        + `expressions for ${vrm.classes.join(', ')} and its ${vrm.ownMoves.join(', ')} follow the face through `
+        + `${title}'s rig`;
+    } else if (arkit) {
       this.#fileRig = { panel, driver: () => arkit };
-      const title = this.manifest?.characters.find((entry) => entry.name === arkit.primary)?.title ?? arkit.primary;
       panel.subtitle = `Opened from your computer · ARKit blendshapes: ${arkit.drivenShapes.length} of its `
         + `${arkit.shapes.length} follow the face through ${title}'s rig`;
     } else if (primary) {
@@ -151,11 +178,11 @@ export class ViewerApp {
       });
       teacher.connect(panel.element);
       this.#fileRig = { panel, driver: () => teacher.map, teacher };
-      panel.subtitle = 'Opened from your computer · its morph targets are not ARKit blendshapes: pose it for an '
-        + 'expression or more and faces drive it';
+      panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}: pose it for an expression or more `
+        + 'and faces drive it';
     } else {
-      panel.subtitle = 'Opened from your computer · its morph targets are not ARKit blendshapes, so faces do '
-        + 'not drive it: pose it with its sliders';
+      panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}, so faces do not drive it: pose it `
+        + 'with its sliders';
     }
     return true;
   }
@@ -178,6 +205,7 @@ export class ViewerApp {
    */
   disconnect() {
     this.#picker.disconnect();
+    this.#samples.disconnect();
     this.#drop.disconnect();
     this.photos?.removeEventListener('transfer', this.#handleTransfer);
     this.recorder?.disconnect();
@@ -196,6 +224,7 @@ export class ViewerApp {
   dispose() {
     this.disconnect();
     this.#picker.dispose();
+    this.#samples.dispose();
     this.#drop.dispose();
     this.recorder?.dispose();
     this.recorder = null;
@@ -312,4 +341,10 @@ export class ViewerApp {
     panel.connect(this.#grid);
     return panel;
   }
+}
+
+/** What a file's rig is not, when nothing drives it with no set-up. */
+function unknownRig(model) {
+  return model.vrm ? 'its VRM expressions are none of the presets faces drive (happy, angry, sad, surprised, '
+    + 'blink, aa)' : 'its morph targets are not ARKit blendshapes';
 }
