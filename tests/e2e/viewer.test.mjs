@@ -891,6 +891,64 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     await page.context().close();
   });
 
+  test('a take includes the user\'s VRM avatar: its expressions in the JSON, its .vrm animated by the weights three-vrm gives', async () => {
+    const page = await openCameraViewer(['camera']);
+    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/mira.vrm`);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await page.locator('.camera-button').click();
+    await page.waitForFunction(() => window.transfers.length >= 1, null, { timeout: LOAD_TIMEOUT_MS });
+    const clickAndCount = () => page.evaluate(() => {
+      document.querySelector('.take-button').click();
+      return window.transfers.length;
+    });
+    const first = await clickAndCount();
+    await page.waitForFunction((from) => window.transfers.length >= from + 2, first, { timeout: LOAD_TIMEOUT_MS });
+    const end = await clickAndCount();
+    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await page.locator('.camera-button').click();
+    const recorder = page.locator('.take-recorder');
+    assert.doesNotMatch(await recorder.locator('.take-status').textContent(), /No \.glb/);
+    const links = recorder.locator('.take-downloads a');
+    assert.ok((await links.allTextContents()).includes('exprgen-take-mira.vrm'), await links.allTextContents());
+    const download = async (name) => {
+      const [file] = await Promise.all([page.waitForEvent('download'), links.filter({ hasText: name }).click()]);
+      return readFileSync(await file.path());
+    };
+
+    // The JSON: the avatar's expressions, each frame what faces drive it to from Mira's rig of that frame.
+    const take = JSON.parse(await download('exprgen-take.json'));
+    const expected = await page.evaluate(([from, to]) => window.transfers.slice(from, to)
+      .map((frame) => window.exprgenViewer.fileDriver.rigFromPrimary(frame.rigs.mira)), [first, end]);
+    const avatar = take.characters['mira.vrm'];
+    assert.equal(avatar.values.length, expected.length);
+    avatar.values.forEach((values, frame) => avatar.parameters.forEach((name, index) => assert.ok(
+      Math.abs(values[index] - expected[frame][name]) < 1e-6, `frame ${frame} ${name}: ${values[index]}, driven ${expected[frame][name]}`)));
+
+    // The .vrm: the avatar's own file with the take as an animation of its face's morph targets, one key a
+    // frame, each key the weights its expressions' binds give (three-vrm's), and still a VRM the viewer opens.
+    const vrm = await download('exprgen-take-mira.vrm');
+    const jsonLength = vrm.readUInt32LE(12);
+    const json = JSON.parse(vrm.subarray(20, 20 + jsonLength).toString('utf8'));
+    const [animation] = json.animations;
+    assert.equal(animation.name, 'exprgen take');
+    assert.deepEqual(animation.channels.map((channel) => json.nodes[channel.target.node].name), ['face']);
+    const output = json.accessors[animation.samplers[0].output];
+    const view = json.bufferViews[output.bufferView];
+    const binary = vrm.subarray(20 + jsonLength + 8);
+    const keys = new Float32Array(binary.buffer.slice(binary.byteOffset + view.byteOffset, binary.byteOffset + view.byteOffset + view.byteLength));
+    const targetNames = json.meshes.find((mesh) => mesh.name === 'face').extras.targetNames;
+    assert.equal(keys.length, expected.length * targetNames.length);
+    const weights = await page.evaluate((rig) => window.exprgenViewer.panel('file').model.morphWeightsOf(rig),
+      Object.fromEntries(avatar.parameters.map((name, index) => [name, avatar.values[0][index]])));
+    targetNames.forEach((name, index) => assert.ok(Math.abs(keys[index] - weights[name]) < 1e-6, `${name}: key ${keys[index]}, binds ${weights[name]}`));
+    assert.ok(keys.some((key) => key > 0.05), 'the animation keeps the face at rest');
+    await page.locator('.model-file-picker input').setInputFiles({ name: 'exprgen-take-mira.vrm', mimeType: 'model/gltf-binary', buffer: vrm });
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.match(await panel(page, 'file').locator('.subtitle').textContent(), /VRM 1\.0 avatar/);
+    assert.deepEqual(page.errors, []);
+    await page.context().close();
+  });
+
   test('a camera the browser may not use gets a message saying what to do', async () => {
     const page = await openCameraViewer([]);
     await page.locator('.camera-button').click();

@@ -198,6 +198,19 @@ export class CharacterModel {
   }
 
   /**
+   * The morph target weights a rig gives: the rig itself for a glTF (its parameters are its morph targets), the
+   * weights three-vrm's expression binds give for a VRM. What the model shows is left as it is.
+   *
+   * @param {Object<string, number>} rig - Parameter name to value in [0, 1] (missing: 0).
+   * @returns {Object<string, number>} Morph target name to weight.
+   * @throws {Error} `CharacterModel: ...` for a rig setRig() would refuse.
+   */
+  morphWeightsOf(rig) {
+    const full = this.schema.normalize(rig, 'CharacterModel');
+    return this.vrm ? this.vrm.morphWeights(full, this.morphMeshes) : full;
+  }
+
+  /**
    * Frees the geometries, materials and textures of the model.
    */
   dispose() {

@@ -53,6 +53,28 @@ export class VrmExpressions {
   }
 
   /**
+   * The morph target weights a rig gives, as three-vrm applies it (binds and override rules), without
+   * changing what the avatar shows: for writing a take into the file as a glTF animation of morph targets.
+   *
+   * @param {Object<string, number>} rig - Every expression's weight in [0, 1].
+   * @param {Mesh[]} meshes - The meshes with morph targets.
+   * @returns {Object<string, number>} Morph target name to weight, for every target of `meshes` (the first
+   *   mesh that has a name gives its weight).
+   */
+  morphWeights(rig, meshes) {
+    const shown = this.get();
+    this.set(rig);
+    const weights = {};
+    for (const mesh of meshes) {
+      for (const [name, index] of Object.entries(mesh.morphTargetDictionary)) {
+        weights[name] ??= mesh.morphTargetInfluences[index];
+      }
+    }
+    this.set(shown);
+    return weights;
+  }
+
+  /**
    * The weights the expressions are set to (before override rules).
    *
    * @returns {Object<string, number>} Every expression, in the file's order.

@@ -8,10 +8,24 @@ const STOP = 'Stop recording';
 const ANIMATION_NAME = 'exprgen take';
 
 /**
+ * @typedef {Object} TakeFile
+ * A character of the user's own in the take (the viewer's file panel), as it was when the take began.
+ * @property {string} name - The file's name (`avatar.vrm`): the character's name in the take, and its download's.
+ * @property {string} title - What the downloads list calls it.
+ * @property {ArrayBuffer} bytes - The file, which its download is with the take added as an animation.
+ * @property {string[]} parameters - Its rig's parameters.
+ * @property {function(Object): ?Object<string, number>} rigOf - Its rig for a `transfer` event's detail;
+ *   null while nothing drives it (rest).
+ * @property {function(Object<string, number>): Object<string, number>} morphWeightsOf - The morph target
+ *   weights of one of its rigs (a VRM's expressions are not its morph targets).
+ */
+
+/**
  * Records the camera's performance as a take: every frame the photo panel reads while recording, with each
  * character's rig and the time. Stopped, it offers the take for download as JSON (every character, with the
  * expressions) and as each character's .glb with the take as an animation of its morph targets (standard
- * glTF, docs/character-format.md). A video the photo panel reads through becomes a take by itself, timed by
+ * glTF, docs/character-format.md); so for a file of the user's own that faces drive (the viewer's file
+ * panel), as its own file animated. A video the photo panel reads through becomes a take by itself, timed by
  * the video: its downloads are offered once it has ended.
  *
  * The element carries `data-state`: `idle`, `recording`, `working` (making the downloads), `ready` (a take
@@ -26,11 +40,12 @@ const ANIMATION_NAME = 'exprgen take';
  */
 export class TakeRecorder {
   /**
-   * @param {{manifest: import('../Manifest.js').Manifest, photos: EventTarget}} options - The loaded manifest
-   *   (the characters' files and parameters), and the photo panel: its `transfer` events of the camera and
-   *   of a video are the takes' frames, its `videostart` and `videoend` a video take's ends.
+   * @param {{manifest: import('../Manifest.js').Manifest, photos: EventTarget, file?: function(): ?TakeFile}}
+   *   options - The loaded manifest (the characters' files and parameters); the photo panel: its `transfer`
+   *   events of the camera and of a video are the takes' frames, its `videostart` and `videoend` a video
+   *   take's ends; `file`: the user's own character, asked for as each take begins (default: none).
    */
-  constructor({ manifest, photos }) {
+  constructor({ manifest, photos, file = () => null }) {
     /**
      * The recorder's root element.
      *
@@ -56,11 +71,15 @@ export class TakeRecorder {
     this.element.append(this.button, this.#status, this.#links);
     this.#manifest = manifest;
     this.#photos = photos;
+    this.#file = file;
     this.#setState('idle', '');
   }
 
   #manifest;
   #photos;
+  #file;
+  /** The user's character each take began with. */
+  #takeFiles = new WeakMap();
   #status;
   #links;
   #container = null;
@@ -95,12 +114,12 @@ export class TakeRecorder {
   #handleTransfer = ({ detail }) => {
     if (detail.source === 'video') {
       if (!this.#videoTake) return;
-      this.#videoTake.add(detail.time, detail.expression, detail.rigs);
+      this.#videoTake.add(detail.time, detail.expression, this.#rigsOf(this.#videoTake, detail));
       this.#setState('recording', `Recording ${detail.file}: ${describe(this.#videoTake)}.`);
       return;
     }
     if (!this.#take || detail.source !== 'camera') return;
-    this.#take.add(detail.time, detail.expression, detail.rigs);
+    this.#take.add(detail.time, detail.expression, this.#rigsOf(this.#take, detail));
     this.#setState('recording', `Recording: ${describe(this.#take)}.`);
   };
 
@@ -178,11 +197,38 @@ export class TakeRecorder {
     return take;
   }
 
-  /** An empty take of every character of the manifest; the downloads being made for an earlier one go. */
+  /**
+   * An empty take of every character of the manifest, and of the user's own if there is one; the downloads
+   * being made for an earlier take go.
+   */
   #newTake() {
     this.#generation += 1;
     const characters = this.#manifest.characters.map(({ name, parameters }) => [name, parameters.map((p) => p.name)]);
-    return new Take(Object.fromEntries(characters), this.#manifest.classes);
+    const file = this.#file();
+    if (file) characters.push([file.name, file.parameters]);
+    const take = new Take(Object.fromEntries(characters), this.#manifest.classes);
+    if (file) this.#takeFiles.set(take, file);
+    return take;
+  }
+
+  /** A frame's rigs: the manifest characters', and the user's character's (rest while nothing drives it). */
+  #rigsOf(take, detail) {
+    const file = this.#takeFiles.get(take);
+    return file ? { ...detail.rigs, [file.name]: file.rigOf(detail) ?? {} } : detail.rigs;
+  }
+
+  /** The user's character's file with the take as an animation of its morph targets. */
+  #fileWithTake(take, file) {
+    const animation = take.animation(file.name, ANIMATION_NAME);
+    const frames = animation.times.length;
+    const weights = {};
+    for (let frame = 0; frame < frames; frame += 1) {
+      const rig = Object.fromEntries(file.parameters.map((name) => [name, animation.weights[name][frame]]));
+      for (const [target, weight] of Object.entries(file.morphWeightsOf(rig))) {
+        (weights[target] ??= new Float32Array(frames))[frame] = weight;
+      }
+    }
+    return addMorphAnimation(file.bytes, { ...animation, weights });
   }
 
   /** Makes a take's downloads and puts them on the page, unless another take began meanwhile. */
@@ -192,7 +238,20 @@ export class TakeRecorder {
     const json = new Blob([JSON.stringify(take.toJSON())], { type: 'application/json' });
     const downloads = [{ name: 'exprgen-take.json', blob: json, label: 'every character (JSON)' }];
     const failed = [];
-    await Promise.all(take.characters.map(async (character) => {
+    const file = this.#takeFiles.get(take);
+    if (file) {
+      try {
+        downloads.push({
+          name: `exprgen-take-${file.name}`,
+          blob: new Blob([this.#fileWithTake(take, file)], { type: 'model/gltf-binary' }),
+          label: `${file.title} (your file, animated)`,
+        });
+      } catch (error) {
+        failed.push(`${file.name} (${error.message})`);
+      }
+    }
+    const manifestCharacters = take.characters.filter((character) => character !== file?.name);
+    await Promise.all(manifestCharacters.map(async (character) => {
       try {
         const entry = this.#manifest.character(character);
         const response = await fetch(this.#manifest.fileUrl(entry));

@@ -27,7 +27,8 @@ const READING_DELAY_MS = 150;
  * (ArkitRig), and so does a VRM avatar, by its expressions (VrmRig); any other file follows it once the user
  * has posed it for an expression or more (PoseTeacher). The sample avatars (an ARKit head, VRM 1.0 and 0.x)
  * open from the toolbar as if they were the user's own files.
- * The camera's performance can be recorded as a take, and downloaded as JSON or animated glTF.
+ * The camera's performance can be recorded as a take, and downloaded as JSON or animated glTF (the user's file
+ * too, once faces drive it).
  */
 export class ViewerApp {
   /**
@@ -99,7 +100,10 @@ export class ViewerApp {
   #transfer = null;
   #reader = new PerceptionReader(() => this.#transferNetworks());
   #readingTimers = new Map();
-  /** The file panel and what drives it from the primary's rig: a VrmRig, an ArkitRig, or a PoseTeacher's map. */
+  /**
+   * The file panel, its file and bytes, and what drives it from the primary's rig: a VrmRig, an ArkitRig, or
+   * a PoseTeacher's map (null until posed).
+   */
   #fileRig = null;
 
   /**
@@ -164,12 +168,12 @@ export class ViewerApp {
     const arkit = panel.model.vrm ? null : ArkitRig.bind(parameters);
     const title = primary?.title ?? primary?.name;
     if (vrm) {
-      this.#fileRig = { panel, driver: () => vrm };
+      this.#fileRig = { panel, file, bytes, driver: () => vrm };
       panel.subtitle = `Opened from your computer · VRM ${panel.model.vrm.isVrm0 ? '0.x' : '1.0'} avatar: its `
         + `expressions for ${vrm.classes.join(', ')} and its ${vrm.ownMoves.join(', ')} follow the face through `
         + `${title}'s rig`;
     } else if (arkit) {
-      this.#fileRig = { panel, driver: () => arkit };
+      this.#fileRig = { panel, file, bytes, driver: () => arkit };
       panel.subtitle = `Opened from your computer · ARKit blendshapes: ${arkit.drivenShapes.length} of its `
         + `${arkit.shapes.length} follow the face through ${title}'s rig`;
     } else if (primary) {
@@ -177,7 +181,7 @@ export class ViewerApp {
         primary, parameters, classes: this.manifest.classes, rig: () => panel.model.getRig(),
       });
       teacher.connect(panel.element);
-      this.#fileRig = { panel, driver: () => teacher.map, teacher };
+      this.#fileRig = { panel, file, bytes, driver: () => teacher.map, teacher };
       panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}: pose it for an expression or more `
         + 'and faces drive it';
     } else {
@@ -294,7 +298,7 @@ export class ViewerApp {
     this.photos = new PhotoPanel({ manifest: this.manifest, transfer: () => this.#transferNetworks() });
     this.photos.addEventListener('transfer', this.#handleTransfer);
     this.photos.connect(this.#photoArea);
-    this.recorder = new TakeRecorder({ manifest: this.manifest, photos: this.photos });
+    this.recorder = new TakeRecorder({ manifest: this.manifest, photos: this.photos, file: () => this.#takeFile() });
     this.recorder.connect(this.photos.element);
     const names = this.#requested ?? this.manifest.names;
     const loads = names.map((name) => {
@@ -317,6 +321,25 @@ export class ViewerApp {
       return panel.load(this.manifest.fileUrl(entry));
     });
     await Promise.all(loads);
+  }
+
+  /** The user's file as a take's character, while its panel shows it and something may drive it. */
+  #takeFile() {
+    const fileRig = this.#fileRig;
+    if (!fileRig || this.panels.get(FILE_PANEL_KEY) !== fileRig.panel || fileRig.panel.state !== 'ready') return null;
+    const { model } = fileRig.panel;
+    return {
+      name: fileRig.file.name,
+      title: fileRig.file.name,
+      bytes: fileRig.bytes,
+      parameters: model.schema.parameterNames,
+      rigOf: (detail) => {
+        const driver = fileRig.driver();
+        const primaryRig = driver && detail.rigs[driver.primary];
+        return primaryRig ? driver.rigFromPrimary(primaryRig) : null;
+      },
+      morphWeightsOf: (rig) => model.morphWeightsOf(rig),
+    };
   }
 
   #filePanel(title) {
