@@ -134,6 +134,17 @@ const ROBOT_MAPS = {
   other: { format: 'exprgen-pose-map/1', primary: 'mira', parameters: ['Happy'], poses: { joy: { Happy: 1 } } },
 };
 
+/** Mira's VRM 1.0 file without its humanoid: a file that says it is a VRM but holds no avatar three-vrm reads. */
+function brokenVrm() {
+  const vrm = readFileSync(`${ROOT}models/avatars/mira.vrm`);
+  const jsonLength = vrm.readUInt32LE(12);
+  const json = JSON.parse(vrm.subarray(20, 20 + jsonLength).toString('utf8'));
+  delete json.extensions.VRMC_vrm.humanoid;
+  const text = Buffer.from(JSON.stringify(json).padEnd(jsonLength, ' '), 'utf8');
+  assert.equal(text.length, jsonLength);
+  return Buffer.concat([vrm.subarray(0, 20), text, vrm.subarray(20 + jsonLength)]);
+}
+
 /** The bytes of Mira's .glb renamed by ARKIT_NAMES (a GLB: header, JSON chunk, binary chunk). */
 function arkitHead() {
   const glb = readFileSync(`${ROOT}models/characters/mira.glb`);
@@ -371,10 +382,11 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     await robot.locator('input[name="Surprised"]').fill('1');
     assert.equal(await morphWeight(page, 'file', 'Surprised'), 1);
 
-    // A file that is not glTF is refused with a message, not thrown away silently.
+    // A file that is not glTF is refused with a message, not thrown away silently; the robot stays on screen.
     await page.locator('.model-file-picker input').setInputFiles({ name: 'notes.txt', mimeType: 'text/plain', buffer: Buffer.from('hi') });
-    assert.equal(await panel(page, 'file').getAttribute('data-state'), 'error');
-    assert.match(await panel(page, 'file').locator('.message').textContent(), /"notes\.txt" is not a glTF or VRM file/);
+    assert.equal(await panel(page, 'file').getAttribute('data-state'), 'ready');
+    assert.equal(await page.locator('.file-message').textContent(), '"notes.txt" is not a glTF or VRM file; open a .glb, '
+      + '.gltf or .vrm file. RobotExpressive.glb stays on screen.');
 
     // Dropped on the page, the same file opens too.
     await page.evaluate((base64) => {
@@ -503,17 +515,14 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
       assert.ok(Math.abs((vrm0.file[expression] ?? Number.NaN) - value) < 1e-6, `${expression}: 0.x ${vrm0.file[expression]}, 1.0 ${value}`);
     }
 
-    // A file that says it is a VRM but has no avatar in it gets the reason.
-    const broken = readFileSync(`${ROOT}models/avatars/mira.vrm`);
-    const jsonLength = broken.readUInt32LE(12);
-    const json = JSON.parse(broken.subarray(20, 20 + jsonLength).toString('utf8'));
-    delete json.extensions.VRMC_vrm.humanoid;
-    const text = Buffer.from(JSON.stringify(json).padEnd(jsonLength, ' '), 'utf8');
-    assert.equal(text.length, jsonLength);
-    await openAvatar('broken.vrm', Buffer.concat([broken.subarray(0, 20), text, broken.subarray(20 + jsonLength)]));
-    assert.equal(await panel(page, 'file').getAttribute('data-state'), 'error');
-    assert.equal(await panel(page, 'file').locator('.message').textContent(), 'CharacterModel: the file says it is a '
-      + 'VRM (its VRMC_vrm extension), but its avatar could not be read from it (three-vrm found no meta or humanoid)');
+    // A file that says it is a VRM but has no avatar in it gets the reason; the avatar on screen stays.
+    await page.locator('.model-file-picker input').setInputFiles({ name: 'broken.vrm', mimeType: 'model/gltf-binary', buffer: brokenVrm() });
+    await page.waitForFunction(() => !document.querySelector('.file-message').hidden, null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.locator('.file-message').textContent(), 'CharacterModel: the file says it is a VRM (its '
+      + 'VRMC_vrm extension), but its avatar could not be read from it (three-vrm found no meta or humanoid). '
+      + 'mira-vrm0.vrm stays on screen.');
+    assert.equal(await panel(page, 'file').getAttribute('data-state'), 'ready');
+    assert.equal(await panel(page, 'file').locator('h2').textContent(), 'mira-vrm0.vrm');
     assert.deepEqual(page.errors, []);
     await page.close();
   });
@@ -977,6 +986,10 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
         response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(readFileSync(ROBOT));
         return;
       }
+      if (request.url === '/broken.vrm') {
+        response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(brokenVrm());
+        return;
+      }
       if (request.url === '/arkit-head.glb') {
         response.writeHead(200, { 'Content-Type': 'model/gltf-binary' }).end(arkitHead());
         return;
@@ -1178,6 +1191,14 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
       element.expression = 'joy';
     });
     assert.match(await page.locator('#robot').locator('.notice').textContent(), /has no key pose of the expression "joy"; its expressions: none/);
+    // A `src` that is not a character (a VRM with no avatar in it) leaves the robot on screen, with the reason.
+    await page.evaluate(() => { document.getElementById('robot').src = '/broken.vrm'; });
+    await page.waitForFunction(() => window.widgetEvents.some((event) => event.id === 'robot' && event.type === 'error'
+      && /VRM/.test(event.detail.message)), null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.locator('#robot').getAttribute('data-state'), 'ready');
+    assert.match(await page.locator('#robot').locator('.notice').textContent(),
+      /^CharacterModel: .*broken\.vrm says it is a VRM \(its VRMC_vrm extension\), but its avatar could not be read from it \(three-vrm found no meta or humanoid\)\. \S+ stays on screen\.$/);
+    assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 0, Sad: 0 });
     assert.deepEqual(page.errors, []);
     await page.close();
   });

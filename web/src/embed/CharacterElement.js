@@ -34,7 +34,9 @@ canvas { display: block; width: 100%; height: 100%; }
  * - `load`: `{character, parameters}` once a character is on screen.
  * - `error`: `{message}` when a character cannot be shown, or an attribute is invalid.
  *
- * The element carries `data-state`: `empty`, `loading`, `ready` or `error`.
+ * The element carries `data-state`: `empty`, `loading`, `ready` or `error`. A character that cannot be
+ * loaded in place of the one on screen (a `src` that is not a character, a broken VRM) leaves that one on
+ * screen, with the reason as a notice.
  */
 export class CharacterElement extends HTMLElement {
   /** @returns {string[]} */
@@ -251,7 +253,12 @@ export class CharacterElement extends HTMLElement {
       if (request !== this.#request) return false;
       model = await this.#view.load(url);
     } catch (error) {
-      if (request === this.#request) {
+      if (request !== this.#request) return false;
+      if (this.#shown) {
+        // The character on screen stays, with the reason the new one did not come.
+        this.#setState('ready', '');
+        this.showNotice(`${error.message.replace(/\.$/, '')}. ${this.model.name} stays on screen.`);
+      } else {
         this.#release();
         this.#view.release();
         this.#fail(error.message);

@@ -80,21 +80,16 @@ export class CharacterView {
   /**
    * Loads a character and shows it in place of the one on screen.
    *
-   * @param {string|ArrayBuffer} source - URL of a .glb/.gltf, or the contents of a .glb.
+   * @param {string|ArrayBuffer|CharacterModel} source - URL of a .glb/.gltf/.vrm, the contents of one, or a
+   *   character already loaded (the view takes it over).
    * @returns {Promise<?CharacterModel>} The character on screen; null when a later load (or release())
    *   superseded this one.
-   * @throws {Error} `CharacterModel: ...` when it cannot be loaded, `CharacterStage: ...` when it cannot be
-   *   drawn; what was on screen is released either way.
+   * @throws {Error} `CharacterModel: ...` when it cannot be loaded (what was on screen stays),
+   *   `CharacterStage: ...` when it cannot be drawn.
    */
   async load(source) {
     const token = ++this.#loadToken;
-    let model;
-    try {
-      model = await CharacterModel.load(source);
-    } catch (error) {
-      if (token === this.#loadToken) this.#release();
-      throw error;
-    }
+    const model = source instanceof CharacterModel ? source : await CharacterModel.load(source);
     if (token !== this.#loadToken) {
       model.dispose();
       return null;

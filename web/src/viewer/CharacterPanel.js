@@ -168,7 +168,8 @@ export class CharacterPanel {
   /**
    * Loads a character and shows it; on failure shows why.
    *
-   * @param {string|ArrayBuffer} source - URL of the glTF file, or the contents of a .glb.
+   * @param {string|ArrayBuffer|import('../stage/CharacterModel.js').CharacterModel} source - URL of the glTF
+   *   file, the contents of a .glb, or a character already loaded.
    * @returns {Promise<boolean>} Whether the character is on screen.
    */
   async load(source) {

@@ -78,6 +78,9 @@ export class ModelFilePicker {
   offer(file) {
     const name = file.name.toLowerCase();
     if (ACCEPTED.some((ending) => name.endsWith(ending))) this.#onFile(file);
-    else this.#onRefused(`"${file.name}" is not a glTF or VRM file; open a ${ACCEPTED.join(', ')} file`);
+    else {
+      const endings = `${ACCEPTED.slice(0, -1).join(', ')} or ${ACCEPTED.at(-1)}`;
+      this.#onRefused(`"${file.name}" is not a glTF or VRM file; open a ${endings} file`);
+    }
   }
 }

@@ -1,6 +1,7 @@
 import { FrameLoop } from '../face/FrameLoop.js';
 import { Manifest } from '../Manifest.js';
 import { ArkitRig } from '../rigs/ArkitRig.js';
+import { CharacterModel } from '../stage/CharacterModel.js';
 import { VrmRig } from '../rigs/VrmRig.js';
 import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
@@ -80,12 +81,12 @@ export class ViewerApp {
     if (this.#requested) this.#requested = [...new Set(this.#requested)];
     this.#picker = new ModelFilePicker(
       (file) => this.openFile(file),
-      (message) => this.#filePanel('Your file').showError(message),
+      (message) => this.#refuseFile('Your file', message),
     );
     this.#samples = new SampleAvatars(
       manifestUrl,
       (file) => this.openFile(file),
-      (message) => this.#filePanel('Sample avatar').showError(message),
+      (message) => this.#refuseFile('Sample avatar', message),
     );
     this.#drop = new FileDrop((file) => (PhotoPanel.accepts(file) ? this.openPhoto(file) : this.#picker.offer(file)));
   }
@@ -95,6 +96,7 @@ export class ViewerApp {
   #picker;
   #samples;
   #drop;
+  #fileMessage = null;
   #photoArea = null;
   #grid = null;
   #transfer = null;
@@ -114,7 +116,11 @@ export class ViewerApp {
   connect(root) {
     const toolbar = document.createElement('div');
     toolbar.className = 'viewer-toolbar';
-    toolbar.append(this.#picker.element, this.#samples.element);
+    this.#fileMessage = document.createElement('p');
+    this.#fileMessage.className = 'file-message';
+    this.#fileMessage.setAttribute('role', 'alert');
+    this.#fileMessage.hidden = true;
+    toolbar.append(this.#picker.element, this.#samples.element, this.#fileMessage);
     this.#photoArea = document.createElement('div');
     this.#photoArea.className = 'photo-area';
     this.#grid = document.createElement('div');
@@ -153,15 +159,22 @@ export class ViewerApp {
    * @returns {Promise<boolean>} Whether it is on screen.
    */
   async openFile(file) {
-    const panel = this.#filePanel(file.name);
     let bytes;
+    let model;
     try {
       bytes = await file.arrayBuffer();
     } catch (error) {
-      panel.showError(`Could not read ${file.name}: ${error.message}`);
+      this.#refuseFile(file.name, `Could not read ${file.name}: ${error.message}`);
       return false;
     }
-    if (!(await panel.load(bytes))) return false;
+    try {
+      model = await CharacterModel.load(bytes);
+    } catch (error) {
+      this.#refuseFile(file.name, error.message);
+      return false;
+    }
+    const panel = this.#filePanel(file.name);
+    if (!(await panel.load(model))) return false;
     const parameters = panel.model.parameters.map((parameter) => parameter.name);
     const primary = this.manifest?.primary;
     const vrm = panel.model.vrm && primary?.name === VrmRig.PRIMARY ? VrmRig.bind(parameters, primary) : null;
@@ -185,6 +198,7 @@ export class ViewerApp {
       panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}: pose it for an expression or more `
         + 'and faces drive it';
     } else {
+      this.#fileRig = { panel, file, bytes, driver: () => null };
       panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}, so faces do not drive it: pose it `
         + 'with its sliders';
     }
@@ -342,7 +356,22 @@ export class ViewerApp {
     };
   }
 
+  /**
+   * Says why a file cannot be shown: beside the picker while a file of the user's is on screen (it stays),
+   * else in the file panel.
+   */
+  #refuseFile(title, message) {
+    const shown = this.panels.get(FILE_PANEL_KEY);
+    if (shown?.state === 'ready' && shown === this.#fileRig?.panel) {
+      this.#fileMessage.textContent = `${message.replace(/\.$/, '')}. ${this.#fileRig.file.name} stays on screen.`;
+      this.#fileMessage.hidden = false;
+    } else {
+      this.#filePanel(title).showError(message);
+    }
+  }
+
   #filePanel(title) {
+    this.#fileMessage.hidden = true;
     this.#fileRig?.teacher?.dispose();
     this.#fileRig = null;
     const panel = this.#addPanel(
