@@ -9,6 +9,8 @@ CHARACTERS_DIR = MODELS_DIR / "characters"
 AVATARS_DIR = MODELS_DIR / "avatars"
 # ARKit's 52 blendshape names and how the primary's rig drives them; the web app reads the same file.
 ARKIT_SHAPES_PATH = Path(__file__).resolve().parent / "arkit.json"
+# How a VRM avatar's expressions follow the primary's rig; the web app reads the same file.
+VRM_EXPRESSIONS_PATH = Path(__file__).resolve().parent / "vrm.json"
 MANIFEST_PATH = MODELS_DIR / "manifest.json"
 WEB_DIST_DIR = REPO_ROOT / "web" / "dist"
 SHARED_DIR = REPO_ROOT.parent / "shared"

@@ -66,7 +66,7 @@ def test_manifest_describes_the_committed_networks():
     detector, landmarker = entries["face-detector"], entries["face-landmarker"]
     assert detector["inputs"][0]["shape"] == [1, 3, 128, 128] and detector["preprocessing"]["range"] == [-1, 1]
     assert [o["shape"] for o in detector["outputs"]] == [[1, 896, 16], [1, 896, 1]]
-    assert 350_000 < detector["bytes"] < 500_000
+    assert 200_000 < detector["bytes"] < 260_000  # float16 weights (docs/face-pipeline.md)
     assert landmarker["inputs"][0]["shape"] == [1, 3, 192, 192]
     assert math.prod(landmarker["outputs"][0]["shape"]) == 468 * 3
 
@@ -84,6 +84,21 @@ def test_conversion_repeats_the_committed_files_and_keeps_the_rest_of_the_manife
     for network in NETWORKS:
         assert entries[network.name] == committed[network.name]
         assert hashlib.sha256((tmp_path / network.file).read_bytes()).hexdigest() == committed[network.name]["sha256"]
+
+
+def test_the_face_networks_store_their_weights_as_float16_and_compute_in_float32():
+    import onnx
+    from onnx import TensorProto
+
+    for network in NETWORKS:
+        model = onnx.load(str(MODELS_DIR / network.file))
+        stored = {TensorProto.DataType.Name(t.data_type): 0 for t in model.graph.initializer}
+        for tensor in model.graph.initializer:
+            stored[TensorProto.DataType.Name(tensor.data_type)] += len(tensor.raw_data)
+        assert stored["FLOAT16"] > 0.95 * sum(stored.values()), (network.name, stored)
+        casts = [node for node in model.graph.node if node.op_type == "Cast"]
+        assert casts and all(node.attribute[0].i == TensorProto.FLOAT for node in casts), network.name
+        assert model.graph.output[0].type.tensor_type.elem_type == TensorProto.FLOAT, network.name
 
 
 def test_conversion_refuses_a_wheel_that_is_not_the_pinned_one(tmp_path):

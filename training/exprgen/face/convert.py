@@ -7,6 +7,11 @@ initializers in set order, which changes from run to run) and recorded in models
 
 Checked once against the LiteRT interpreter (ai-edge-litert 2.3.0) on random inputs: the ONNX outputs agree
 within 1.4e-4 of outputs up to 165 in magnitude (docs/face-pipeline.md).
+
+The weights are stored as float16 (exprgen.networks.float16: computed in float32 after a Cast), the page's
+download halved: the detector's weights are float16 in the TFLite file already, so it loses nothing; the face
+mesh's are rounded, which moved its landmarks by a median 0.002 px (at most 0.14 px) on 600 aligned 48 px crops
+of `exprgen evaluate transfer`'s test sets, and the transfer network's rigs by at most 0.006 (docs/face-pipeline.md).
 """
 
 import hashlib
@@ -19,6 +24,7 @@ from pathlib import Path
 
 from exprgen_core.errors import UserError
 from exprgen.face.networks import LICENSE, NETWORKS, Network
+from exprgen.networks.float16 import round_to_float16, store_float16
 from exprgen_core.files import write_atomically
 from exprgen_core.manifest import update_manifest
 
@@ -102,7 +108,7 @@ def convert_network(network: Network, tflite_bytes: bytes) -> bytes:
         del field[:]
         field.extend(ordered)
     onnx.checker.check_model(model, full_check=True)
-    return model.SerializeToString()
+    return store_float16(round_to_float16(model.SerializeToString()))
 
 
 def manifest_entry(network: Network, onnx_bytes: bytes) -> dict:

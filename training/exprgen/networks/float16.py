@@ -53,6 +53,20 @@ def _fold_batch_norms(model: nn.Module) -> nn.Module:
     return model
 
 
+def round_to_float16(onnx_bytes: bytes) -> bytes:
+    """The same graph with every float32 initializer of at least SMALLEST_STORED elements rounded to the
+    nearest float16 (still float32), for a graph made elsewhere (the face networks, converted from TFLite)
+    whose weights store_float16 should then store as float16; a loss to measure, unlike torch's rounding of
+    weights that export_checked compares again."""
+    graph_model = onnx.load_from_string(onnx_bytes)
+    for initializer in graph_model.graph.initializer:
+        values = numpy_helper.to_array(initializer)
+        if values.dtype == np.float32 and values.size >= SMALLEST_STORED:
+            rounded = values.astype(np.float16).astype(np.float32)
+            initializer.CopyFrom(numpy_helper.from_array(rounded, initializer.name))
+    return graph_model.SerializeToString()
+
+
 def store_float16(onnx_bytes: bytes) -> bytes:
     """The same graph with every float32 initializer of at least SMALLEST_STORED elements whose values are
     exactly float16 stored as float16, and a Cast back to float32 under its old name; the rest untouched."""

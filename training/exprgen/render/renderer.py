@@ -91,7 +91,7 @@ class CharacterRenderer:
         self._playwright: Playwright | None = None
         self._browser: Browser | None = None
         self._page: Page | None = None
-        self._loaded: tuple[str, int] | None = None
+        self._loaded: tuple[tuple[str, str], int] | None = None
         self._page_errors: list[str] = []
 
     def __enter__(self) -> CharacterRenderer:
@@ -148,15 +148,38 @@ class CharacterRenderer:
 
         Raises UserError for an unknown character (listing the known ones) or a file that does not load.
         """
+        return self._load(("load", character), size)
+
+    def load_file(self, path: Path, size: int) -> list[str]:
+        """Puts a character file under models_dir that the manifest does not list (a user's avatar: an
+        ARKit-named head, a VRM) on stage as the viewer's file panel opens one, in the model's own view;
+        returns its parameter names (a VRM's expressions, a glTF's morph targets).
+
+        Raises UserError for a path outside models_dir or a file that does not load.
+        """
+        return self._load(("loadFile", self._file_url(path)), size)
+
+    def _load(self, source: tuple[str, str], size: int) -> list[str]:
+        """`source`: the harness method ("load" or "loadFile") and its argument (a name or a URL)."""
         page = self._require_page()
         if not isinstance(size, int) or size < 1:
             raise UserError(f"size must be a positive whole number of pixels, got {size!r}")
+        method, argument = source
         try:
-            loaded = page.evaluate("([name, size]) => window.exprgenRender.load(name, size)", [character, size])
+            loaded = page.evaluate(f"([argument, size]) => window.exprgenRender.{method}(argument, size)",
+                                   [argument, size])
         except PlaywrightError as error:
             raise UserError(_page_message(error)) from error
-        self._loaded = (character, size)
+        self._loaded = (source, size)
         return loaded["parameters"]
+
+    def _file_url(self, path: Path) -> str:
+        """The URL the page fetches `path` (under models_dir) from."""
+        file = Path(path).resolve()
+        root = self.models_dir.resolve()
+        if not file.is_relative_to(root):
+            raise UserError(f"the renderer serves files under {root} only, not {path}; copy the file there")
+        return f"{ORIGIN}/models/{file.relative_to(root).as_posix()}"
 
     def render_frames(self, character: str, rigs: Sequence[Mapping[str, float]], size: int) -> np.ndarray:
         """Renders one frame per rig: an array of shape (len(rigs), size, size, 3), uint8 sRGB, top row first.
@@ -164,9 +187,17 @@ class CharacterRenderer:
         A rig maps parameter names to values in [0, 1]; missing parameters are 0. Raises UserError for a
         bad rig, naming its index and the problem.
         """
+        return self._frames(("load", character), rigs, size)
+
+    def render_file_frames(self, path: Path, rigs: Sequence[Mapping[str, float]], size: int) -> np.ndarray:
+        """`render_frames` for a file under models_dir (see `load_file`): a VRM's rigs are its expression
+        weights, an ARKit head's its shapes' weights."""
+        return self._frames(("loadFile", self._file_url(path)), rigs, size)
+
+    def _frames(self, source: tuple[str, str], rigs: Sequence[Mapping[str, float]], size: int) -> np.ndarray:
         frames = np.empty((len(rigs), size, size, 3), dtype=np.uint8)
         start = 0
-        for batch in self._frame_batches(character, rigs, size):
+        for batch in self._frame_batches(source, rigs, size):
             frames[start : start + len(batch)] = batch
             start += len(batch)
         return frames
@@ -181,7 +212,7 @@ class CharacterRenderer:
         # the next one and the caller handles the one before.
         with ThreadPoolExecutor(max_workers=1) as encoder:
             pending = None
-            for batch in self._frame_batches(character, rigs, size):
+            for batch in self._frame_batches(("load", character), rigs, size):
                 encoding = encoder.submit(_encode_batch, batch)
                 if pending is not None:
                     yield from pending.result()
@@ -189,11 +220,13 @@ class CharacterRenderer:
             if pending is not None:
                 yield from pending.result()
 
-    def _frame_batches(self, character: str, rigs: Sequence[Mapping[str, float]], size: int) -> Iterator[np.ndarray]:
-        """Frames of `rigs` one page round trip at a time: arrays (batch, size, size, 3), top row first."""
+    def _frame_batches(self, source: tuple[str, str], rigs: Sequence[Mapping[str, float]], size: int
+                       ) -> Iterator[np.ndarray]:
+        """Frames of `rigs` of `source` (see `_load`) one page round trip at a time: arrays (batch, size, size,
+        3), top row first."""
         page = self._require_page()
-        if self._loaded != (character, size):
-            self.load(character, size)
+        if self._loaded != (source, size):
+            self._load(source, size)
         batch = max(1, MAX_BATCH_PIXELS // (size * size))
         for start in range(0, len(rigs), batch):
             chunk = [dict(rig) for rig in rigs[start : start + batch]]

@@ -1,4 +1,4 @@
-"""`exprgen transfer`, `exprgen perceive`, `exprgen evaluate transfer` and `exprgen evaluate readability`.
+"""`exprgen transfer`, `exprgen perceive`, `exprgen evaluate transfer`, `readability` and `avatars`.
 
     exprgen transfer photo.jpg --json       # expression and every character's rig
     exprgen transfer face.png --face-crop   # an aligned face crop as research sets ship them
@@ -6,6 +6,7 @@
     exprgen perceive render.png --json      # the SCNN's reading of a character render
     exprgen evaluate transfer               # reports/transfer/
     exprgen evaluate readability            # reports/readability/: blind sheets, continuity (--score: names)
+    exprgen evaluate avatars                # reports/avatars/: the ARKit head and the VRM read as the face?
 """
 
 import argparse
@@ -80,6 +81,21 @@ def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
     readability.add_argument("--named-by", help="with --score: who named the sheets, for the report")
     readability.set_defaults(run=_evaluate_readability)
 
+    avatars = evaluate.add_parser(
+        "avatars", help="whether the sample avatars (ARKit head, VRM), driven from the primary, read as the face",
+        description="The test faces of `evaluate transfer` drive the primary and, through the page's drivers, "
+        "the sample avatars of models/avatars; the SCNN reads each render against the avatar's rest render "
+        "(cropped by the face detector's keypoints): agreement with the HCNN's class, and a blind sheet per "
+        "avatar for a person (the key apart in key/). With --score: the names a person wrote, scored.")
+    avatars.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
+    avatars.add_argument("--out", type=Path, default=REPORTS_DIR / "avatars", help="default: %(default)s")
+    avatars.add_argument("--per-set", type=int, default=200,
+                         help="human test images per data set, drawn at random (default: %(default)s)")
+    avatars.add_argument("--score", action="store_true",
+                         help="score the names files (`NUMBER CLASS` a line) against the key")
+    avatars.add_argument("--named-by", help="with --score: who named the sheets, for the report")
+    avatars.set_defaults(run=_evaluate_avatars)
+
 
 def _evaluate_readability(args: argparse.Namespace) -> int:
     from exprgen.transfer.readability import (BLENDS, face_pairs, load_sequences, measure_continuity,
@@ -100,6 +116,24 @@ def _evaluate_readability(args: argparse.Namespace) -> int:
         pairs = face_pairs(sequences)
         continuity = [measure_continuity(networks, pairs, blend) for blend in BLENDS]
         written += write_results(args.out, continuity=continuity, faint=measure_faint_readings(networks))
+    for path in written:
+        print(f"wrote {path}")
+    return 0
+
+
+def _evaluate_avatars(args: argparse.Namespace) -> int:
+    from exprgen.transfer.avatars import evaluate_avatars, write_results
+    from exprgen.transfer.readability import score_sheets
+
+    if args.score:
+        from exprgen_core.manifest import expression_classes
+
+        scores = score_sheets(args.out, expression_classes(args.models_dir / "manifest.json"))
+        written = write_results(args.out, scores={"named_by": args.named_by, "sheets": scores})
+    else:
+        if args.per_set < 1:
+            raise UserError(f"--per-set must be at least 1, not {args.per_set}")
+        written = evaluate_avatars(args.out, args.models_dir, args.per_set)
     for path in written:
         print(f"wrote {path}")
     return 0

@@ -76,6 +76,17 @@ class TransferEvaluation:
     measured against."""
 
 
+def sample_test_faces(test_set: TestSet, per_set: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """`per_set` random faces of `test_set` (the same ones for the same seed): (N, 48, 48) uint8 images and
+    their (N,) true classes."""
+    faces = load_faces(test_set.source)
+    index = np.arange(len(faces))
+    if test_set.file_mark is not None:
+        index = np.flatnonzero(np.char.find(faces.files.astype(str), test_set.file_mark) >= 0)
+    index = np.sort(np.random.default_rng(seed).permutation(index)[:per_set])
+    return faces.images[index], faces.labels[index]
+
+
 def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> TransferEvaluation:
     """Transfer, render and read `per_set` random images of every TEST_SETS entry."""
     from exprgen.render.renderer import CharacterRenderer
@@ -89,17 +100,12 @@ def evaluate_transfer(models_dir: Path, per_set: int, seed: int = 0) -> Transfer
     results = []
     with CharacterRenderer(models_dir=models_dir) as renderer:
         for test_set in TEST_SETS:
-            faces = load_faces(test_set.source)
-            index = np.arange(len(faces))
-            if test_set.file_mark is not None:
-                index = np.flatnonzero(np.char.find(faces.files.astype(str), test_set.file_mark) >= 0)
-            index = np.sort(np.random.default_rng(seed).permutation(index)[:per_set])
-            images = faces.images[index]
+            images, labels = sample_test_faces(test_set, per_set, seed)
             human_features = geometric_features(crop_points(images, models_dir))
             # The features are left-right symmetric, so the mirrored crop measures the same face again.
             mirror_features = geometric_features(crop_points(images[:, :, ::-1], models_dir))
             transferred = networks.transfer(images, human_features)
-            result = SetResult(test_set, faces.labels[index], transferred.expression, human_features,
+            result = SetResult(test_set, labels, transferred.expression, human_features,
                                mirror_features)
             rigs_by_method = {
                 "exprgen": transferred.rigs,

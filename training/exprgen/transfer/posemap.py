@@ -9,6 +9,8 @@ against each other).
 A rig of the primary is read as a mix of its expressions, the non-negative weights of its strongest key pose
 of each class that come nearest to the rig (least squares: scipy's NNLS, where the page runs coordinate
 descent to the same minimum); the character's rig is the same mix of the user's poses, clipped to [0, 1].
+`moves` (the VRM driver's, exprgen.transfer.avatar_rigs) add atoms of the primary's own moves beside its key
+poses, as the page's PoseMap.fit takes them.
 """
 
 from dataclasses import dataclass
@@ -29,15 +31,20 @@ class PoseMap:
     """Class to the user's pose of it."""
     controls: tuple[str, ...]
     """The primary's parameter names, in its rig order."""
-    atoms: np.ndarray  # (classes, controls) the primary's strongest key pose of each class
-    outputs: np.ndarray  # (classes, parameters) the user's pose of each class, rest where none
+    atoms: np.ndarray  # (classes + moves, controls) the primary's strongest key pose of each class, its moves
+    outputs: np.ndarray  # (classes + moves, parameters) the user's pose of each class (rest where none), moves' rigs
 
     @classmethod
-    def fit(cls, primary: dict, parameters: list[str], poses: dict) -> "PoseMap":
+    def fit(cls, primary: dict, parameters: list[str], poses: dict, moves: dict | None = None) -> "PoseMap":
         """The map of `poses` (class to rig) for a character with `parameters`, reading the rig of the
-        primary's manifest entry `primary`; UserError naming what is wrong with a pose."""
+        primary's manifest entry `primary`; UserError naming what is wrong with a pose.
+
+        `moves`: moves of the primary's beside its expressions (a blink, an open jaw), name to `{"controls":
+        the primary's controls at full, "rig": the character's rig for it}`, read in the same mix, so that a
+        blink is the character's blink rather than a little sadness (never saved in a map)."""
         classes = list(dict.fromkeys(pose["class"] for pose in primary["keyPoses"]))
-        if not isinstance(poses, dict) or not poses:
+        moves = moves or {}
+        if not isinstance(poses, dict) or (not poses and not moves):
             raise UserError("pose the character for at least one expression first")
         known = set(parameters)
         for name, rig in poses.items():
@@ -55,9 +62,11 @@ class PoseMap:
         controls = tuple(parameter["name"] for parameter in primary["parameters"])
         strongest = {name: max((pose for pose in primary["keyPoses"] if pose["class"] == name),
                                key=lambda pose: pose["intensity"]) for name in classes}
-        atoms = np.array([[strongest[name]["rig"].get(control, 0.0) for control in controls] for name in classes])
+        atoms = np.array([[strongest[name]["rig"].get(control, 0.0) for control in controls] for name in classes]
+                         + [[move["controls"].get(control, 0.0) for control in controls] for move in moves.values()])
         outputs = np.array([[poses.get(name, {}).get(parameter, 0.0) for parameter in parameters]
-                            for name in classes])
+                            for name in classes]
+                           + [[move["rig"].get(parameter, 0.0) for parameter in parameters] for move in moves.values()])
         return cls(primary["name"], tuple(parameters), poses, controls, atoms, outputs)
 
     @classmethod

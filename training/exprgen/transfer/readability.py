@@ -19,6 +19,7 @@ trains on the others):
 import io
 import json
 import tarfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -213,7 +214,6 @@ def write_sheets(networks: TransferNetworks, sequences: list[Sequence], out_dir:
     hcnn = result.expression.argmax(1)
     entries = {entry["name"]: entry for entry in networks.manifest["characters"]}
     out_dir.mkdir(parents=True, exist_ok=True)
-    (out_dir / KEY_DIR).mkdir(exist_ok=True)
     written, key = [], {}
     with CharacterRenderer(models_dir=networks.models_dir) as renderer:
         for name in tqdm(networks.rig_outputs, desc="sheets", leave=False):
@@ -227,19 +227,36 @@ def write_sheets(networks: TransferNetworks, sequences: list[Sequence], out_dir:
                                    pose["rig"]) for pose in entries[name]["keyPoses"]],
             }
             for sheet, items in sheets.items():
-                order = rng.permutation(len(items))
-                renders = renderer.render_frames(name, [items[i][1] for i in order], SHEET_SIZE)
-                path = out_dir / f"{sheet}.png"
-                draw_sheet(list(renders), f"{sheet}: name each one's expression ({', '.join(networks.classes)})") \
-                    .save(path, optimize=True)
-                key[sheet] = [{"number": n + 1, **items[i][0]} for n, i in enumerate(order)]
-                names = out_dir / f"{NAMES_PREFIX}{sheet}.txt"
-                if not names.exists():  # never overwrite what a person wrote
-                    names.write_text("".join(f"{n + 1} \n" for n in range(len(items))))
-                written += [path, names]
-    key_path = out_dir / KEY_DIR / "key.json"
-    key_path.write_text(json.dumps(key, indent=1) + "\n")
-    return [*written, key_path]
+                paths, key[sheet] = write_blind_sheet(
+                    out_dir, sheet, items, lambda rigs: renderer.render_frames(name, rigs, SHEET_SIZE),
+                    networks.classes, rng)
+                written += paths
+    return [*written, write_key(out_dir, key)]
+
+
+def write_blind_sheet(out_dir: Path, sheet: str, items: list[tuple[dict, dict]],
+                      render: Callable[[list[dict]], np.ndarray], classes: tuple[str, ...],
+                      rng: np.random.Generator) -> tuple[list[Path], list[dict]]:
+    """One blind sheet, out_dir/<sheet>.png: `items` (what the key says of a render, its rig) shuffled by `rng`,
+    drawn by `render` (rigs to (N, H, W, 3) frames) and numbered, with an empty names file beside it (one a
+    person filled in is kept). Returns the two paths and the sheet's key, in the sheet's order."""
+    order = rng.permutation(len(items))
+    renders = render([items[i][1] for i in order])
+    path = out_dir / f"{sheet}.png"
+    draw_sheet(list(renders), f"{sheet}: name each one's expression ({', '.join(classes)})").save(path, optimize=True)
+    names = out_dir / f"{NAMES_PREFIX}{sheet}.txt"
+    if not names.exists():  # never overwrite what a person wrote
+        names.write_text("".join(f"{n + 1} \n" for n in range(len(items))))
+    return [path, names], [{"number": n + 1, **items[i][0]} for n, i in enumerate(order)]
+
+
+def write_key(out_dir: Path, key: dict[str, list[dict]]) -> Path:
+    """Every sheet's key (sheet name to write_blind_sheet's key) in out_dir/key/key.json, apart from the
+    sheets, where score_sheets reads it."""
+    path = out_dir / KEY_DIR / "key.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(key, indent=1) + "\n")
+    return path
 
 
 def read_names(path: Path, count: int, classes: tuple[str, ...]) -> dict[int, str]:
@@ -347,16 +364,7 @@ def markdown(results: dict) -> str:
         lines.append("")
     scores = results.get("scores")
     if scores:
-        lines += ["## Blind sheets, named by a person", "",
-                  f"Named by: {scores['named_by'] or 'not said'}. Each sheet's renders were shuffled and numbered; "
-                  "the names were written before the key was read.", "",
-                  "| sheet | renders | agree with the HCNN | agree with the true class | per HCNN class |",
-                  "|---|---:|---:|---:|---|"]
-        for sheet, s in scores["sheets"].items():
-            if "agree_hcnn" in s:
-                per_class = ", ".join(f"{c} {a}/{n}" for c, (a, n) in s["per_hcnn_class"].items() if n)
-                lines.append(f"| {sheet} | {s['renders']} | {s['agree_hcnn']} ({100 * s['agree_hcnn'] / s['renders']:.0f}%) "
-                             f"| {s['agree_true']} | {per_class} |")
+        lines += ["## Blind sheets, named by a person", "", *face_scores_table(scores)]
         lines += ["", "| key poses | renders | named right | faint (1) | clear (2) | full (3) |", "|---|---:|---:|---:|---:|---:|"]
         for sheet, s in scores["sheets"].items():
             if "per_level" in s:
@@ -364,3 +372,18 @@ def markdown(results: dict) -> str:
                 lines.append(f"| {sheet} | {s['renders']} | {s['right']} | " + " | ".join(levels) + " |")
         lines.append("")
     return "\n".join(lines) + "\n"
+
+
+def face_scores_table(scores: dict) -> list[str]:
+    """Markdown lines: who named the sheets, and per face sheet of score_sheets' `scores` ({"named_by",
+    "sheets"}) its agreement with the HCNN's class and the true class."""
+    lines = [f"Named by: {scores['named_by'] or 'not said'}. Each sheet's renders were shuffled and numbered; "
+             "the names were written before the key was read.", "",
+             "| sheet | renders | agree with the HCNN | agree with the true class | per HCNN class |",
+             "|---|---:|---:|---:|---|"]
+    for sheet, s in scores["sheets"].items():
+        if "agree_hcnn" in s:
+            per_class = ", ".join(f"{c} {a}/{n}" for c, (a, n) in s["per_hcnn_class"].items() if n)
+            lines.append(f"| {sheet} | {s['renders']} | {s['agree_hcnn']} ({100 * s['agree_hcnn'] / s['renders']:.0f}%) "
+                         f"| {s['agree_true']} | {per_class} |")
+    return lines

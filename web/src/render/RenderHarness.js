@@ -51,19 +51,37 @@ export class RenderHarness {
    *   `CharacterModel: ...` when its file does not load.
    */
   async load(name, size, { manifest } = {}) {
-    if (!Number.isInteger(size) || size < 1 || size > MAX_SIZE) {
-      throw new RangeError(`RenderHarness: size must be a whole number of pixels in [1, ${MAX_SIZE}], got ${size}`);
-    }
+    checkSize(size);
     if (manifest) this.#manifest = manifest;
     this.#manifest ??= await Manifest.load();
     const entry = this.#manifest.character(name);
-    const model = await CharacterModel.load(this.#manifest.fileUrl(entry));
+    this.#show(await CharacterModel.load(this.#manifest.fileUrl(entry)), size);
+    return { name, parameters: this.model.schema.parameterNames, size };
+  }
+
+  /**
+   * Loads a character file the manifest does not list (a user's avatar: an ARKit-named head, a VRM) as the
+   * viewer's file panel does, and sizes the image: its parameters are what {@link CharacterModel} makes of
+   * the file (a VRM's expressions, a foreign glTF's morph targets) and its view is the model's own.
+   *
+   * @param {string} url - The file's URL, e.g. `/models/avatars/mira.vrm`.
+   * @param {number} size - Width and height of the images, in pixels.
+   * @returns {Promise<{name: string, parameters: string[], size: number}>} What was loaded (`name`: the URL).
+   * @throws {Error} `RenderHarness: ...` for a bad size; `CharacterModel: ...` when the file does not load.
+   */
+  async loadFile(url, size) {
+    checkSize(size);
+    this.#show(await CharacterModel.load(url), size);
+    return { name: url, parameters: this.model.schema.parameterNames, size };
+  }
+
+  /** Puts `model` on stage in place of the one before, at `size` x `size` pixels. */
+  #show(model, size) {
     this.model?.dispose();
     this.model = model;
     this.stage.setModel(model);
     this.stage.setSize(size, size, 1);
     this.#size = size;
-    return { name, parameters: model.schema.parameterNames, size };
   }
 
   /**
@@ -99,5 +117,12 @@ export class RenderHarness {
     this.model?.dispose();
     this.model = null;
     this.stage.dispose();
+  }
+}
+
+/** Throws unless `size` is a whole number of pixels the harness renders. */
+function checkSize(size) {
+  if (!Number.isInteger(size) || size < 1 || size > MAX_SIZE) {
+    throw new RangeError(`RenderHarness: size must be a whole number of pixels in [1, ${MAX_SIZE}], got ${size}`);
   }
 }
