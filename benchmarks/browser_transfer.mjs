@@ -3,7 +3,12 @@
 // and the transfer network; the first photo also loads the networks, about 20 MB from the local server, as
 // the widget's first picture does), the camera's frames read a second (Chromium's fake camera playing the
 // same photo), and how long a video of the photo takes to read through and how many of its frames are read
-// (a WebM Chromium records in the page), with one character on the page and with all of them.
+// (a WebM Chromium records in the page), with one character on the page and with all of them. For the
+// photos and the camera's frames, where the time goes: each stage in the page, median and 95th percentile
+// (`timings` of the photo panel's `transfer` events: decode the picture to pixels, detect, face mesh, align
+// the crop, transfer network; `other`, the rest of a photo's time in the panel; `render`, one character's
+// frame drawn, timed around its stage's render(); the "Reads as" readouts done meanwhile; the page's frame
+// interval with the camera and without).
 //
 //     node benchmarks/browser_transfer.mjs [--rounds 20] [--seconds 10]
 //
@@ -22,7 +27,65 @@ const { values } = parseArgs({ options: { rounds: { type: 'string', default: '20
 const rounds = Number(values.rounds);
 const seconds = Number(values.seconds);
 
-const median = (list) => [...list].sort((a, b) => a - b)[Math.floor(list.length / 2)];
+const quantile = (list, q) => [...list].sort((a, b) => a - b)[Math.min(list.length - 1, Math.floor(list.length * q))];
+const median = (list) => quantile(list, 0.5);
+const STAGES = ['decode', 'detect', 'landmarks', 'align', 'transfer', 'other', 'render'];
+
+/** One line per stage: median and p95 in ms, and over how many of the reads it ran when not all. */
+function breakdown(timings, reads) {
+  return STAGES.filter((stage) => timings[stage]?.length).map((stage) => {
+    const list = timings[stage];
+    const count = stage !== 'render' && list.length !== reads ? ` (${list.length} of ${reads})` : '';
+    return `      ${stage.padEnd(9)} ${median(list).toFixed(1).padStart(6)} ms median, ${quantile(list, 0.95).toFixed(1).padStart(6)} p95${count}`;
+  }).join('\n');
+}
+
+/** In the page: every stage's milliseconds of the `transfer` events and the stages' renders, until stop(). */
+function collectTimings() {
+  const viewer = window.exprgenViewer;
+  const timings = { render: [] };
+  const readings = { count: 0 };
+  const record = ({ detail }) => {
+    for (const [stage, ms] of Object.entries(detail.timings)) (timings[stage] ??= []).push(ms);
+  };
+  viewer.photos.addEventListener('transfer', record);
+  const restore = [...viewer.panels.values()].filter((panel) => panel.stage).flatMap((panel) => {
+    const { stage } = panel;
+    const render = stage.render;
+    stage.render = (...args) => {
+      const began = performance.now();
+      render.apply(stage, args);
+      timings.render.push(performance.now() - began);
+    };
+    const showReading = panel.showReading;
+    panel.showReading = (...args) => {
+      if (args[0]) readings.count += 1; // null hides a stale reading
+      return showReading.apply(panel, args);
+    };
+    return [() => { delete stage.render; }, () => { delete panel.showReading; }];
+  });
+  window.exprgenTimings = { timings, readings, stop: () => {
+    viewer.photos.removeEventListener('transfer', record);
+    restore.forEach((undo) => undo());
+  } };
+}
+
+/** In the page: the intervals between animation frames over `seconds`, in ms. */
+async function frameIntervals(seconds) {
+  const intervals = [];
+  let last = performance.now();
+  const end = last + seconds * 1000;
+  await new Promise((resolve) => {
+    const frame = (now) => {
+      intervals.push(now - last);
+      last = now;
+      if (now < end) requestAnimationFrame(frame);
+      else resolve();
+    };
+    requestAnimationFrame(frame);
+  });
+  return intervals;
+}
 
 const photos = mkdtempSync(join(tmpdir(), 'exprgen-benchmark-'));
 let server;
@@ -37,19 +100,23 @@ try {
     args: [...CHROMIUM_ARGS, '--use-fake-device-for-media-stream', `--use-file-for-fake-video-capture=${join(photos, 'one-face.y4m')}`],
   });
   const photo = readFileSync(join(photos, 'one-face.png')).toString('base64');
-  console.log(`Chromium, software WebGL, onnxruntime-web WASM on one thread; ${rounds} photos, ${seconds} s of camera`);
+  console.log(`Chromium, software WebGL, onnxruntime-web WASM; ${rounds} photos, ${seconds} s of camera`);
   for (const query of ['?characters=mira', '']) {
     const context = await browser.newContext({ permissions: ['camera'] });
+    // The page's measuring helpers, for the evaluate()s below.
+    await context.addInitScript(`window.exprgenCollectTimings = ${collectTimings}; window.exprgenFrameIntervals = ${frameIntervals};`);
     const page = await context.newPage();
     await page.goto(`${origin}/${query}`);
     await page.waitForFunction(() => window.exprgenViewer?.photos);
     await page.evaluate(() => window.exprgenViewer.ready);
+    const threads = await page.evaluate(() => ({ isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency }));
     const [first, times] = await page.evaluate(async ([base64, count]) => {
       const file = new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], 'face.png', { type: 'image/png' });
       const { photos: panel } = window.exprgenViewer;
       const loading = performance.now();
       await panel.open(file); // the first loads the networks
       const firstMs = performance.now() - loading;
+      window.exprgenCollectTimings();
       const list = [];
       for (let i = 0; i < count; i += 1) {
         const began = performance.now();
@@ -58,16 +125,26 @@ try {
       }
       return [firstMs, list];
     }, [photo, rounds]);
-    const frames = await page.evaluate(async (duration) => {
+    const photoTimings = await page.evaluate(() => {
+      const { timings, readings, stop } = window.exprgenTimings;
+      stop();
+      return { ...timings, readings: readings.count };
+    });
+    photoTimings.other = times.map((ms, i) => ms - STAGES.slice(0, 5).reduce((sum, stage) => sum + (photoTimings[stage]?.[i] ?? 0), 0));
+    const idle = await page.evaluate(frameIntervals, Math.min(seconds, 3));
+    const { frames, cameraTimings, live } = await page.evaluate(async (duration) => {
       const { photos: panel } = window.exprgenViewer;
       let count = 0;
       panel.addEventListener('transfer', () => { count += 1; });
       await panel.startCamera();
       await new Promise((resolve) => setTimeout(resolve, 1000)); // the first frames
       const before = count;
-      await new Promise((resolve) => setTimeout(resolve, duration * 1000));
+      window.exprgenCollectTimings();
+      const intervals = await window.exprgenFrameIntervals(duration);
+      const { timings, readings, stop } = window.exprgenTimings;
+      stop();
       panel.stopCamera();
-      return count - before;
+      return { frames: count - before, cameraTimings: { ...timings, readings: readings.count }, live: intervals };
     }, seconds);
     const webm = await recordWebm(page, readFileSync(join(photos, 'one-face.png')), seconds);
     const video = await page.evaluate(async (base64) => {
@@ -81,6 +158,14 @@ try {
       + `(median; fastest ${Math.min(...times).toFixed(0)}), camera ${(frames / seconds).toFixed(1)} frames read a second; `
       + `a ${video.duration.toFixed(1)} s video read in ${(video.ms / 1000).toFixed(1)} s, ${video.frames} of its `
       + `${video.videoFrames} frames`);
+    console.log(`    onnxruntime-web: crossOriginIsolated ${threads.isolated}, ${threads.cores} cores`);
+    console.log(`    a photo, by stage (${times.length} photos; ${photoTimings.readings} "Reads as" readouts meanwhile):`);
+    console.log(breakdown(photoTimings, times.length));
+    const cameraReads = cameraTimings.landmarks?.length ?? 0;
+    console.log(`    a camera frame, by stage (${cameraReads} frames; ${cameraTimings.readings} "Reads as" readouts meanwhile):`);
+    console.log(breakdown(cameraTimings, cameraReads));
+    console.log(`    the page's frame interval: ${median(idle).toFixed(1)} ms median (p95 ${quantile(idle, 0.95).toFixed(1)}) without `
+      + `the camera, ${median(live).toFixed(1)} ms (p95 ${quantile(live, 0.95).toFixed(1)}) with it`);
     await context.close();
   }
 } finally {

@@ -17,7 +17,7 @@ function fakeNetworks({ hold = null, fail = null } = {}) {
       if (fail) throw fail;
       if (image.data[0] === 0) return null;
       return {
-        face: { box: [0, 0, 4, 4], score: 0.9, count: 1, crop: 'crop', landmarks: 'landmarks' },
+        face: { box: [0, 0, 4, 4], score: 0.9, count: 1, crop: 'crop', landmarks: 'landmarks', timings: { detect: 2 } },
         expression: { joy: 0.8, neutral: 0.2 },
         rigs: { mira: { smile: image.data[0] / 255 * expressiveness } },
       };
@@ -44,6 +44,9 @@ describe('FaceFollower', () => {
     expect(reading.rigs.mira.smile).toBeCloseTo(0.4, 12);
     expect(calls).toEqual([{ value: 51, expressiveness: 2 }]);
     expect(seen).toEqual([photos]);
+    // The stages' milliseconds, the picture's reading into pixels among them.
+    expect(reading.timings.detect).toBe(2);
+    expect(reading.timings.decode).toBeGreaterThanOrEqual(0);
     expect(follower.live).toBe(null);
   });
 

@@ -13,6 +13,7 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { equalizeHistogram, similarityMatrix } from '../../web/src/face/align.js';
 import { tileMatrices } from '../../web/src/face/BlazeFace.js';
 import { FacePipeline } from '../../web/src/face/FacePipeline.js';
+import { FaceTracker } from '../../web/src/face/FaceTracker.js';
 import { compositeOverBlack, warpAffine } from '../../web/src/face/warp.js';
 
 const ROOT = fileURLToPath(new URL('../..', import.meta.url));
@@ -108,6 +109,35 @@ describe('FacePipeline (JS) against Python', () => {
     const side = testCase.pasted[2] - testCase.pasted[0];
     expect(face.count).toBe(1);
     expect(maxDifference(face.box, testCase.pasted)).toBeLessThan(0.15 * side);
+  }, 60_000);
+
+  it('tracks a video\'s face from frame to frame: the detector on the first, the face mesh alone after', async () => {
+    const testCase = cases.find((c) => c.name === 'large-colour');
+    const pipeline = await FacePipeline.create({
+      ...testCase.options,
+      landmarks: true,
+      detectorModel: join(MODELS, 'face_detection_short_range.onnx'),
+      landmarkModel: join(MODELS, 'face_landmark.onnx'),
+    });
+    try {
+      const tracker = new FaceTracker();
+      const detected = await pipeline.detectForVideo(pixelsOf(testCase), tracker);
+      expect(detected.tracked).toBe(false);
+      expect(Object.keys(detected.timings).sort()).toEqual(['align', 'decode', 'detect', 'landmarks']);
+      expect(maxDifference(detected.box, testCase.expected.box)).toBeLessThan(0.1);
+      // The same frame again, tracked: the detector's box and crop, as near as the face mesh reads it twice.
+      const tracked = await pipeline.detectForVideo(pixelsOf(testCase), tracker);
+      expect(tracked.tracked).toBe(true);
+      expect(tracked.timings.detect).toBeUndefined();
+      expect(maxDifference(tracked.box, detected.box)).toBeLessThan(1);
+      expect(maxDifference(tracked.crop.data, detected.crop.data)).toBeLessThanOrEqual(8);
+      // No face: the track ends, and the next frame with one runs the detector again.
+      const blank = { data: new Uint8ClampedArray(testCase.width * testCase.height * 4), width: testCase.width, height: testCase.height };
+      expect(await pipeline.detectForVideo(blank, tracker)).toBeNull();
+      expect((await pipeline.detectForVideo(pixelsOf(testCase), tracker)).tracked).toBe(false);
+    } finally {
+      await pipeline.close();
+    }
   }, 60_000);
 
   it('finds no face where Python finds none', async () => {

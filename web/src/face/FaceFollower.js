@@ -1,4 +1,5 @@
 import { CameraFeed } from './CameraFeed.js';
+import { FaceTracker } from './FaceTracker.js';
 import { readPixels } from './pixels.js';
 import { RigSmoother } from './RigSmoother.js';
 import { VideoFile } from './VideoFile.js';
@@ -24,6 +25,8 @@ import { VideoFile } from './VideoFile.js';
  * @property {?Object<string, number>} expression - Class to probability; null without a face.
  * @property {?Object<string, Object<string, number>>} rigs - Character to rig; for the camera and a video,
  *   smoothed over their frames (RigSmoother); null without a face.
+ * @property {?Object<string, number>} timings - Milliseconds a stage (FacePipeline's Face `timings`, with
+ *   the picture's reading into pixels in `decode`, and `transfer`); null without a face.
  */
 
 /**
@@ -35,7 +38,8 @@ import { VideoFile } from './VideoFile.js';
 
 /**
  * Follows a face, headless: a photo, the camera, or a video file read through, each picture through the face
- * and transfer networks in the page, so nothing leaves the device. One source at a time: starting one stops
+ * and transfer networks in the page, so nothing leaves the device. The camera's and a video's frames are
+ * tracked (FaceTracker: the detector runs only when the face is lost, and now and then). One source at a time: starting one stops
  * the last, and a read that a later call superseded resolves to null and dispatches nothing. The viewer's
  * photo panel and the `<exprgen-character>` widget show what it reads; neither reads faces itself.
  *
@@ -67,6 +71,7 @@ export class FaceFollower extends EventTarget {
   #token = 0;
   #live = null;
   #smoother = new RigSmoother();
+  #tracker = new FaceTracker();
   #closed = false;
 
   /**
@@ -91,9 +96,9 @@ export class FaceFollower extends EventTarget {
   async detect(source) {
     const token = this.#begin();
     return this.#unlessSuperseded(token, null, async () => {
-      const [pixels, photos] = await Promise.all([source.then ? source.then(readPixels) : readPixels(source),
-        this.#networks()]);
-      return this.#read(photos, pixels, 'photo', 0);
+      const [[pixels, decode], photos] = await Promise.all([
+        source.then ? source.then(timedPixels) : timedPixels(source), this.#networks()]);
+      return this.#read(photos, pixels, decode, 'photo', 0);
     });
   }
 
@@ -203,6 +208,7 @@ export class FaceFollower extends EventTarget {
     if (this.#closed) throw new Error('FaceFollower: a read after close()');
     this.stop();
     this.#smoother.reset();
+    this.#tracker.reset();
     return this.#token;
   }
 
@@ -211,7 +217,8 @@ export class FaceFollower extends EventTarget {
     this.#live = feed;
     feed.onFrame(async (frameTime) => {
       try {
-        const reading = await this.#read(photos, await readPixels(feed.video), source, clock(frameTime));
+        const [pixels, decode] = await timedPixels(feed.video);
+        const reading = await this.#read(photos, pixels, decode, source, clock(frameTime));
         if (token !== this.#token) return;
         count(reading);
         this.dispatchEvent(new CustomEvent('reading', { detail: reading }));
@@ -221,10 +228,21 @@ export class FaceFollower extends EventTarget {
     });
   }
 
-  async #read(photos, pixels, source, time) {
-    const found = await photos.read(pixels, { expressiveness: this.#expressiveness(photos) });
-    if (found === null) return { source, time, pixels, face: null, expression: null, rigs: null };
-    const rigs = source === 'photo' ? found.rigs : this.#smoother.smooth(found.rigs, time);
-    return { source, time, pixels, face: found.face, expression: found.expression, rigs };
+  /** A picture's reading; a frame's (`source` not `photo`) tracked from the last and its rigs smoothed. */
+  async #read(photos, pixels, decode, source, time) {
+    const options = { expressiveness: this.#expressiveness(photos) };
+    const photo = source === 'photo';
+    const found = photo ? await photos.read(pixels, options) : await photos.readForVideo(pixels, this.#tracker, options);
+    if (found === null) return { source, time, pixels, face: null, expression: null, rigs: null, timings: null };
+    const rigs = photo ? found.rigs : this.#smoother.smooth(found.rigs, time);
+    const timings = { ...found.face.timings, decode: decode + (found.face.timings.decode ?? 0) };
+    return { source, time, pixels, face: found.face, expression: found.expression, rigs, timings };
   }
+}
+
+/** A picture's pixels (pixels.js) and the milliseconds their reading took. */
+async function timedPixels(source) {
+  const began = performance.now();
+  const pixels = await readPixels(source);
+  return [pixels, performance.now() - began];
 }

@@ -34,18 +34,20 @@ export class FaceMesh {
   }
 
   /**
-   * The landmarks of one face.
+   * The landmarks of one face, and how surely the region shows one.
    *
    * @param {import('./warp.js').RGBImage} image
-   * @param {import('./BlazeFace.js').Detection} detection
-   * @returns {Promise<number[][]>} 468 `[x, y, z]` in image pixels; z is on the x scale, smaller towards
-   *   the camera.
+   * @param {import('./BlazeFace.js').Detection} detection - The face's region: a detection, or one that
+   *   FaceTracker moved with the last frame's landmarks.
+   * @returns {Promise<{landmarks: number[][], presence: number}>} `landmarks`: 468 `[x, y, z]` in image
+   *   pixels, z on the x scale, smaller towards the camera; `presence`: the probability (0..1) that the
+   *   region holds a face (the network's face flag), which tells a tracked face from a lost one.
    */
   async landmarks(image, detection) {
     const matrix = roiMatrix(detection);
     const samples = warpAffine(image, matrix, INPUT_SIZE, INPUT_SIZE);
     const input = new ort.Tensor('float32', toTensorData(samples, INPUT_SIZE, 0, 1), [1, 3, INPUT_SIZE, INPUT_SIZE]);
-    const { landmarks } = await this.session.run({ input });
+    const { landmarks, face_flag: flag } = await this.session.run({ input });
     const [[a, b, c], [d, e, f]] = matrix;
     const zScale = Math.hypot(a, d);
     const points = [];
@@ -53,7 +55,8 @@ export class FaceMesh {
       const [x, y, z] = landmarks.data.subarray(i * 3, i * 3 + 3);
       points.push([x * a + y * b + c, x * d + y * e + f, z * zScale]);
     }
-    return points;
+    // The flag is a logit: MediaPipe's graph puts it through a sigmoid.
+    return { landmarks: points, presence: 1 / (1 + Math.exp(-flag.data[0])) };
   }
 
   /**

@@ -30,6 +30,11 @@ import { compositeOverBlack } from './warp.js';
  * @property {import('./align.js').Crop} crop - The aligned crop.
  * @property {number[][]} cropMatrix - 2x3, maps crop coordinates to image coordinates.
  * @property {number[][]|null} landmarks - 468 `[x, y, z]` when the `landmarks` option is set.
+ * @property {boolean} tracked - Whether the face was tracked from the last frame (detectForVideo) rather
+ *   than found by the detector.
+ * @property {Object<string, number>} timings - Milliseconds each stage took (`performance.now()`):
+ *   `decode` (the picture to RGB), `detect` (the detector, when it ran), `landmarks` (the face mesh, when it
+ *   ran), `align` (the aligned crop); for the breakdown benchmark (benchmarks/browser_breakdown.mjs).
  */
 
 const DEFAULTS = {
@@ -51,6 +56,8 @@ const DEFAULTS = {
  * ```js
  * const pipeline = await FacePipeline.create({ equalize: true });
  * const face = await pipeline.detect(file); // null: no face found
+ * const tracker = new FaceTracker();          // a video's frames, tracked (with `landmarks: true`)
+ * const frameFace = await pipeline.detectForVideo(video, tracker);
  * await pipeline.close();
  * ```
  *
@@ -102,7 +109,7 @@ export class FacePipeline {
   }
 
   /**
-   * The largest face of an image.
+   * The largest face of an image: the detector on the whole image (and on zoomed tiles when it finds none).
    *
    * @param {Parameters<typeof readPixels>[0]} source - A photo file, something drawable, or RGBA pixels.
    * @returns {Promise<Face|null>} null when no face is found.
@@ -110,24 +117,99 @@ export class FacePipeline {
    */
   async detect(source) {
     if (!this.detector) throw new Error('FacePipeline: detect() after close()');
+    const timings = {};
+    const image = await this.#image(source, timings);
+    const found = await this.#detect(image, timings);
+    if (found === null) return null;
+    const face = await this.#face(image, found.detection, found.count, timings);
+    return { ...face, tracked: false };
+  }
+
+  /**
+   * The face of a video frame, tracked from the last frame as MediaPipe does on video: the face mesh of the
+   * last frame gives this frame's face region (FaceTracker), and the detector runs only when no face is
+   * tracked, when the mesh loses it, and every `redetectEvery` frames. Needs the `landmarks` option.
+   *
+   * @param {Parameters<typeof readPixels>[0]} source - The frame: something drawable or RGBA pixels.
+   * @param {import('./FaceTracker.js').FaceTracker} tracker - The video's track, one per video or camera
+   *   (reset() it when the source changes).
+   * @returns {Promise<Face|null>} null when no face is found; on a tracked frame, `count` is the detector's
+   *   when it last ran.
+   * @throws {Error} `FacePipeline: ...` after close() or without landmarks; `pixels: ...` for a frame that
+   *   cannot be read.
+   */
+  async detectForVideo(source, tracker) {
+    if (!this.detector) throw new Error('FacePipeline: detectForVideo() after close()');
+    if (!this.mesh) throw new Error('FacePipeline: detectForVideo() tracks with the face mesh; create it with `landmarks: true`');
+    const timings = {};
+    const image = await this.#image(source, timings);
+    const region = tracker.region();
+    if (region !== null) {
+      const began = performance.now();
+      const { landmarks, presence } = await this.mesh.landmarks(image, region);
+      timings.landmarks = performance.now() - began;
+      const detection = tracker.tracked(landmarks, presence);
+      if (detection !== null) return { ...this.#align(image, detection, tracker.faces, landmarks, timings), tracked: true };
+    }
+    const found = await this.#detect(image, timings);
+    if (found === null) {
+      tracker.reset();
+      return null;
+    }
+    const face = await this.#face(image, found.detection, found.count, timings);
+    tracker.detected(found.detection, face.landmarks, found.count);
+    return { ...face, tracked: false };
+  }
+
+  /** The source as RGB over black; `timings.decode` the milliseconds. */
+  async #image(source, timings) {
+    const began = performance.now();
     const image = compositeOverBlack(await readPixels(source));
+    timings.decode = performance.now() - began;
+    return image;
+  }
+
+  /** The largest detection and how many faces there are, or null; `timings.detect` the milliseconds. */
+  async #detect(image, timings) {
+    const began = performance.now();
     let detections = await this.detector.detect(image);
     if (detections.length === 0 && this.options.tiles) {
       detections = await this.detector.detect(image, tileMatrices(image.width, image.height));
     }
+    timings.detect = performance.now() - began;
     if (detections.length === 0) return null;
     const area = ({ box }) => (box[2] - box[0]) * (box[3] - box[1]);
     const largest = detections.reduce((best, detection) => (area(detection) > area(best) ? detection : best));
+    return { detection: largest, count: detections.length };
+  }
+
+  /** A detection's face: its landmarks (with the `landmarks` option) and its crop. */
+  async #face(image, detection, count, timings) {
+    let landmarks = null;
+    if (this.mesh) {
+      const began = performance.now();
+      ({ landmarks } = await this.mesh.landmarks(image, detection));
+      timings.landmarks = performance.now() - began;
+    }
+    return this.#align(image, detection, count, landmarks, timings);
+  }
+
+  /** The Face of a detection, its aligned crop made; `timings.align` the milliseconds. */
+  #align(image, detection, count, landmarks, timings) {
+    const began = performance.now();
     const { cropSize, grayscale, equalize } = this.options;
-    const matrix = cropMatrix(largest.keypoints, cropSize);
+    const matrix = cropMatrix(detection.keypoints, cropSize);
+    const crop = alignedCrop(image, matrix, cropSize, grayscale, equalize);
+    timings.align = performance.now() - began;
     return {
-      box: largest.box,
-      score: largest.score,
-      count: detections.length,
-      keypoints: largest.keypoints,
-      crop: alignedCrop(image, matrix, cropSize, grayscale, equalize),
+      box: detection.box,
+      score: detection.score,
+      count,
+      keypoints: detection.keypoints,
+      crop,
       cropMatrix: matrix,
-      landmarks: this.mesh ? await this.mesh.landmarks(image, largest) : null,
+      landmarks,
+      timings,
     };
   }
 

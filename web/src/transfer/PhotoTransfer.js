@@ -82,10 +82,30 @@ export class PhotoTransfer {
    * @throws {Error} `pixels: ...` for a picture that cannot be read; `FacePipeline: ...` after close();
    *   `ExpressionTransfer: ...` for an expressiveness out of range.
    */
-  async read(source, { expressiveness = 1 } = {}) {
-    const face = await this.#pipeline.detect(source);
+  async read(source, options = {}) {
+    return this.#transferFace(await this.#pipeline.detect(source), options);
+  }
+
+  /**
+   * A video frame's face, tracked from the last frame (FacePipeline.detectForVideo), its expression and
+   * every character's rig.
+   *
+   * @param {Parameters<FacePipeline['detectForVideo']>[0]} source - The frame.
+   * @param {import('../face/FaceTracker.js').FaceTracker} tracker - The video's track.
+   * @param {{expressiveness?: number}} [options] - As read() takes them.
+   * @returns {Promise<?PhotoReading>} null when the frame has no face.
+   * @throws {Error} As read().
+   */
+  async readForVideo(source, tracker, options = {}) {
+    return this.#transferFace(await this.#pipeline.detectForVideo(source, tracker), options);
+  }
+
+  /** A face's reading; the face's `timings` gain `transfer`, the milliseconds of the transfer network. */
+  async #transferFace(face, { expressiveness = 1 }) {
     if (face === null) return null;
+    const began = performance.now();
     const { expression, rigs } = await this.transfer.transfer(face.crop, face.landmarks, { expressiveness });
+    face.timings.transfer = performance.now() - began;
     return { face, expression, rigs };
   }
 

@@ -26,6 +26,8 @@ const CAMERA_STOP = 'Stop the camera';
  * @property {Object<string, number>} expression - Class to probability (the HCNN's reading of the face).
  * @property {Object<string, Object<string, number>>} rigs - Character to rig: what each character shows; for
  *   the camera and a video, smoothed over their frames (RigSmoother).
+ * @property {Object<string, number>} timings - Milliseconds each stage of the read took (FaceFollower's
+ *   FaceReading `timings`: `decode`, `detect` where the detector ran, `landmarks`, `align`, `transfer`).
  */
 
 /**
@@ -373,9 +375,9 @@ export class PhotoPanel extends EventTarget {
 
   /** A reading with a face, drawn and dispatched as `transfer`. */
   #show(reading, name) {
-    const { source, time, pixels, face, expression, rigs } = reading;
+    const { source, time, pixels, face, expression, rigs, timings } = reading;
     const { box, score, count } = face;
-    const detail = { file: name, source, time, face: { box, score, count }, expression, rigs };
+    const detail = { file: name, source, time, face: { box, score, count }, expression, rigs, timings };
     this.#lastPhoto = source === 'photo' ? { detail, reading: { ...reading, pixels: null } } : null;
     this.#drawPreview(pixels, face.box);
     this.#drawCrop(face.crop);

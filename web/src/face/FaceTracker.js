@@ -1,0 +1,149 @@
+import { similarityMatrix } from './align.js';
+
+/**
+ * Face-mesh landmarks that hold still while the face changes expression (forehead, nose ridge, eye corners,
+ * temples, the sides of the face): how they move from one frame to the next is how the head moved. The mouth,
+ * jaw, lids and brows are left out, so that an open mouth does not read as the face growing.
+ */
+export const RIGID_LANDMARKS = [10, 151, 9, 168, 6, 197, 195, 5, 4, 33, 133, 362, 263, 127, 356, 234, 454];
+
+/**
+ * @typedef {Object} FaceTrackerOptions
+ * @property {number} [redetectEvery=30] - The detector runs again after this many tracked frames (about a
+ *   second of camera), so that a face that came into view beside the tracked one, or a track that drifted,
+ *   is corrected; at least 1.
+ * @property {number} [minPresence=0.5] - A tracked frame whose face mesh is less sure than this that its
+ *   region holds a face (FaceMesh's `presence`) has lost the face; the detector looks for it on that frame.
+ */
+
+const DEFAULTS = { redetectEvery: 30, minPresence: 0.5 };
+
+/**
+ * Follows one face from frame to frame as MediaPipe's face landmarker does on video: the face mesh of one
+ * frame gives the next frame's face region, so the detector runs only when the track is lost, and every
+ * `redetectEvery` frames. The region is the last detection moved with the face: the similarity that takes
+ * the rigid landmarks of the frame the detector ran on to this frame's moves the detector's box and
+ * keypoints. A face that holds still keeps the detector's own box and keypoints, so a tracked frame's crop
+ * and rigs are what the detector would give (the page's numbers stay those of `exprgen transfer`).
+ * Pure logic, no networks: FacePipeline.detectForVideo runs them.
+ *
+ * ```js
+ * const tracker = new FaceTracker();
+ * const region = tracker.region();           // null: run the detector, then tracker.detected(...)
+ * const next = tracker.tracked(landmarks);   // this frame's detection, and the next frame's region
+ * tracker.reset();                           // a new video or camera
+ * ```
+ */
+export class FaceTracker {
+  /**
+   * @param {FaceTrackerOptions} [options]
+   * @throws {Error} `FaceTracker: ...` for an unknown option or one out of range.
+   */
+  constructor(options = {}) {
+    const unknown = Object.keys(options).filter((key) => !(key in DEFAULTS));
+    if (unknown.length > 0) throw new Error(`FaceTracker: unknown option ${unknown.join(', ')}`);
+    const settings = { ...DEFAULTS, ...options };
+    if (!Number.isInteger(settings.redetectEvery) || settings.redetectEvery < 1) {
+      throw new Error(`FaceTracker: redetectEvery must be an integer of at least 1, not ${settings.redetectEvery}`);
+    }
+    if (!(settings.minPresence >= 0 && settings.minPresence < 1)) {
+      throw new Error(`FaceTracker: minPresence must be in [0, 1), not ${settings.minPresence}`);
+    }
+    /** The options in force, defaults filled in. @type {Required<FaceTrackerOptions>} */
+    this.options = settings;
+  }
+
+  /** The detection the detector gave, and the rigid landmarks it was found with. */
+  #anchor = null;
+  /** The last frame's detection, moved with its landmarks: the next frame's region. */
+  #current = null;
+  #framesTracked = 0;
+  #faces = 0;
+
+  /**
+   * How many faces the detector saw when it last ran (the track follows the largest); 0 without a track.
+   *
+   * @type {number}
+   */
+  get faces() {
+    return this.#faces;
+  }
+
+  /**
+   * Where to read the next frame's face mesh.
+   *
+   * @returns {?import('./BlazeFace.js').Detection} The face's region (the last frame's face, moved with its
+   *   landmarks); null when the detector should run: no face is tracked, or `redetectEvery` frames were
+   *   tracked since it last ran.
+   */
+  region() {
+    if (this.#current === null || this.#framesTracked >= this.options.redetectEvery) return null;
+    return this.#current;
+  }
+
+  /**
+   * Starts a track from a frame the detector ran on.
+   *
+   * @param {import('./BlazeFace.js').Detection} detection - The detector's detection of the face.
+   * @param {number[][]} landmarks - The face mesh's landmarks read in that detection.
+   * @param {number} [faces=1] - How many faces the detector found.
+   * @returns {import('./BlazeFace.js').Detection} `detection` itself.
+   */
+  detected(detection, landmarks, faces = 1) {
+    this.#faces = faces;
+    this.#anchor = { detection, points: rigidPoints(landmarks) };
+    this.#current = detection;
+    this.#framesTracked = 0;
+    return detection;
+  }
+
+  /**
+   * Follows the face to a frame read without the detector.
+   *
+   * @param {number[][]} landmarks - The face mesh's landmarks of this frame, read in region().
+   * @param {number} presence - The face mesh's presence for them (0..1).
+   * @returns {?import('./BlazeFace.js').Detection} This frame's detection: the detector's moved with the
+   *   face; null when the mesh lost the face (presence under `minPresence`), the track then ended.
+   * @throws {Error} `FaceTracker: ...` when no track was started (detected()).
+   */
+  tracked(landmarks, presence) {
+    if (this.#anchor === null) throw new Error('FaceTracker: tracked() before detected(); run the detector first');
+    if (!(presence >= this.options.minPresence)) {
+      this.reset();
+      return null;
+    }
+    this.#framesTracked += 1;
+    this.#current = moveDetection(this.#anchor.detection, similarityMatrix(this.#anchor.points, rigidPoints(landmarks)));
+    return this.#current;
+  }
+
+  /** Ends the track: the next frame runs the detector (a new camera or video, or no face found). */
+  reset() {
+    this.#anchor = null;
+    this.#current = null;
+    this.#framesTracked = 0;
+    this.#faces = 0;
+  }
+}
+
+function rigidPoints(landmarks) {
+  return RIGID_LANDMARKS.map((index) => [landmarks[index][0], landmarks[index][1]]);
+}
+
+/**
+ * A detection through a similarity: its keypoints mapped, its box kept upright, centred on the mapped centre
+ * and scaled by the similarity's scale (the face mesh's region takes its turn from the eyes).
+ */
+function moveDetection({ box, score, keypoints }, matrix) {
+  const [[a, b, c], [d, e, f]] = matrix;
+  const map = ([x, y]) => [a * x + b * y + c, d * x + e * y + f];
+  const scale = Math.hypot(a, d);
+  const [centreX, centreY] = map([(box[0] + box[2]) / 2, (box[1] + box[3]) / 2]);
+  const halfWidth = (scale * (box[2] - box[0])) / 2;
+  const halfHeight = (scale * (box[3] - box[1])) / 2;
+  return {
+    box: [centreX - halfWidth, centreY - halfHeight, centreX + halfWidth, centreY + halfHeight],
+    score,
+    keypoints: keypoints.map(map),
+  };
+}
