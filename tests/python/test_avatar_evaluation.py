@@ -1,5 +1,5 @@
 """`exprgen evaluate avatars` (exprgen.transfer.avatars): avatar files rendered as the page shows them, cropped by
-the face detector's keypoints on their rest render, read by the SCNN; blind sheets with the key apart."""
+the face mesh's keypoints on their rest render, read by the SCNN; blind sheets with the key apart."""
 
 import json
 
@@ -9,7 +9,7 @@ from face_photos import needs_data
 
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.render.renderer import CharacterRenderer
-from exprgen.transfer.avatars import AVATARS, SHEET_FACES, keypoint_check, sheet_faces
+from exprgen.transfer.avatars import AVATARS, SHEET_FACES, keypoint_check, rest_keypoints, sheet_faces
 from exprgen_core import paths
 from exprgen_core.cli import main
 from exprgen_core.errors import UserError
@@ -19,9 +19,9 @@ MANIFEST = read_manifest(paths.MANIFEST_PATH)
 MIRA = next(entry for entry in MANIFEST["characters"] if entry["name"] == "mira")
 ARKIT_HEAD = paths.AVATARS_DIR / "arkit-head.glb"
 VRM = paths.AVATARS_DIR / "mira.vrm"
-# Measured at 128 px (2026-12-24): the detector's eyes sit 0.30 and 0.36 interocular distances from Mira's
-# manifest eyes (higher, on her large upper lids), her nose tip 0.10 and mouth 0.12 away.
-EYE_TOLERANCE, NOSE_MOUTH_TOLERANCE = 0.45, 0.2
+# Measured at 128 px (2026-12-24): the face mesh's eyes on Mira's rest render sit 0.17 and 0.16 interocular
+# distances from her manifest eyes, her nose tip 0.16 and mouth 0.06 away (BlazeFace's own eyes: 0.30, 0.36).
+EYE_TOLERANCE, NOSE_MOUTH_TOLERANCE = 0.25, 0.22
 
 
 @pytest.fixture(scope="module")
@@ -51,17 +51,18 @@ def test_a_file_outside_models_or_a_rig_it_lacks_is_refused(renderer, tmp_path):
         renderer.render_file_frames(VRM, [{"smile": 1.0}], 64)
 
 
-def test_the_detector_finds_miras_manifest_keypoints_on_her_rest_render(renderer):
+def test_the_face_mesh_finds_miras_manifest_keypoints_on_her_rest_render(renderer):
     rest = renderer.render_frames("mira", [{}], 128)[0]
-    with FacePipeline(FacePipelineOptions(tiles=False)) as pipeline:
-        face = pipeline.detect(rest)
-    check = keypoint_check(face.keypoints, MIRA, 128)
+    with FacePipeline(FacePipelineOptions(tiles=False, landmarks=True)) as pipeline:
+        check = keypoint_check(rest_keypoints(pipeline, rest, "Mira"), MIRA, 128)
+        with pytest.raises(UserError, match="finds no face in the backdrop's rest render"):
+            rest_keypoints(pipeline, np.full_like(rest, 128), "the backdrop")
     right_eye, left_eye, nose, mouth = check["distance_interocular"][:4]
     assert max(right_eye, left_eye) < EYE_TOLERANCE, check
     assert max(nose, mouth) < NOSE_MOUTH_TOLERANCE, check
     # The same kind of points, in the same order: her right eye nearer the image's left edge, the mouth lowest.
-    detector = np.array(check["detector"])
-    assert detector[0, 0] < detector[2, 0] < detector[1, 0] and detector[3, 1] > detector[2, 1] > detector[0, 1]
+    found = np.array(check["found"])
+    assert found[0, 0] < found[2, 0] < found[1, 0] and found[3, 1] > found[2, 1] > found[0, 1]
 
 
 def test_a_sheet_shows_every_class_the_faces_have_as_evenly_as_they_allow():
@@ -78,9 +79,9 @@ def test_the_command_reads_every_avatar_writes_blind_sheets_and_scores_names(tmp
     results = json.loads((tmp_path / "results.json").read_text())
     assert results["faces"] == 30 and set(results["avatars"]) == {avatar.key for avatar in AVATARS}
     for key, avatar in results["avatars"].items():
-        reading = avatar["readings"]["detector"]
+        reading = avatar["readings"]["rest render"]
         assert 0 <= reading["agreement"] <= 1 and np.sum(reading["confusion"]) == 30, key
-    assert set(results["avatars"]["mira"]["readings"]) == {"detector", "manifest"}
+    assert set(results["avatars"]["mira"]["readings"]) == {"rest render", "manifest"}
     key = json.loads((tmp_path / "key" / "key.json").read_text())
     assert set(key) == {f"faces-{avatar.key}" for avatar in AVATARS}
     # Nothing beside a sheet gives its order away.

@@ -8,7 +8,7 @@ import numpy as np
 
 from exprgen.characters.glb import read_face_mesh
 from exprgen.characters.landmarks import LANDMARKS
-from exprgen.geometry.features import eye_centres, geometric_features
+from exprgen.geometry.features import alignment_keypoints, geometric_features
 from exprgen_core.paths import MODELS_DIR
 
 
@@ -63,8 +63,4 @@ class CharacterGeometry:
         """(6, 2) pixels of the rest pose in a size x size render, in the face detector's keypoint order (the
         face's right eye, left eye, nose tip, mouth centre, right ear, left ear; the ears are the outer eye
         corners, as alignment never reads them): what exprgen.face.align.crop_matrix takes."""
-        points = self.points(np.zeros((1, len(self.parameters))), size)[0]
-        at = {name: points[i] for i, name in enumerate(LANDMARKS)}
-        right, left = eye_centres(points)
-        mouth = (at["mouthCorner_L"] + at["mouthCorner_R"] + at["upperLipInner"] + at["lowerLipInner"]) / 4
-        return np.stack([right, left, at["noseTip"], mouth, at["eyeOuter_R"], at["eyeOuter_L"]])
+        return alignment_keypoints(self.points(np.zeros((1, len(self.parameters))), size)[0])

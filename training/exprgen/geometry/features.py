@@ -40,6 +40,8 @@ HUMAN_LANDMARKS = {
 }
 _HUMAN_INDEX = np.array([HUMAN_LANDMARKS[name] for name in LANDMARKS])
 _AT = {name: i for i, name in enumerate(LANDMARKS)}
+MOUTH = ("mouthCorner_L", "mouthCorner_R", "upperLipInner", "lowerLipInner")
+"""The points whose mean is the mouth's centre."""
 
 
 def human_points(landmarks: np.ndarray) -> np.ndarray:
@@ -52,6 +54,17 @@ def eye_centres(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     right = (points[..., _AT["eyeInner_R"], :] + points[..., _AT["eyeOuter_R"], :]) / 2
     left = (points[..., _AT["eyeInner_L"], :] + points[..., _AT["eyeOuter_L"], :]) / 2
     return right, left
+
+
+def alignment_keypoints(points: np.ndarray) -> np.ndarray:
+    """(..., 24, 2) points in LANDMARKS order -> (..., 6, 2) in the face detector's keypoint order (the face's
+    right eye, left eye, nose tip, mouth centre, right ear, left ear), what exprgen.face.align.crop_matrix
+    takes: the eye centres, the nose tip, the mean of the mouth's corners and inner lips, and the outer eye
+    corners for the ears (alignment never reads them)."""
+    right, left = eye_centres(points)
+    mouth = sum(points[..., _AT[name], :] for name in MOUTH) / len(MOUTH)
+    return np.stack([right, left, points[..., _AT["noseTip"], :], mouth, points[..., _AT["eyeOuter_R"], :],
+                     points[..., _AT["eyeOuter_L"], :]], axis=-2)
 
 
 def face_frame(points: np.ndarray) -> np.ndarray:

@@ -27,7 +27,7 @@ from exprgen.face.detector import Detection
 from exprgen.face.networks import LANDMARKER
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.face.warp import as_rgb
-from exprgen.geometry.features import eye_centres, human_points
+from exprgen.geometry.features import MOUTH, eye_centres, human_points
 from exprgen_core.paths import DATA_CACHE_DIR, MODELS_DIR, SHARED_DATA_DIR
 
 # Where BlazeFace puts its box on a face aligned to TEMPLATE: centred halfway from the eyes' midpoint to
@@ -47,7 +47,6 @@ BOX_SIDE = 2.2
 # path disagrees with itself by 2.8% and 1.9% when the photo is pasted at another size). A third pass
 # changes no figure by more than 0.5 points.
 PASSES = 2
-MOUTH = ("mouthCorner_L", "mouthCorner_R", "upperLipInner", "lowerLipInner")
 # Bump when the points change in a way the cache key does not show, so stale caches are rebuilt.
 POINTS_CACHE_VERSION = 1
 # crop_points shows a progress bar from this many crops on.

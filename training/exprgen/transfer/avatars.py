@@ -4,8 +4,12 @@ as the face's expression? (issue 28)
 On the test faces of `exprgen evaluate transfer` (TEST_SETS), the primary's rig from the transfer network
 drives each sample avatar of models/avatars through the page's drivers' twins (exprgen.transfer.avatar_rigs);
 each render is read by the SCNN on its unseen-character path, against the same avatar's rest render. An
-avatar file has no keypoints in the manifest, so its crop comes from the face detector the page uses
-(BlazeFace) on its rest render: one matrix for every render of it, since the character never moves. The
+avatar file has no keypoints in the manifest, so its crop comes from the face pipeline the page uses on its
+rest render: the face mesh's eye corners, nose tip and mouth, the landmarks a manifest character's keypoints
+are made of (CharacterGeometry.keypoints, exprgen.geometry.features.alignment_keypoints), one matrix for
+every render of it, since the character never moves. (BlazeFace's own keypoints, tried first, sit 0.3 to
+0.36 of the eye distance higher on the primary's large upper lids, and read her through them 81.7% as the
+HCNN against 93.5% through her manifest keypoints.) The
 primary itself is read the same way (and through its manifest keypoints and shipped rest crop, as `evaluate
 transfer` reads it), so the avatars are compared with it on equal terms. Blind sheets of each, shuffled and
 numbered with the key apart (exprgen.transfer.readability's), let a person say whether they agree.
@@ -20,7 +24,9 @@ from tqdm import tqdm
 
 from exprgen.data.characters import character_crop, crop_renders
 from exprgen.geometry.character import CharacterGeometry
-from exprgen.geometry.features import geometric_features
+from exprgen.data.expressions import IMAGE_SIZE
+from exprgen.face.align import crop_matrix
+from exprgen.geometry.features import alignment_keypoints, geometric_features, human_points
 from exprgen.geometry.human import crop_points
 from exprgen.transfer.avatar_rigs import ArkitRig, VrmRig
 from exprgen.transfer.evaluate import RENDER_SIZE, TEST_SETS, agreement, class_mean, sample_test_faces
@@ -52,7 +58,7 @@ AVATARS = (
 
 
 class Stage:
-    """One avatar on the renderer, its driver, and its crop from the detector's keypoints on its rest render."""
+    """One avatar on the renderer, its driver, and its crop from the keypoints found on its rest render."""
 
     def __init__(self, avatar: Avatar, renderer, detector, primary: dict, avatars_dir: Path) -> None:
         self.avatar, self.renderer = avatar, renderer
@@ -65,11 +71,8 @@ class Stage:
                            else VrmRig.bind(parameters, primary))
         self.primary = primary["name"]
         rest = self.frames([{}], RENDER_SIZE)[0]
-        face = detector.detect(rest)
-        if face is None:
-            raise UserError(f"avatars: the face detector finds no face in {avatar.title}'s rest render; the crop "
-                            "needs its eyes and mouth")
-        self.keypoints, self.matrix = face.keypoints, face.crop_matrix
+        self.keypoints = rest_keypoints(detector, rest, avatar.title)
+        self.matrix = crop_matrix(self.keypoints, IMAGE_SIZE)
         self.rest_crop = crop_renders(rest[None], self.matrix)[0]
 
     def rigs(self, primary_rigs: list[dict[str, float]]) -> list[dict[str, float]]:
@@ -82,14 +85,24 @@ class Stage:
         return self.renderer.render_file_frames(self.path, rigs, size)
 
 
+def rest_keypoints(pipeline, rest: np.ndarray, title: str) -> np.ndarray:
+    """(6, 2) alignment keypoints of a rest render, from the face mesh's landmarks (a FacePipeline with
+    `landmarks`): the points a manifest character's keypoints are made of; UserError when no face is found."""
+    face = pipeline.detect(rest)
+    if face is None:
+        raise UserError(f"avatars: the face pipeline finds no face in {title}'s rest render; the crop needs its "
+                        "eyes and mouth")
+    return alignment_keypoints(human_points(face.landmarks))
+
+
 def keypoint_check(keypoints: np.ndarray, entry: dict, size: int = RENDER_SIZE) -> dict:
-    """The detector's (6, 2) keypoints on a manifest character's rest render beside its own (CharacterGeometry
-    .keypoints, the manifest's restKeypoints), each distance in pixels and in interocular distances. Its
-    "ears" are the outer eye corners, where the detector's are the tragions: they differ by definition."""
+    """(6, 2) keypoints found on a manifest character's rest render (rest_keypoints) beside its own
+    (CharacterGeometry.keypoints, the manifest's restKeypoints), each distance in pixels and in interocular
+    distances."""
     own = CharacterGeometry.load(entry).keypoints(size)
     interocular = float(np.linalg.norm(own[1] - own[0]))
     distances = np.linalg.norm(keypoints - own, axis=1)
-    return {"size": size, "interocular_px": interocular, "detector": keypoints.round(2).tolist(),
+    return {"size": size, "interocular_px": interocular, "found": keypoints.round(2).tolist(),
             "manifest": own.round(2).tolist(), "distance_px": distances.round(2).tolist(),
             "distance_interocular": (distances / interocular).round(3).tolist()}
 
@@ -134,12 +147,12 @@ def evaluate_avatars(out_dir: Path, models_dir: Path, per_set: int, sheet_faces_
     out_dir.mkdir(parents=True, exist_ok=True)
     written, key = [], {}
     with CharacterRenderer(models_dir=models_dir) as renderer, \
-            FacePipeline(FacePipelineOptions(tiles=False, models_dir=models_dir)) as detector:
+            FacePipeline(FacePipelineOptions(tiles=False, landmarks=True, models_dir=models_dir)) as detector:
         for avatar in tqdm(AVATARS, desc="avatars", leave=False):
             stage = Stage(avatar, renderer, detector, primary, avatars_dir)
             rigs = stage.rigs(primary_rigs)
             frames = stage.frames(rigs, RENDER_SIZE)
-            readings = {"detector": networks.perceive(crop_renders(frames, stage.matrix), stage.rest_crop)}
+            readings = {"rest render": networks.perceive(crop_renders(frames, stage.matrix), stage.rest_crop)}
             if avatar.file is None:
                 results["keypoints"] = keypoint_check(stage.keypoints, primary)
                 readings["manifest"] = networks.perceive(crop_renders(frames, character_crop(primary, RENDER_SIZE)),
@@ -196,28 +209,30 @@ def markdown(results: dict) -> str:
              "transfer network's rig of the primary drives each avatar through the page's drivers "
              "(`exprgen.transfer.avatar_rigs`, the twins of `web/src/rigs/ArkitRig.js` and `VrmRig.js`); each is "
              f"rendered at {RENDER_SIZE} px in the model's own view and read by the SCNN against its own rest "
-             "render, cropped by the face detector's keypoints on that rest render (one crop for every render).", ""]
+             "render, cropped at the face mesh's eyes, nose and mouth on that rest render (the landmarks a "
+             "manifest character's keypoints are made of; one crop for every render).", ""]
     header = "| avatar | crop | agreement | class mean | " + " | ".join(classes) + " |"
     lines += ["## Agreement with the HCNN's class", "", header, "|---|---|---:|---:|" + "---:|" * len(classes)]
     for avatar in results["avatars"].values():
         for path, reading in avatar["readings"].items():
-            crop = ("detector keypoints, rest render" if path == "detector"
+            crop = ("face mesh on the rest render" if path == "rest render"
                     else "manifest keypoints, shipped rest crop")
             lines.append(f"| {avatar['title']} | {crop} | {_percent(reading['agreement'])} | "
                          f"{_percent(reading['class_mean'])} | "
                          + " | ".join(_percent(v) for v in reading["per_class"]) + " |")
-    lines += ["", "Per test set (detector crops):", "", "| avatar | " + " | ".join(results["sets"]) + " |",
+    lines += ["", "Per test set (crops from the rest render):", "", "| avatar | " + " | ".join(results["sets"]) + " |",
               "|---|" + "---:|" * len(results["sets"])]
     for avatar in results["avatars"].values():
-        per_set = avatar["readings"]["detector"]["per_set"]
+        per_set = avatar["readings"]["rest render"]["per_set"]
         lines.append(f"| {avatar['title']} | " + " | ".join(_percent(per_set[s]) for s in results["sets"]) + " |")
     check = results["keypoints"]
-    lines += ["", "## The detector's keypoints on the primary", "",
-              f"BlazeFace on Mira's rest render ({check['size']} px) beside her manifest keypoints (`restKeypoints`; "
-              "her ears there are the outer eye corners, the detector's are the tragions); her interocular "
-              f"distance is {check['interocular_px']:.1f} px. Only the eyes and the mouth place the crop.", "",
-              "| keypoint | detector (px) | manifest (px) | distance (px) | / interocular |", "|---|---|---|---:|---:|"]
-    for name, found, own, px, share in zip(KEYPOINT_NAMES, check["detector"], check["manifest"],
+    lines += ["", "## The keypoints found on the primary", "",
+              f"The face mesh on Mira's rest render ({check['size']} px) beside her manifest keypoints "
+              "(`restKeypoints`, made of the same landmarks of her own mesh: eye corners, nose tip, mouth; the "
+              f"'ears' are the outer eye corners); her interocular distance is {check['interocular_px']:.1f} px. "
+              "Only the eyes and the mouth place the crop.", "",
+              "| keypoint | found (px) | manifest (px) | distance (px) | / interocular |", "|---|---|---|---:|---:|"]
+    for name, found, own, px, share in zip(KEYPOINT_NAMES, check["found"], check["manifest"],
                                            check["distance_px"], check["distance_interocular"]):
         lines.append(f"| {name} | {found[0]:.1f}, {found[1]:.1f} | {own[0]:.1f}, {own[1]:.1f} | {px:.1f} | "
                      f"{share:.2f} |")
