@@ -495,6 +495,17 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     }
     const rest = await canvasPixels(page, 'file');
     assert.ok(luminanceVariance(rest) > 100, 'the avatar\'s canvas looks blank');
+    // "Reads as", on the unseen-character path: the SCNN against the avatar's own rest render.
+    const reading = panel(page, 'file').locator('.reading');
+    for (const [expression, top] of [['happy', 'joy'], ['surprised', 'surprise']]) {
+      await panel(page, 'file').locator(`input[name="${expression}"]`).fill('1');
+      await page.waitForFunction((expected) => document.querySelector('.character-panel[data-character="file"] .reading')
+        ?.dataset.expression === expected, top, { timeout: LOAD_TIMEOUT_MS });
+      assert.match(await reading.textContent(), new RegExp(`^Reads as ${top} \\(\\d+%\\)$`));
+      await panel(page, 'file').locator(`input[name="${expression}"]`).fill('0');
+    }
+    await page.waitForFunction(() => document.querySelector('.character-panel[data-character="file"] .reading')
+      ?.dataset.expression === 'neutral', null, { timeout: LOAD_TIMEOUT_MS });
 
     await readPhoto();
     const vrm1 = await rigs();

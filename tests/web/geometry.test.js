@@ -2,7 +2,7 @@
 // on real landmarks is in transfer.test.js.
 import { describe, expect, it } from 'vitest';
 
-import { FEATURES, geometricFeatures } from '../../web/src/face/geometry.js';
+import { FEATURES, alignmentKeypoints, geometricFeatures } from '../../web/src/face/geometry.js';
 
 // An upright face in image pixels (y down): eyes 60 px apart, brows above them, the mouth below.
 const FACE = {
@@ -49,3 +49,17 @@ describe('geometricFeatures', () => {
     expect(() => geometricFeatures(collapsed)).toThrow('geometry: the eye centres coincide');
   });
 });
+
+describe('alignmentKeypoints', () => {
+  it('gives the eye centres, nose tip, mouth centre and outer eye corners, in the detector\'s order', () => {
+    // The face's right eye is on the image's left; the mouth's centre is the mean of its corners and inner lips.
+    expect(alignmentKeypoints(FACE)).toEqual([[70, 100], [130, 100], [100, 130], [100, 160.5], [58, 100], [142, 100]]);
+  });
+
+  it('names a landmark it lacks', () => {
+    const { noseTip, ...rest } = FACE;
+    expect(noseTip).toBeDefined();
+    expect(() => alignmentKeypoints(rest)).toThrow(/^geometry: no noseTip landmark among the points given$/);
+  });
+});
+

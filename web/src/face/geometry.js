@@ -65,3 +65,27 @@ export function geometricFeatures(points) {
   };
   return FEATURES.map((name) => values[name]);
 }
+
+/** The points whose mean is the mouth's centre (Python's MOUTH). */
+const MOUTH = ['mouthCorner_L', 'mouthCorner_R', 'upperLipInner', 'lowerLipInner'];
+
+/**
+ * The six alignment keypoints of a face, as training/exprgen/geometry/features.py's alignment_keypoints makes
+ * them from the same landmarks (a manifest character's rest keypoints are made so): the face's right and
+ * left eye centres, the nose tip, the mouth's centre, and the outer eye corners for the ears, in the face
+ * detector's keypoint order, what align.js's cropMatrix takes.
+ *
+ * @param {Object<string, number[]>} points - Landmark name to its `[x, y]` in image pixels.
+ * @returns {number[][]} Six `[x, y]`.
+ * @throws {Error} `geometry: ...` when a landmark is missing.
+ */
+export function alignmentKeypoints(points) {
+  const at = (name) => {
+    const point = points[name];
+    if (!point) throw new Error(`geometry: no ${name} landmark among the points given`);
+    return [point[0], point[1]];
+  };
+  const mean = (names) => [0, 1].map((axis) => names.reduce((sum, name) => sum + at(name)[axis], 0) / names.length);
+  return [mean(['eyeInner_R', 'eyeOuter_R']), mean(['eyeInner_L', 'eyeOuter_L']), at('noseTip'), mean(MOUTH),
+    at('eyeOuter_R'), at('eyeOuter_L')];
+}

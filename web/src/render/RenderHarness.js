@@ -64,15 +64,16 @@ export class RenderHarness {
    * viewer's file panel does, and sizes the image: its parameters are what {@link CharacterModel} makes of
    * the file (a VRM's expressions, a foreign glTF's morph targets) and its view is the model's own.
    *
-   * @param {string} url - The file's URL, e.g. `/models/avatars/mira.vrm`.
+   * @param {string|ArrayBuffer} source - The file's URL, e.g. `/models/avatars/mira.vrm`, or its bytes.
    * @param {number} size - Width and height of the images, in pixels.
-   * @returns {Promise<{name: string, parameters: string[], size: number}>} What was loaded (`name`: the URL).
+   * @returns {Promise<{name: ?string, parameters: string[], size: number}>} What was loaded (`name`: the
+   *   URL; null for bytes).
    * @throws {Error} `RenderHarness: ...` for a bad size; `CharacterModel: ...` when the file does not load.
    */
-  async loadFile(url, size) {
+  async loadFile(source, size) {
     checkSize(size);
-    this.#show(await CharacterModel.load(url), size);
-    return { name: url, parameters: this.model.schema.parameterNames, size };
+    this.#show(await CharacterModel.load(source), size);
+    return { name: typeof source === 'string' ? source : null, parameters: this.model.schema.parameterNames, size };
   }
 
   /** Puts `model` on stage in place of the one before, at `size` x `size` pixels. */

@@ -1,3 +1,6 @@
+import { alignedCrop, cropMatrix } from '../face/align.js';
+import { FacePipeline } from '../face/FacePipeline.js';
+import { alignmentKeypoints } from '../face/geometry.js';
 import { RenderHarness } from '../render/RenderHarness.js';
 
 /** The side the SCNN's training renders had (`exprgen render --size 128`, the character databases). */
@@ -34,7 +37,12 @@ export class PerceptionReader {
 
   #transferNetworks;
   #harness = null;
+  /** The character (a manifest name, or a file's key) on the harness. */
   #loaded = null;
+  /** The loaded file's crop matrix and rest crop. */
+  #fileCrop = null;
+  /** The face pipeline that places a user's character's crop, once one is read. */
+  #faces = null;
   #queue = Promise.resolve();
   /** Character to its reading that has not started yet: `{rig, reading}`. */
   #waiting = new Map();
@@ -48,6 +56,32 @@ export class PerceptionReader {
    * @throws {Error} `ExpressionTransfer: ...`, `RenderHarness: ...` or `CharacterModel: ...` naming what failed.
    */
   read(character, rig) {
+    return this.#enqueue(character, rig, (latest) => this.#read(character, latest));
+  }
+
+  /**
+   * How a character of the user's own reads to the SCNN (the unseen-character path): its rest pose rendered,
+   * the face pipeline's face mesh on that render placing the crop (the eye corners, nose tip and mouth a
+   * manifest character's keypoints are made of, geometry.js's alignmentKeypoints; one crop for every rig,
+   * since the character does not move), and the rig's render read against the rest pose's crop. As
+   * `exprgen evaluate avatars` reads the sample avatars.
+   *
+   * @param {{key: string, title: string, bytes: ArrayBuffer}} file - The character's file: `key` names this
+   *   file (another key, another file), `title` is what messages call it.
+   * @param {Object<string, number>} rig - The rig to read.
+   * @returns {Promise<import('../transfer/ExpressionTransfer.js').Perception>} As read() gives.
+   * @throws {Error} `PerceptionReader: ...` when the face pipeline finds no face on its rest pose; the
+   *   networks', stage's or file's own errors.
+   */
+  readFile(file, rig) {
+    return this.#enqueue(file.key, rig, (latest) => this.#readFile(file, latest));
+  }
+
+  /**
+   * A reading in the queue, at most one a second; a newer rig of a reading still waiting replaces its rig
+   * (`run` gets the rig the character shows when the reading starts).
+   */
+  #enqueue(character, rig, run) {
     const waiting = this.#waiting.get(character);
     if (waiting) {
       waiting.rig = rig;
@@ -58,8 +92,9 @@ export class PerceptionReader {
       const wait = this.#lastEnd + READING_INTERVAL_MS - performance.now();
       if (wait > 0) await new Promise((resolve) => { setTimeout(resolve, wait); });
       this.#waiting.delete(character);
+      const reading = run(entry.rig);
       try {
-        return await this.#read(character, entry.rig);
+        return await reading;
       } finally {
         this.#lastEnd = performance.now();
       }
@@ -76,6 +111,8 @@ export class PerceptionReader {
     this.#harness?.dispose();
     this.#harness = null;
     this.#loaded = null;
+    this.#faces?.then((pipeline) => pipeline.close(), () => {});
+    this.#faces = null;
   }
 
   async #read(character, rig) {
@@ -86,19 +123,59 @@ export class PerceptionReader {
       await this.#harness.load(character, RENDER_SIZE, { manifest: transfer.manifest });
       this.#loaded = character;
     }
-    const rgba = Uint8Array.fromBase64(this.#harness.render([rig]));
-    return transfer.perceiveRender(topRowFirstRgb(rgba, RENDER_SIZE), character);
+    return transfer.perceiveRender(this.#render(rig).rgb, character);
+  }
+
+  async #readFile(file, rig) {
+    const transfer = await this.#transferNetworks();
+    this.#harness ??= new RenderHarness(document.createElement('canvas'));
+    if (this.#loaded !== file.key) {
+      this.#loaded = null;
+      await this.#harness.loadFile(file.bytes, RENDER_SIZE);
+      this.#fileCrop = await this.#restCrop(this.#render({}), file.title, transfer);
+      this.#loaded = file.key;
+    }
+    const { matrix, rest } = this.#fileCrop;
+    return transfer.perceive(alignedCrop(this.#render(rig).rgb, matrix, transfer.cropSize, true, false), rest);
+  }
+
+  /** The crop matrix and the rest crop of a character's rest render, from the face mesh on it. */
+  async #restCrop(render, title, transfer) {
+    const { manifest } = transfer;
+    this.#faces ??= FacePipeline.create({
+      detectorModel: manifest.fileUrl(manifest.network('face-detector')),
+      landmarkModel: manifest.fileUrl(manifest.network('face-landmarker')),
+      landmarks: true,
+      tiles: false,
+    });
+    this.#faces.catch(() => { this.#faces = null; });
+    const face = await (await this.#faces).detect(render.rgba);
+    if (face === null) {
+      throw new Error(`PerceptionReader: the face pipeline finds no face on ${title} at rest, so the SCNN has no `
+        + 'crop to read; "Reads as" needs a face with eyes and a mouth where a person\'s are');
+    }
+    const { landmarks: named } = manifest.network('transfer').inputs.find((input) => input.landmarks);
+    const points = Object.fromEntries(Object.entries(named).map(([name, index]) => [name, face.landmarks[index]]));
+    const matrix = cropMatrix(alignmentKeypoints(points), transfer.cropSize);
+    return { matrix, rest: alignedCrop(render.rgb, matrix, transfer.cropSize, true, false) };
+  }
+
+  /** A rig of the character on the harness: its RGBA and RGB pixels, rows top first. */
+  #render(rig) {
+    return topRowFirst(Uint8Array.fromBase64(this.#harness.render([rig])), RENDER_SIZE);
   }
 }
 
-/** WebGL's RGBA rows, bottom row first, as RGB rows top row first (an image as a PNG holds it). */
-function topRowFirstRgb(rgba, size) {
+/** WebGL's RGBA rows, bottom row first, as RGBA and RGB rows top row first (an image as a PNG holds it). */
+function topRowFirst(rgba, size) {
+  const flipped = new Uint8ClampedArray(size * size * 4);
   const rgb = new Uint8Array(size * size * 3);
   for (let row = 0; row < size; row += 1) {
     const from = (size - 1 - row) * size * 4;
+    flipped.set(rgba.subarray(from, from + size * 4), row * size * 4);
     for (let column = 0; column < size; column += 1) {
       rgb.set(rgba.subarray(from + column * 4, from + column * 4 + 3), (row * size + column) * 3);
     }
   }
-  return { data: rgb, width: size, height: size };
+  return { rgba: { data: flipped, width: size, height: size }, rgb: { data: rgb, width: size, height: size } };
 }

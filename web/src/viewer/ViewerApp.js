@@ -107,6 +107,7 @@ export class ViewerApp {
    * a PoseTeacher's map (null until posed).
    */
   #fileRig = null;
+  #filesOpened = 0;
 
   /**
    * Builds the page inside `root` and starts loading the characters.
@@ -180,13 +181,15 @@ export class ViewerApp {
     const vrm = panel.model.vrm && primary?.name === VrmRig.PRIMARY ? VrmRig.bind(parameters, primary) : null;
     const arkit = panel.model.vrm ? null : ArkitRig.bind(parameters);
     const title = primary?.title ?? primary?.name;
+    this.#filesOpened += 1;
+    const fileRig = { panel, file, bytes, key: `${this.#filesOpened}:${file.name}`, driver: () => null };
     if (vrm) {
-      this.#fileRig = { panel, file, bytes, driver: () => vrm };
+      fileRig.driver = () => vrm;
       panel.subtitle = `Opened from your computer · VRM ${panel.model.vrm.isVrm0 ? '0.x' : '1.0'} avatar: its `
         + `expressions for ${vrm.classes.join(', ')} and its ${vrm.ownMoves.join(', ')} follow the face through `
         + `${title}'s rig`;
     } else if (arkit) {
-      this.#fileRig = { panel, file, bytes, driver: () => arkit };
+      fileRig.driver = () => arkit;
       panel.subtitle = `Opened from your computer · ARKit blendshapes: ${arkit.drivenShapes.length} of its `
         + `${arkit.shapes.length} follow the face through ${title}'s rig`;
     } else if (primary) {
@@ -194,14 +197,14 @@ export class ViewerApp {
         primary, parameters, classes: this.manifest.classes, rig: () => panel.model.getRig(),
       });
       teacher.connect(panel.element);
-      this.#fileRig = { panel, file, bytes, driver: () => teacher.map, teacher };
+      Object.assign(fileRig, { driver: () => teacher.map, teacher });
       panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}: pose it for an expression or more `
         + 'and faces drive it';
     } else {
-      this.#fileRig = { panel, file, bytes, driver: () => null };
       panel.subtitle = `Opened from your computer · ${unknownRig(panel.model)}, so faces do not drive it: pose it `
         + 'with its sliders';
     }
+    this.#fileRig = fileRig;
     return true;
   }
 
@@ -266,8 +269,8 @@ export class ViewerApp {
   }
 
   /**
-   * Reads a manifest character's rig once it has stopped changing, and shows the reading in its panel (only
-   * the manifest's panels ask: the SCNN has no rest pose of a foreign rig).
+   * Reads a character's rig once it has stopped changing, and shows the reading in its panel: a manifest
+   * character against the SCNN's rest pose of it, the user's file against its own rest render.
    */
   #scheduleReading = (panel) => {
     const key = panel.element.dataset.character;
@@ -275,10 +278,16 @@ export class ViewerApp {
     this.#readingTimers.set(key, setTimeout(async () => {
       this.#readingTimers.delete(key);
       if (this.panels.get(key) !== panel || panel.state !== 'ready') return;
+      const file = key === FILE_PANEL_KEY ? this.#fileRig : null;
+      if (key === FILE_PANEL_KEY && file?.panel !== panel) return;
+      const rig = panel.model.getRig();
       try {
-        panel.showReading(await this.#reader.read(key, panel.model.getRig()));
+        panel.showReading(await (file
+          ? this.#reader.readFile({ key: file.key, title: file.file.name, bytes: file.bytes }, rig)
+          : this.#reader.read(key, rig)));
       } catch (error) {
-        // The networks did not load (the photo panel says why at the next photo), or the stage failed.
+        // The networks did not load (the photo panel says why at the next photo), the stage failed, or the
+        // user's character has no face the face pipeline finds.
         console.warn(`ViewerApp: could not read how ${key}'s rig reads: ${error.message}`);
         panel.showReading(null);
       }
@@ -380,6 +389,7 @@ export class ViewerApp {
         title,
         subtitle: 'Opened from your computer',
         classes: this.manifest?.classes ?? [],
+        onRigChange: this.#scheduleReading,
       }),
     );
     panel.element.scrollIntoView({ block: 'nearest' });
