@@ -735,6 +735,9 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     const video = join(photos, 'performance.webm');
     writeFileSync(video, await recordWebm(page, readFileSync(join(photos, 'one-face.png')), 2));
 
+    // The generator's ARKit head as a file of the user's own: it follows the video too, and is in the take.
+    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
     await page.evaluate(() => {
       window.transfers = [];
       window.exprgenViewer.photos.addEventListener('transfer', ({ detail }) => window.transfers.push(detail));
@@ -765,6 +768,16 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     const take = JSON.parse(readFileSync(await file.path(), 'utf8'));
     assert.equal(take.times.length, frames.length);
     take.times.forEach((time, k) => assert.ok(Math.abs(time - (frames[k].time - frames[0].time)) < 1e-9, `take time ${time}`));
+    const head = take.characters['arkit-head.glb'];
+    assert.equal(head.values.length, frames.length);
+    const shapes = (frame) => head.parameters.map((shape) => Math.min(1, Math.max(0, Object.entries(ARKIT.shapes[shape].from)
+      .reduce((sum, [control, factor]) => sum + factor * frames[frame].rigs.mira[control], 0))));
+    head.values.forEach((values, frame) => values.forEach((value, index) => assert.ok(Math.abs(value - shapes(frame)[index]) < 1e-6,
+      `frame ${frame} ${head.parameters[index]}: ${value}, from Mira's rig ${shapes(frame)[index]}`)));
+    await page.waitForFunction(() => !window.exprgenViewer.panel('file').animator.isAnimating, null, { timeout: LOAD_TIMEOUT_MS });
+    const shown = await page.evaluate(() => window.exprgenViewer.panel('file').model.getRig());
+    head.parameters.forEach((shape, index) => assert.ok(Math.abs(shown[shape] - head.values.at(-1)[index]) < 1e-6, `${shape} shown`));
+    assert.ok(await page.locator('.take-downloads a', { hasText: 'exprgen-take-arkit-head.glb' }).count() === 1);
 
     // A file that is not a video: a message, the characters keep their expression.
     const rig = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
