@@ -3,6 +3,7 @@ import { extname, resolve, sep } from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { defineConfig } from 'vite';
 import { manifestValidatorPlugin } from './build/manifestValidatorPlugin.js';
+import { onnxRuntimePlugin } from './build/onnxRuntimePlugin.js';
 import { precompressPlugin } from './build/precompressPlugin.js';
 
 const webDir = fileURLToPath(new URL('.', import.meta.url));
@@ -40,12 +41,7 @@ export default defineConfig({
   // Relative asset URLs: the built pages work wherever they are served from (the server's `/`, or the
   // renderer's fake origin).
   base: './',
-  plugins: [serveModels(), manifestValidatorPlugin(), precompressPlugin()],
-  resolve: {
-    // The pages run every network on onnxruntime-web's WASM backend: its wasm-only build fetches a 14 MB
-    // binary, the default build (WebGPU and WebNN as well) a 28 MB one. Node (vitest) resolves its own build.
-    alias: [{ find: /^onnxruntime-web$/, replacement: 'onnxruntime-web/wasm' }],
-  },
+  plugins: [serveModels(), onnxRuntimePlugin(), manifestValidatorPlugin(), precompressPlugin()],
   build: {
     outDir: resolve(webDir, 'dist'),
     emptyOutDir: true,

@@ -807,6 +807,22 @@ describe('viewer page, when the networks do not load', { timeout: 5 * LOAD_TIMEO
     assert.deepEqual(page.errors, []);
     await page.close();
   });
+  test('a photo\'s rigs need no SCNN: with it failing they come, without a reading; the next reading loads it', async () => {
+    const failing = (route) => route.fulfill({ status: 503, body: 'down for maintenance' });
+    const page = await openViewer('?characters=bruno', { route: (target) => target.route('**/models/scnn.onnx', failing) });
+    const reading = panel(page, 'bruno').locator('.reading');
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await page.waitForFunction(() => !window.exprgenViewer.panel('bruno').animator.isAnimating);
+    assert.ok(Object.values(await page.evaluate(() => window.exprgenViewer.panel('bruno').model.getRig())).some((value) => value > 0.05));
+    assert.equal(await reading.isVisible(), false, 'a reading without the SCNN');
+
+    await page.unroute('**/models/scnn.onnx', failing);
+    await panel(page, 'bruno').locator('button[data-pose="disgust-1"]').click();
+    await page.waitForFunction(() => document.querySelector('.reading')?.dataset.expression, null, { timeout: LOAD_TIMEOUT_MS });
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
 });
 
 describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {

@@ -2,13 +2,13 @@
 // on the same crops: tests/python/transfer_reference.py picks the crops and writes their bytes and its
 // results; this runs ExpressionTransfer on the very same bytes under Node (onnxruntime-web, WASM backend).
 import { spawnSync } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
+import { copyFileSync, mkdtempSync, readFileSync, rmSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
 import * as ort from 'onnxruntime-web';
-import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import { afterAll, beforeAll, describe, expect, it, vi } from 'vitest';
 
 import { Manifest } from '../../web/src/Manifest.js';
 import { FEATURES, geometricFeatures } from '../../web/src/face/geometry.js';
@@ -139,6 +139,44 @@ describe('ExpressionTransfer (JS) against Python', () => {
       expect(Object.keys(rigs[character])).toEqual(names);
     }
   });
+});
+
+describe('ExpressionTransfer loads the SCNN at the first readout', () => {
+  it('once for readouts asked for together, and not at create()', async () => {
+    const create = vi.spyOn(ort.InferenceSession, 'create');
+    try {
+      const lazy = await ExpressionTransfer.create({ manifest: manifestJson, ...models() });
+      expect(create.mock.calls.map(([model]) => model)).toEqual([models().transferModel]);
+      const readings = await Promise.all([lazy.perceive(cropOf(cases[0]), 'mira'), lazy.perceive(cropOf(cases[1]), 'mira')]);
+      expect(maxDifference(readings[0].expression, cases[0].perceive.expression)).toBeLessThan(TOLERANCE);
+      await lazy.perceive(cropOf(cases[0]), 'mira');
+      expect(create.mock.calls.map(([model]) => model)).toEqual([models().transferModel, models().scnnModel]);
+      await lazy.close();
+    } finally {
+      create.mockRestore();
+    }
+  }, 60_000);
+
+  it('saying it could not, and trying again at the next call', async () => {
+    const scnnModel = join(scratch, 'scnn-later.onnx');
+    const lazy = await ExpressionTransfer.create({ manifest: manifestJson, ...models(), scnnModel });
+    // The rigs need no SCNN.
+    await lazy.transfer(cropOf(cases[0]), cases[0].landmarks);
+    await expect(lazy.perceive(cropOf(cases[0]), 'mira')).rejects.toThrow(
+      'ExpressionTransfer: could not load the scnn network (perceive() tries again at its next call): ',
+    );
+    copyFileSync(models().scnnModel, scnnModel);
+    const { expression } = await lazy.perceive(cropOf(cases[0]), 'mira');
+    expect(maxDifference(expression, cases[0].perceive.expression)).toBeLessThan(TOLERANCE);
+    await lazy.close();
+  }, 60_000);
+
+  it('and releases one still loading at close()', async () => {
+    const lazy = await ExpressionTransfer.create({ manifest: manifestJson, ...models() });
+    const reading = lazy.perceive(cropOf(cases[0]), 'mira');
+    await lazy.close();
+    await expect(reading).rejects.toThrow('ExpressionTransfer: perceive() after close()');
+  }, 60_000);
 });
 
 describe('ExpressionTransfer refuses', () => {

@@ -1,12 +1,9 @@
-import * as ort from 'onnxruntime-web';
-
 import { Manifest } from '../Manifest.js';
+import { configureOnnxRuntime } from '../transfer/configureOnnxRuntime.js';
 import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
 
-// One WASM thread: threads need a cross-origin isolated page, which few pages that embed the widget are.
-ort.env.wasm.numThreads = 1;
 // The widget's build puts onnxruntime's loader and WebAssembly at embed/ort/ (web/vite.widget.config.js).
-ort.env.wasm.wasmPaths = new URL('./ort/', import.meta.url).href;
+configureOnnxRuntime(new URL('./ort/', import.meta.url));
 
 /** Manifest URL to its networks, loading or loaded: every widget of the page shares them. */
 const loaded = new Map();

@@ -3,6 +3,8 @@
  * loader does), a canvas reads the pixels back. Under Node, pass the pixels themselves.
  */
 
+import { declaredImageSize } from './imageHeader.js';
+
 /** The same limit as Python's loader (training/exprgen/face/images.py): larger is more likely a bomb. */
 export const MAX_PIXELS = 50_000_000;
 
@@ -31,8 +33,8 @@ export async function readPixels(source) {
   }
   if (typeof Blob !== 'undefined' && source instanceof Blob) {
     // The size its header declares first: a decompression bomb (a small file of a huge image) is refused
-    // before anything allocates its pixels.
-    const declared = await declaredSize(source);
+    // before anything allocates its pixels. A format imageHeader.js does not read is checked once decoded.
+    const declared = await declaredImageSize(source);
     if (declared) checkSize(declared);
     let bitmap;
     try {
@@ -52,26 +54,6 @@ export async function readPixels(source) {
     throw new Error('pixels: expected a Blob, an image, video or canvas element, an ImageBitmap or RGBA pixels');
   }
   return draw(source, width, height);
-}
-
-/**
- * The width and height an image file declares, read by an <img>, which parses the header on load and decodes
- * the pixels only when drawn; null where there is no <img> (a worker: createImageBitmap's own limits apply).
- */
-async function declaredSize(blob) {
-  if (typeof Image === 'undefined') return null;
-  const url = URL.createObjectURL(blob);
-  const image = new Image();
-  try {
-    await new Promise((resolve, reject) => {
-      image.onload = resolve;
-      image.onerror = () => reject(new Error(UNDECODABLE));
-      image.src = url;
-    });
-    return { width: image.naturalWidth, height: image.naturalHeight };
-  } finally {
-    URL.revokeObjectURL(url);
-  }
 }
 
 function draw(drawable, width, height) {

@@ -68,6 +68,9 @@ const RETRAIN = 'run `exprgen train all` to export the networks again';
  * await transfer.close();
  * ```
  *
+ * create() loads the transfer network only; the SCNN loads at the first perceive() or perceiveRender(), so a
+ * page's first rigs do not wait for (nor download) a network that only its readouts need.
+ *
  * onnxruntime-web is configured through `ort.env` by the page (threads, WASM paths).
  */
 export class ExpressionTransfer {
@@ -75,7 +78,8 @@ export class ExpressionTransfer {
    * @param {ExpressionTransferOptions} [options]
    * @returns {Promise<ExpressionTransfer>}
    * @throws {Error} `ExpressionTransfer: ...` for a bad option, a manifest without well-formed transfer and
-   *   scnn networks, or a model that cannot be loaded; `Manifest: ...` when the manifest is invalid.
+   *   scnn networks, or a transfer network that cannot be loaded (the SCNN's file is first read by perceive());
+   *   `Manifest: ...` when the manifest is invalid.
    */
   static async create(options = {}) {
     const unknown = Object.keys(options).filter((key) => !(key in DEFAULTS));
@@ -89,16 +93,10 @@ export class ExpressionTransfer {
 
     const transfer = describeTransfer(manifest);
     const scnn = describeScnn(manifest, transfer.size);
-    const transferSession = await loadSession(manifest, transfer.entry, settings.transferModel, 'transferModel');
-    let scnnSession;
-    try {
-      scnnSession = await loadSession(manifest, scnn.entry, settings.scnnModel, 'scnnModel');
-    } catch (error) {
-      await transferSession.release();
-      throw error;
-    }
-    transfer.session = transferSession;
-    scnn.session = scnnSession;
+    // Both sources are checked now, so that a missing option fails here rather than at the first readout.
+    const transferSource = modelSource(manifest, transfer.entry, settings.transferModel, 'transferModel');
+    scnn.source = modelSource(manifest, scnn.entry, settings.scnnModel, 'scnnModel');
+    transfer.session = await loadSession(transfer.entry, transferSource);
     return new ExpressionTransfer(manifest, transfer, scnn);
   }
 
@@ -108,7 +106,8 @@ export class ExpressionTransfer {
    * @param {Manifest} manifest
    * @param {Object} transfer - The transfer network: its manifest entry, session, input name, crop size and
    *   rig outputs.
-   * @param {Object} scnn - The SCNN: its manifest entry, session and input name.
+   * @param {Object} scnn - The SCNN: its manifest entry, model source (loaded at the first perceive()) and
+   *   input name.
    */
   constructor(manifest, transfer, scnn) {
     /** The manifest the networks are described by. @type {Manifest} */
@@ -127,6 +126,9 @@ export class ExpressionTransfer {
 
   #transfer;
   #scnn;
+  /** The SCNN's session as it loads, shared by every readout; null before the first and after a failure. */
+  #scnnLoading = null;
+  #closed = false;
 
   /**
    * The expression of a face and every character's rig for it.
@@ -143,7 +145,8 @@ export class ExpressionTransfer {
    *   the face mesh's, an expressiveness out of range, or after close().
    */
   async transfer(crop, landmarks, { expressiveness = 1 } = {}) {
-    const { session, input, geometry, rigs } = this.#open(this.#transfer, 'transfer');
+    this.#open('transfer');
+    const { session, input, geometry, rigs } = this.#transfer;
     const [low, high] = this.expressivenessRange;
     if (!(typeof expressiveness === 'number' && expressiveness >= low && expressiveness <= high)) {
       throw new Error(
@@ -174,17 +177,19 @@ export class ExpressionTransfer {
    *   crop of (`"mira"`), or the character's own rest-pose crop, aligned as `crop` is.
    * @returns {Promise<Perception>}
    * @throws {Error} `ExpressionTransfer: ...` for a crop of another size or colour, a character without a rest
-   *   crop, or after close().
+   *   crop, an SCNN that cannot be loaded (the next call tries again), or after close().
    */
   async perceive(crop, rest) {
-    const { session, input } = this.#open(this.#scnn, 'perceive');
+    this.#open('perceive');
     const image = this.#pixels(crop, 'perceive');
     const reference = typeof rest === 'string' ? this.#restCrop(rest) : this.#pixels(rest, 'perceive');
     const size = this.cropSize;
     const pair = new Float32Array(2 * size * size);
     pair.set(image);
     pair.set(reference, size * size);
-    const { logits } = await session.run({ [input]: new ort.Tensor('float32', pair, [1, 2, size, size]) });
+    const session = await this.#scnnSession();
+    this.#open('perceive');
+    const { logits } = await session.run({ [this.#scnn.input]: new ort.Tensor('float32', pair, [1, 2, size, size]) });
     const largest = Math.max(...logits.data);
     const exponentials = Array.from(logits.data, (logit) => Math.exp(logit - largest));
     const total = exponentials.reduce((sum, value) => sum + value, 0);
@@ -202,7 +207,7 @@ export class ExpressionTransfer {
    * @param {string} character - A character the manifest's scnn entry has rest keypoints and a rest crop of.
    * @returns {Promise<Perception>}
    * @throws {Error} `ExpressionTransfer: ...` for a render that is not square RGB, a character the SCNN has no
-   *   rest pose of, or after close().
+   *   rest pose of, an SCNN that cannot be loaded (the next call tries again), or after close().
    */
   async perceiveRender(render, character) {
     const { data, width, height } = render ?? {};
@@ -227,15 +232,29 @@ export class ExpressionTransfer {
    * @returns {Promise<void>}
    */
   async close() {
-    const sessions = [this.#transfer.session, this.#scnn.session];
+    const { session } = this.#transfer;
+    const scnn = this.#scnnLoading;
+    this.#closed = true;
     this.#transfer.session = null;
-    this.#scnn.session = null;
-    await Promise.all(sessions.map((session) => session?.release()));
+    this.#scnnLoading = null;
+    // An SCNN still loading is released once it has loaded; one that failed has nothing to release.
+    await Promise.all([session?.release(), scnn?.then((loaded) => loaded.release(), () => {})]);
   }
 
-  #open(network, method) {
-    if (!network.session) throw new Error(`ExpressionTransfer: ${method}() after close()`);
-    return network;
+  #open(method) {
+    if (this.#closed) throw new Error(`ExpressionTransfer: ${method}() after close()`);
+  }
+
+  /** The SCNN's session: loaded at the first readout, once for all of them, and again after a failed load. */
+  #scnnSession() {
+    if (!this.#scnnLoading) {
+      const loading = loadSession(this.#scnn.entry, this.#scnn.source, 'perceive() tries again at its next call');
+      this.#scnnLoading = loading;
+      loading.catch(() => {
+        if (this.#scnnLoading === loading) this.#scnnLoading = null;
+      });
+    }
+    return this.#scnnLoading;
   }
 
   /** The network input of one crop: equalized, pixel / 255, (1, 1, size, size). */
@@ -435,17 +454,24 @@ function expectClassOutput(manifest, entry, name) {
   }
 }
 
-async function loadSession(manifest, entry, model, option) {
+/** What onnxruntime loads a network from: the option's model, or the manifest's file beside the manifest. */
+function modelSource(manifest, entry, model, option) {
   if (model === null && manifest.url === null) {
     throw new Error(
       `ExpressionTransfer: ${option} is needed with a manifest given as JSON (it has no URL to find `
       + `${entry.file} from); pass the model or a Manifest`,
     );
   }
+  return model ?? manifest.fileUrl(entry);
+}
+
+/** A network's session; `retry`, where given, says when a failed load is tried again. */
+async function loadSession(entry, source, retry = null) {
   try {
-    return await ort.InferenceSession.create(model ?? manifest.fileUrl(entry));
+    return await ort.InferenceSession.create(source);
   } catch (error) {
-    throw new Error(`ExpressionTransfer: could not load the ${entry.name} network: ${error.message}`, {
+    const when = retry === null ? '' : ` (${retry})`;
+    throw new Error(`ExpressionTransfer: could not load the ${entry.name} network${when}: ${error.message}`, {
       cause: error,
     });
   }

@@ -1,11 +1,9 @@
-import * as ort from 'onnxruntime-web';
-
 import '../styles/viewer.css';
+import { configureOnnxRuntime } from '../transfer/configureOnnxRuntime.js';
 import { ViewerApp } from './ViewerApp.js';
 
-// One WASM thread: a photo's networks take tens of milliseconds on one, and onnxruntime-web's worker threads
-// would start from the bundled chunk's URL, which is this page's code, not onnxruntime's.
-ort.env.wasm.numThreads = 1;
+// The app's build puts onnxruntime's loader and WebAssembly in ort/ beside its pages (web/vite.config.js).
+configureOnnxRuntime(new URL('ort/', document.baseURI));
 
 const viewer = new ViewerApp({ search: window.location.search });
 viewer.connect(document.getElementById('viewer'));
