@@ -14,14 +14,12 @@
 //
 // Needs `npm start` or `npm test` to have installed everything, and ../shared/data (the test photo is made
 // from its in-the-wild test set by tests/python/viewer_photos.py).
-import { spawnSync } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
+import { readFileSync, rmSync } from 'node:fs';
 import { join } from 'node:path';
 import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
-import { CHROMIUM, CHROMIUM_ARGS, PYTHON, ROOT, recordWebm, startServer } from '../tests/e2e/harness.mjs';
+import { CHROMIUM, CHROMIUM_ARGS, makeTestPhotos, recordWebm, startServer } from '../tests/e2e/harness.mjs';
 
 const { values } = parseArgs({ options: { rounds: { type: 'string', default: '20' }, seconds: { type: 'string', default: '10' } } });
 const rounds = Number(values.rounds);
@@ -87,12 +85,10 @@ async function frameIntervals(seconds) {
   return intervals;
 }
 
-const photos = mkdtempSync(join(tmpdir(), 'exprgen-benchmark-'));
+const photos = makeTestPhotos();
 let server;
 let browser;
 try {
-  const made = spawnSync(PYTHON, [join(ROOT, 'tests/python/viewer_photos.py'), photos], { encoding: 'utf8' });
-  if (made.status !== 0) throw new Error(`viewer_photos.py failed: ${made.stderr}`);
   server = await startServer({ ready: '/models/manifest.json' });
   const { origin } = server;
   browser = await chromium.launch({

@@ -10,14 +10,12 @@
 // Needs `npm start` or `npm test` to have installed everything (the models' compressed variants are made by
 // the set-up), and ../shared/data (the test photo comes from tests/python/viewer_photos.py). Issue 27's bar:
 // at most 8 MB on the wire and 1.5 s to the first rigs, on loopback.
-import { spawnSync } from 'node:child_process';
-import { mkdtempSync, readFileSync, rmSync } from 'node:fs';
-import { tmpdir } from 'node:os';
+import { readFileSync, rmSync } from 'node:fs';
 import { extname, join } from 'node:path';
 import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
-import { CHROMIUM, CHROMIUM_ARGS, PYTHON, ROOT, startServer } from '../tests/e2e/harness.mjs';
+import { CHROMIUM, CHROMIUM_ARGS, makeTestPhotos, startServer } from '../tests/e2e/harness.mjs';
 
 const { values } = parseArgs({
   options: { characters: { type: 'string', default: '' }, 'quiet-ms': { type: 'string', default: '2000' } },
@@ -113,12 +111,10 @@ function report(title, { responses, firstRigsMs, firstRigsAt }) {
   for (const [url, list] of repeated) console.log(`    ${new URL(url).pathname}: ${list.join('; ')}`);
 }
 
-const photos = mkdtempSync(join(tmpdir(), 'exprgen-benchmark-'));
+const photos = makeTestPhotos();
 let server;
 let browser;
 try {
-  const made = spawnSync(PYTHON, [join(ROOT, 'tests/python/viewer_photos.py'), photos], { encoding: 'utf8' });
-  if (made.status !== 0) throw new Error(`viewer_photos.py failed: ${made.stderr}`);
   server = await startServer({ ready: '/models/manifest.json' });
   browser = await chromium.launch({ executablePath: CHROMIUM, args: CHROMIUM_ARGS });
   const photo = readFileSync(join(photos, 'one-face.png')).toString('base64');

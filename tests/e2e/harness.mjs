@@ -1,8 +1,10 @@
 // What the browser tests (and benchmarks/browser_transfer.mjs) share: the project's paths, Chromium's flags,
 // and an `exprgen serve` of their own on a free port.
-import { spawn } from 'node:child_process';
-import { existsSync } from 'node:fs';
+import { spawn, spawnSync } from 'node:child_process';
+import { existsSync, mkdtempSync } from 'node:fs';
 import { createServer } from 'node:net';
+import { tmpdir } from 'node:os';
+import { join } from 'node:path';
 import { fileURLToPath } from 'node:url';
 
 /** The repository root, with a trailing slash. */
@@ -117,4 +119,18 @@ export async function recordWebm(page, png, seconds) {
     return btoa(binary);
   }, [png.toString('base64'), seconds]);
   return Buffer.from(base64, 'base64');
+}
+
+/**
+ * A new folder of test photos (tests/python/viewer_photos.py: faces of the research test set, never
+ * committed; one of them also as the video Chromium's fake camera plays); the caller removes it.
+ *
+ * @returns {string} The folder.
+ * @throws {Error} `harness: ...` when the photos cannot be made (no ../shared/data, no .venv).
+ */
+export function makeTestPhotos() {
+  const photos = mkdtempSync(join(tmpdir(), 'exprgen-photos-'));
+  const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
+  if (made.status !== 0) throw new Error(`harness: viewer_photos.py failed (exit ${made.status}): ${made.stderr}`);
+  return photos;
 }

@@ -12,7 +12,7 @@ import { after, before, describe, test } from 'node:test';
 import { chromium } from 'playwright-core';
 
 import { PoseMap } from '../../web/src/rigs/PoseMap.js';
-import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, PYTHON, ROOT, freePort, recordWebm, startServer } from './harness.mjs';
+import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, ROOT, freePort, makeTestPhotos, recordWebm, startServer } from './harness.mjs';
 
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
 const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
@@ -28,9 +28,7 @@ let origin;
 let photos;
 
 before(async () => {
-  photos = mkdtempSync(join(tmpdir(), 'exprgen-viewer-photos-'));
-  const made = spawnSync(PYTHON, [`${ROOT}tests/python/viewer_photos.py`, photos], { encoding: 'utf8' });
-  assert.equal(made.status, 0, `viewer_photos.py failed: ${made.stderr}`);
+  photos = makeTestPhotos();
   server = await startServer({ ready: '/models/manifest.json' });
   ({ origin } = server);
   // A page gets the camera only where its context is given the permission.
@@ -842,6 +840,25 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     return page;
   }
 
+  /**
+   * Starts the camera and records a take of at least `frames` of its frames; resolves once its downloads are
+   * ready, with the indices in window.transfers of its first frame and of the frame after its last.
+   */
+  async function recordCameraTake(page, frames) {
+    await page.locator('.camera-button').click();
+    await page.waitForFunction(() => window.transfers.length >= 1, null, { timeout: LOAD_TIMEOUT_MS });
+    // Clicked and counted in one task of the page, so no frame falls between the two.
+    const clickAndCount = () => page.evaluate(() => {
+      document.querySelector('.take-button').click();
+      return window.transfers.length;
+    });
+    const first = await clickAndCount();
+    await page.waitForFunction(([from, count]) => window.transfers.length >= from + count, [first, frames], { timeout: LOAD_TIMEOUT_MS });
+    const end = await clickAndCount();
+    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    return [first, end];
+  }
+
   test('the camera drives the characters live, near what `exprgen transfer` gives for the same picture', async () => {
     const transfer = spawnSync(EXPRGEN, ['transfer', '--json', join(photos, 'one-face.png')], { encoding: 'utf8' });
     assert.equal(transfer.status, 0, `exprgen transfer failed: ${transfer.stderr}`);
@@ -893,17 +910,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     assert.equal(await recorder.getAttribute('data-state'), 'error');
     assert.equal(await status.textContent(), 'Nothing recorded: a take records the camera\'s frames; start the camera, then record.');
 
-    await page.locator('.camera-button').click();
-    await page.waitForFunction(() => window.transfers.length >= 1, null, { timeout: LOAD_TIMEOUT_MS });
-    // Clicked and counted in one task of the page, so no frame falls between the two.
-    const clickAndCount = () => page.evaluate(() => {
-      document.querySelector('.take-button').click();
-      return window.transfers.length;
-    });
-    const first = await clickAndCount();
-    await page.waitForFunction((from) => window.transfers.length >= from + 3, first, { timeout: LOAD_TIMEOUT_MS });
-    const end = await clickAndCount();
-    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    const [first, end] = await recordCameraTake(page, 3);
     const frames = await page.evaluate(([from, to]) => window.transfers.slice(from, to), [first, end]);
     assert.match(await status.textContent(), new RegExp(`^Take: ${frames.length} frames, \\d+\\.\\d s\\.$`));
 
@@ -944,16 +951,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     const page = await openCameraViewer(['camera']);
     await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/mira.vrm`);
     await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
-    await page.locator('.camera-button').click();
-    await page.waitForFunction(() => window.transfers.length >= 1, null, { timeout: LOAD_TIMEOUT_MS });
-    const clickAndCount = () => page.evaluate(() => {
-      document.querySelector('.take-button').click();
-      return window.transfers.length;
-    });
-    const first = await clickAndCount();
-    await page.waitForFunction((from) => window.transfers.length >= from + 2, first, { timeout: LOAD_TIMEOUT_MS });
-    const end = await clickAndCount();
-    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    const [first, end] = await recordCameraTake(page, 2);
     await page.locator('.camera-button').click();
     const recorder = page.locator('.take-recorder');
     assert.doesNotMatch(await recorder.locator('.take-status').textContent(), /No \.glb/);
