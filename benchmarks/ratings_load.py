@@ -7,6 +7,11 @@ For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/
    THINK is 4 s by default: looking at a face or a character and picking one of seven expressions, or a
    closeness from 1 to 5; `--think 2` is the stress case of raters clicking through twice as fast.
    Prints p50/p99 latency of the requests, requests per second, and errors (any reply but 200/201).
+   `--flood-bad-tokens N`: meanwhile N clients, each from an address of its own (X-Forwarded-For, which the
+   server believes from 127.0.0.1 here), send rater requests with random tokens, FLOOD_RATE a second in all
+   (or as fast as they are answered, if slower); the latency printed is still the real raters' alone. The
+   rate is fixed so that the clients' own CPU, which this machine's server shares, is the same whatever the
+   server answers.
 2. Crash: the same load; after KILL_AFTER seconds a process of the first server gets SIGKILL (--kill: its main
    process, then started again on the same port and database at once; one of its --workers, which uvicorn's
    supervisor replaces; or all of them, then started again). Raters retry requests that got no reply, with
@@ -16,7 +21,7 @@ Bounded: at most --raters raters (default 500) and --time-limit seconds per run 
     .venv/bin/python benchmarks/ratings_load.py [--raters 500] [--think 4] [--backends sqlite,postgresql]
         [--servers 2]  (server processes over one database, requests spread over them in turn)
         [--workers 2]  (each server is `exprgen serve --workers 2`)  [--kill main|worker|all]
-        [--phases load,crash]
+        [--phases load,crash]  [--flood-bad-tokens 32 [--flood-rate 300]]
 """
 
 import argparse
@@ -75,7 +80,8 @@ class Server:
         self.workers = workers
         self.env = {**os.environ, "DATABASE_URL": database_url, "EXPRGEN_ADMIN_TOKEN": ADMIN_TOKEN,
                     "EXPRGEN_RATER_REQUESTS_PER_MINUTE": "600",
-                    "EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE": "100000"}  # every rater comes from 127.0.0.1
+                    "EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE": "100000",  # every rater comes from 127.0.0.1
+                    "EXPRGEN_TRUSTED_PROXIES": "127.0.0.1"}  # the flood's X-Forwarded-For
         self.process = None
 
     def start(self) -> None:
@@ -165,8 +171,10 @@ class Reply:
 
 
 class Load:
-    def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float) -> None:
+    def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float,
+                 flood_rate: float = 0.0) -> None:
         self.bases, self.study_id, self.think, self.ramp, self.deadline = bases, study_id, think, ramp, deadline
+        self.flood_rate = flood_rate
         self.latencies: list[tuple[float, float]] = []  # (when it was sent, in seconds from the start; latency)
         self.started = time.perf_counter()
         self.errors: list[str] = []
@@ -175,6 +183,8 @@ class Load:
         self.lost_starts = 0
         self.record_latency = True
         self._turn = itertools.count()
+        self.flood_replies: dict[int, int] = {}  # status -> how many, of the bad tokens' requests
+        self.flooding = True
 
     async def call(self, client: aiohttp.ClientSession, method: str, path: str, **kwargs) -> Reply | None:
         """The reply; a request that got none is sent again (same body, so the same key) until the deadline.
@@ -246,13 +256,35 @@ class Load:
         if step is not None and step["finish"] is not None:
             self.finished += 1
 
-    async def run(self, raters: int) -> None:
+    async def flood(self, client: aiohttp.ClientSession, index: int, clients: int) -> None:
+        """Rater requests with random tokens from one address, its share of the flood rate, until the raters are
+        done."""
+        headers = {"X-Forwarded-For": f"203.0.{index // 250}.{index % 250 + 1}"}
+        interval, due = clients / self.flood_rate, time.monotonic() + random.uniform(0, clients / self.flood_rate)
+        while self.flooding and time.monotonic() < self.deadline:
+            await asyncio.sleep(max(0.0, due - time.monotonic()))
+            due = max(due, time.monotonic()) + interval  # a slow reply delays the next, no burst to catch up
+            base = self.bases[next(self._turn) % len(self.bases)]
+            try:
+                async with client.post(f"{base}/api/tasks/next",
+                                       headers=headers | {"X-Rater-Token": secrets.token_urlsafe(32)}) as reply:
+                    await reply.read()
+                    self.flood_replies[reply.status] = self.flood_replies.get(reply.status, 0) + 1
+            except CONNECTION_ERRORS:
+                await asyncio.sleep(0.2)
+
+    async def run(self, raters: int, flood: int = 0) -> None:
         self.started = time.perf_counter()
         # aiohttp: httpx's pool costs the client so much CPU per request at 500 connections that the client,
         # not the server, set the latency measured.
         connector = aiohttp.TCPConnector(limit=raters)
-        async with aiohttp.ClientSession(connector=connector, timeout=aiohttp.ClientTimeout(total=30)) as client:
+        timeout = aiohttp.ClientTimeout(total=30)
+        async with aiohttp.ClientSession(connector=connector, timeout=timeout) as client, \
+                aiohttp.ClientSession(connector=aiohttp.TCPConnector(limit=max(flood, 1)), timeout=timeout) as bad:
+            floods = [asyncio.ensure_future(self.flood(bad, index, flood)) for index in range(flood)]
             await asyncio.gather(*(self.rater(client, index, self.ramp * index / raters) for index in range(raters)))
+            self.flooding = False
+            await asyncio.gather(*floods)
 
 
 def stored_keys(database_url: str) -> dict[str, int]:
@@ -280,7 +312,7 @@ def run_backend(name: str, database_url: str, args) -> None:
                 server.start()
             bases = [f"http://127.0.0.1:{server.port}" for server in servers]
             study_id = make_study(bases[0], args.stimuli)
-            load = Load(bases, study_id, args.think, args.ramp, time.monotonic() + args.time_limit)
+            load = Load(bases, study_id, args.think, args.ramp, time.monotonic() + args.time_limit, args.flood_rate)
             if phase == "crash":
                 load.record_latency = False
 
@@ -301,7 +333,7 @@ def run_backend(name: str, database_url: str, args) -> None:
                 uvloop.run(both())
             else:
                 started = time.perf_counter()
-                uvloop.run(load.run(args.raters))
+                uvloop.run(load.run(args.raters, args.flood_bad_tokens))
             wall = time.perf_counter() - started
         finally:
             for server in servers:
@@ -316,6 +348,10 @@ def run_backend(name: str, database_url: str, args) -> None:
                   f"{len(lat) / wall:.0f} requests/s; latency p50 {percentile(lat, 50) * 1000:.1f} ms, "
                   f"p99 {percentile(lat, 99) * 1000:.1f} ms, max {lat[-1] * 1000:.1f} ms; "
                   f"{load.finished} finished; errors {len(load.errors)}")
+            if args.flood_bad_tokens:
+                replies = ", ".join(f"{n} {status}" for status, n in sorted(load.flood_replies.items()))
+                print(f"{'':12s}        meanwhile {args.flood_bad_tokens} clients sent "
+                      f"{sum(load.flood_replies.values()) / wall:.0f} requests/s with bad tokens: {replies}")
             # Most of the load's peak is its first RAMP seconds: every rater starts, asks for a question and loads
             # its images then, and none of them is thinking yet.
             print(f"{'':12s}        p99 while the raters arrive (first {args.ramp:.0f} s, {len(arriving)} requests) "
@@ -363,6 +399,10 @@ def main() -> None:
     parser.add_argument("--kill", choices=("main", "worker", "all"), default="main",
                         help="what the crash run kills of the first server (worker needs --workers 2 or more)")
     parser.add_argument("--phases", default="load,crash", help="load, crash or both (default: %(default)s)")
+    parser.add_argument("--flood-bad-tokens", type=int, default=0, metavar="N",
+                        help="N clients, an address each, sending random rater tokens during the load phase")
+    parser.add_argument("--flood-rate", type=float, default=300.0,
+                        help="the flood's requests a second, all its clients together (default: %(default)s)")
     args = parser.parse_args()
     if not 1 <= args.raters <= 500:
         sys.exit("ratings_load.py: --raters must be 1 to 500")

@@ -46,6 +46,13 @@ class Settings(BaseSettings):
     # or campus address stays well under it, a script creating sessions does not.
     session_starts_per_ip_per_minute: int = Field(
         20, gt=0, validation_alias="EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE")
+    # Requests with a rater token that matches no rater one address may send (a burst of this many, then this
+    # many a minute), after which all its rater requests are refused (by a server that has seen that, before
+    # their token is looked up). A real rater sends one only when their session was deleted, and their page
+    # then stops; a lab of raters behind one address whose sessions were all deleted stays under it, a script
+    # trying tokens does not.
+    unknown_tokens_per_ip_per_minute: int = Field(
+        30, gt=0, validation_alias="EXPRGEN_UNKNOWN_TOKENS_PER_IP_PER_MINUTE")
     # The reverse proxies whose X-Forwarded-For (and -Proto) is believed: their addresses, comma-separated, or
     # "*". Empty (the default): nobody's, and a rater's address is the connection's, so no header a client
     # writes changes whose limit a request counts against.

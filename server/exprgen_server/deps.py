@@ -1,5 +1,5 @@
 """The routers' dependencies, as `Annotated` aliases: the database session, the settings, the admin check,
-and a rater's request (their token, within its rate limit, with a database session)."""
+and a rater's request (their token, with a database session and the rate limits it counts against)."""
 
 import hashlib
 import hmac
@@ -13,7 +13,8 @@ from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
 
 from exprgen_server.config import Settings
-from exprgen_server.ratings import RaterState, StudyPlan, UnknownRater, begin_rater_request
+from exprgen_server.ratelimit import OverLimit, RateLimits, address_of
+from exprgen_server.ratings import RaterState, StudyPlan, UnknownRater, begin_rater_request, refuse
 
 
 def get_settings_of_app(request: Request) -> Settings:
@@ -62,45 +63,84 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
 
 
+def client_address(request: Request) -> str:
+    """The address a client's requests count against: the connection's, which `exprgen serve` takes from
+    X-Forwarded-For only when a proxy that EXPRGEN_TRUSTED_PROXIES names sent it (cli.py)."""
+    return address_of(request.client.host if request.client else "unknown")
+
+
+def too_many_requests(wait_s: int, detail: str) -> HTTPException:
+    return HTTPException(429, detail, headers={"Retry-After": str(wait_s)})
+
+
+UNKNOWN_RATER = "Unknown rater token (the session was deleted, or it never existed)."
+UNKNOWN_TOKENS = "Too many requests with unknown rater tokens from this address; try again in a minute."
+SLOW_DOWN = "Too many requests from this rater; slow down."
+STUDY_CLOSED = ("This study has closed: it takes no more answers. The answers you gave are kept; thank you. "
+                "Please return to your platform.")
+
+
 @dataclass
 class RaterCall:
-    """A request of a rater's: the hash of the token it came with, and its database session."""
+    """A request of a rater's: the hash of the token it came with, its database session, the server's rate
+    limits and the client's address."""
 
     token_hash: str
     session: Session
+    limits: RateLimits
+    address: str
+
+    def unknown_token(self) -> HTTPException:
+        """The refusal of a token that matches no rater, counted against the client's address: a 401, or a 429
+        once the address has sent more than its budget of them."""
+        wait_s = self.limits.take(self.session, self.limits.unknown_tokens, self.address)
+        if wait_s is not None:
+            return too_many_requests(wait_s, UNKNOWN_TOKENS)
+        self.session.commit()
+        return HTTPException(401, UNKNOWN_RATER)
+
+    def over_limit(self, over: OverLimit) -> HTTPException:
+        """The 429 of a request over the rater's limit or their address's."""
+        return too_many_requests(over.wait_s, UNKNOWN_TOKENS if over.budget is self.limits.unknown_tokens
+                                 else SLOW_DOWN)
+
+    def refuse(self, rater: RaterState) -> None:
+        """`ratings.refuse` under this server's budget for raters."""
+        refuse(self.session, rater, self.limits.rater)
 
 
 async def rater_call(
     request: Request,
     x_rater_token: Annotated[str | None, Header(description="the token that starting a session returned")] = None,
 ) -> AsyncIterator[RaterCall]:
-    """The rater's token, within its rate limit, and a session (async for the reason `get_session` is). One
-    dependency, not two: FastAPI's per-dependency cost shows on the raters' hot path. The endpoint finds the
-    rater in the transaction that locks their row (`rater_request`): one database round, no read before it."""
+    """The rater's token and a session (async for the reason `get_session` is). One dependency, not two:
+    FastAPI's per-dependency cost shows on the raters' hot path. The endpoint finds the rater in the
+    transaction that locks their row (`rater_request`): one database round, no read before it. An address that
+    has sent too many unknown tokens is refused first, from this process's memory of its bucket, before the
+    database is asked about the token."""
     if not x_rater_token:
         raise HTTPException(401, "No rater token: send the X-Rater-Token header that starting a session returned.")
-    token_hash = hash_token(x_rater_token)
-    retry_after = request.app.state.rater_limiter.retry_after(token_hash)
-    if retry_after is not None:
-        raise HTTPException(429, "Too many requests from this rater; slow down.",
-                            headers={"Retry-After": str(retry_after)})
+    limits: RateLimits = request.app.state.rate_limits
+    address = client_address(request)
+    if (wait_s := limits.refused(limits.unknown_tokens, address)) is not None:
+        raise too_many_requests(wait_s, UNKNOWN_TOKENS)
     with request_session(request) as session:
-        yield RaterCall(token_hash, session)
+        yield RaterCall(hash_token(x_rater_token), session, limits, address)
 
 
 RaterCallDep = Annotated[RaterCall, Depends(rater_call)]
-UNKNOWN_RATER = "Unknown rater token (the session was deleted, or it never existed)."
-STUDY_CLOSED = ("This study has closed: it takes no more answers. The answers you gave are kept; thank you. "
-                "Please return to your platform.")
 
 
 def rater_request(call: RaterCall) -> tuple[RaterState, StudyPlan]:
-    """`ratings.begin_rater_request`, with an unknown token as the 401 it is and a closed study as a 409."""
+    """`ratings.begin_rater_request`, with an unknown token as the 401 it is (counted against the address), a
+    request over a limit (the rater's, or their address's) as a 429 and a closed study as a 409."""
     try:
-        rater, study = begin_rater_request(call.session, call.token_hash)
+        rater, study = begin_rater_request(call.session, call.token_hash, call.limits, call.address)
     except UnknownRater:
-        raise HTTPException(401, UNKNOWN_RATER) from None
+        raise call.unknown_token() from None
+    except OverLimit as over:
+        raise call.over_limit(over) from None
     if study.status == "closed":
-        call.session.rollback()
+        call.refuse(rater)
         raise HTTPException(409, STUDY_CLOSED)
     return rater, study

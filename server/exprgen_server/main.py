@@ -13,7 +13,7 @@ from sqlalchemy.exc import SQLAlchemyError
 from exprgen_server.body_limit import BodyLimit
 from exprgen_server.config import Settings, get_settings
 from exprgen_server.db import Schema, create_db_engine, create_session_factory
-from exprgen_server.ratelimit import RateLimiter
+from exprgen_server.ratelimit import RateLimits
 from exprgen_server.routes import (
     answers,
     exports,
@@ -75,8 +75,7 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
     app.state.engine = engine
     app.state.schema = schema
     app.state.session_factory = create_session_factory(engine)
-    app.state.rater_limiter = RateLimiter(settings.rater_requests_per_minute)
-    app.state.session_start_limiter = RateLimiter(settings.session_starts_per_ip_per_minute)
+    app.state.rate_limits = RateLimits(settings)
 
     for router in (tasks, answers, sessions, health, studies, stimuli, exports, results, raters):
         app.include_router(router.router, prefix="/api")

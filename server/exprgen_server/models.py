@@ -14,6 +14,7 @@ from sqlalchemy import (
     BigInteger,
     CheckConstraint,
     DateTime,
+    Double,
     ForeignKey,
     Index,
     Integer,
@@ -153,6 +154,21 @@ class Rater(Base):
     started_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
     last_seen_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utc_now)
     finished_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True))
+    # The rater's own request bucket (ratelimit.py): its tokens when last counted, and when (seconds since the
+    # epoch). NULL until their first request: a full bucket.
+    rate_tokens: Mapped[float | None] = mapped_column(Double)
+    rate_counted_at: Mapped[float | None] = mapped_column(Double)
+
+
+class RateBucket(Base):
+    """A request bucket per client address (ratelimit.py), keyed `<budget>:<address>`. Rows a minute old are
+    deleted: an address is kept only while it is being counted, and is in no export."""
+
+    __tablename__ = "rate_buckets"
+
+    key: Mapped[str] = mapped_column(String(120), primary_key=True)
+    tokens: Mapped[float] = mapped_column(Double)
+    counted_at: Mapped[float] = mapped_column(Double, index=True)  # seconds since the epoch
 
 
 class Assignment(Base):

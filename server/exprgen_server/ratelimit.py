@@ -1,33 +1,170 @@
-"""A per-key rate limit: a token bucket per key, in this process's memory.
+"""Rate limits kept in the database, so that every server process and machine over it counts the same
+requests. Each is a token bucket: N a minute is a burst of N, refilled at N a minute.
 
-Each server worker keeps its own buckets, so with N workers a key may reach N times the limit at most; the
-limit is there to stop a runaway client, not to meter exactly. Keeping them in memory stores nothing about
-raters (their addresses included) in the database.
+- A rater's own bucket is two columns of their row (models.Rater.rate_tokens, rate_counted_at), taken in the
+  transaction that locks the row for each request of theirs anyway (ratings.begin_rater_request): no
+  statement of its own.
+- The buckets per client address (unknown tokens, new sessions) are rows of `rate_buckets`, keyed
+  `<budget>:<address>`, taken by one upsert whose condition only one transaction at a time can pass for the
+  last token (the row's lock on PostgreSQL, the write lock on SQLite). A bucket left alone for a minute is
+  full again, the same as no row, so every take first deletes those: the table holds an address for about a
+  minute after its last counted request, and nothing exports it.
+- Only failures count against an address (tokens that match no rater), but once its bucket is empty every
+  rater request from it is refused: a known token learns it in the query that locks the rater's row, at no
+  cost of its own (`ADDRESS_LEFT`), and a process that found the bucket empty refuses the address's requests
+  before asking the database anything (`RateLimits.refused`).
+
+A bucket's tokens are computed in SQL (`available`) from the row the transaction sees, so one expression
+decides in the rater's lock query and in the upsert. Times are seconds since the epoch by each server's clock:
+machines over one database need their clocks in step (NTP keeps them within milliseconds, and a bucket
+refills over seconds).
 """
 
+import ipaddress
 import math
 import threading
 import time
+from dataclasses import dataclass
+
+from sqlalchemy import ColumnElement, Double, bindparam, case, delete, select
+from sqlalchemy.dialects import postgresql, sqlite
+from sqlalchemy.orm import Session
+
+from exprgen_server.config import Settings
+from exprgen_server.db import begin_write
+from exprgen_server.models import RateBucket
+
+REFILL_S = 60.0  # N a minute: an empty bucket is full again after a minute, whatever N
+BUCKETS = RateBucket.__table__
+NOW = bindparam("now", type_=Double)
 
 
-class RateLimiter:
-    def __init__(self, requests_per_minute: int, *, clock=time.monotonic) -> None:
-        self.capacity = float(requests_per_minute)
-        self.refill_per_second = requests_per_minute / 60.0
-        self.clock = clock
-        self._buckets: dict[object, tuple[float, float]] = {}  # key -> (tokens, when)
+def available(tokens: ColumnElement, counted_at: ColumnElement, prefix: str = "") -> ColumnElement[float]:
+    """SQL: a bucket's tokens at `now`: what it held when last counted plus the refill since, at most full; a
+    bucket never counted (NULL) is full. Its budget is bound as `<prefix>capacity` and `<prefix>per_second`
+    (`Budget.params`), so that one query can read buckets of two budgets."""
+    capacity, per_second = (bindparam(prefix + name, type_=Double) for name in ("capacity", "per_second"))
+    refilled = tokens + (NOW - counted_at) * per_second
+    return case((tokens.is_(None) | (refilled > capacity), capacity), else_=refilled)
+
+
+@dataclass(frozen=True)
+class Budget:
+    """`per_minute` requests a minute, counted in buckets named `name` (per address: `name:<address>`)."""
+
+    name: str
+    per_minute: int
+
+    def params(self, now: float, prefix: str = "") -> dict[str, float]:
+        """The bound parameters of `available(..., prefix)` at `now`."""
+        return {"now": now, prefix + "capacity": float(self.per_minute),
+                prefix + "per_second": self.per_minute / REFILL_S}
+
+    def wait_s(self, tokens: float) -> int:
+        """Whole seconds until a bucket holding `tokens` (< 1) holds one: a Retry-After."""
+        return max(1, math.ceil((1.0 - tokens) * REFILL_S / self.per_minute))
+
+
+def _take(insert):
+    """Take one token from the bucket `key`, a full one if there is no row: the row's key if taken, no row
+    if the bucket holds less than one (then nothing changes)."""
+    left = available(BUCKETS.c.tokens, BUCKETS.c.counted_at)
+    return (insert(BUCKETS).values(key=bindparam("key"), tokens=bindparam("capacity", type_=Double) - 1,
+                                   counted_at=NOW)
+            .on_conflict_do_update(index_elements=[BUCKETS.c.key], set_={"tokens": left - 1, "counted_at": NOW},
+                                   where=left >= 1)
+            .returning(BUCKETS.c.key))
+
+
+TAKE = {"sqlite": _take(sqlite.insert), "postgresql": _take(postgresql.insert)}
+# What an address's bucket of unknown tokens holds, for the queries of a rater's request (NULL: no row, full).
+ADDRESS_LEFT = select(available(BUCKETS.c.tokens, BUCKETS.c.counted_at, "address_")).where(
+    BUCKETS.c.key == bindparam("address_key")).scalar_subquery()
+TOKENS_LEFT = select(available(BUCKETS.c.tokens, BUCKETS.c.counted_at)).where(BUCKETS.c.key == bindparam("key"))
+# Rows another transaction holds are left to it (SKIP LOCKED): taking never waits on a prune, so two takes
+# pruning at once cannot deadlock. SQLite has no row locks (its write lock orders everything) and no clause.
+PRUNE = delete(BUCKETS).where(BUCKETS.c.key.in_(
+    select(BUCKETS.c.key).where(BUCKETS.c.counted_at < bindparam("cutoff")).with_for_update(skip_locked=True)))
+
+
+def address_of(host: str) -> str:
+    """The address a client's requests count against: an IPv6 client's /64 network (what one subscriber is
+    given, so one host cannot pick a new address per request), else the address as given."""
+    try:
+        address = ipaddress.ip_address(host)
+    except ValueError:
+        return host[:100]  # not an address (a test client's name, say): as it is, within the key's column
+    if address.version == 6:
+        if address.ipv4_mapped is not None:  # an IPv4 client of a dual-stack socket
+            return str(address.ipv4_mapped)
+        return str(ipaddress.ip_network(f"{address}/64", strict=False))
+    return str(address)
+
+
+class OverLimit(Exception):
+    """A bucket of `budget` is empty: `wait_s` seconds until it holds a request again."""
+
+    def __init__(self, budget: Budget, wait_s: int) -> None:
+        super().__init__(budget.name, wait_s)
+        self.budget, self.wait_s = budget, wait_s
+
+
+class RateLimits:
+    """The server's budgets, and this process's memory of the address buckets it found empty.
+
+    The memory lets a process refuse an address whose bucket it saw empty, until that bucket has refilled one
+    token, with no database statement at all: a flood of bad tokens then costs the database one take per
+    process per refill, not one per request. It only caches what the table said (other processes' takes can
+    only empty a bucket further), so the count stays the table's.
+    """
+
+    def __init__(self, settings: Settings) -> None:
+        self.rater = Budget("rater", settings.rater_requests_per_minute)
+        self.unknown_tokens = Budget("unknown-token", settings.unknown_tokens_per_ip_per_minute)
+        self.session_starts = Budget("session-start", settings.session_starts_per_ip_per_minute)
+        self._empty_until: dict[str, float] = {}  # bucket key -> when it holds a token again
         self._lock = threading.Lock()
 
-    def retry_after(self, key: object) -> int | None:
-        """Take one request from `key`'s bucket: None if allowed, else the whole seconds to wait."""
-        now = self.clock()
+    def request_params(self, now: float, address: str) -> dict:
+        """The bound parameters of a rater request's query: the rater's bucket (`available(..., "rater_")`)
+        and the address's (`ADDRESS_LEFT`)."""
+        return {**self.rater.params(now, "rater_"), **self.unknown_tokens.params(now, "address_"),
+                "address_key": f"{self.unknown_tokens.name}:{address}"}
+
+    def check(self, rater_left: float, address_left: float | None) -> None:
+        """Raise OverLimit if a rater request's buckets, as its query read them, hold less than a request."""
+        for budget, left in ((self.unknown_tokens, address_left), (self.rater, rater_left)):
+            if left is not None and left < 1:
+                raise OverLimit(budget, budget.wait_s(left))
+
+    def refused(self, budget: Budget, address: str) -> int | None:
+        """Seconds to wait if this process found `address`'s bucket empty and it has not refilled since."""
+        key, now = f"{budget.name}:{address}", time.time()
         with self._lock:
-            tokens, when = self._buckets.get(key, (self.capacity, now))
-            tokens = min(self.capacity, tokens + (now - when) * self.refill_per_second)
-            if tokens < 1.0:
-                self._buckets[key] = (tokens, now)
-                return max(1, math.ceil((1.0 - tokens) / self.refill_per_second))
-            self._buckets[key] = (tokens - 1.0, now)
-            if len(self._buckets) > 100_000:  # forget idle raters rather than grow without bound
-                self._buckets = {k: v for k, v in self._buckets.items() if now - v[1] < 60.0}
+            until = self._empty_until.get(key)
+            if until is None:
+                return None
+            if until <= now:
+                del self._empty_until[key]
+                return None
+        return max(1, math.ceil(until - now))
+
+    def take(self, session: Session, budget: Budget, address: str) -> int | None:
+        """Take one request from `address`'s bucket. None: taken, in the writing transaction begun here (the
+        caller commits it, with what else it writes). Else the seconds to wait, and the transaction ended."""
+        if (wait := self.refused(budget, address)) is not None:
+            return wait
+        key, now = f"{budget.name}:{address}", time.time()
+        begin_write(session)
+        session.execute(PRUNE, {"cutoff": now - REFILL_S})
+        params = {"key": key, **budget.params(now)}
+        if session.execute(TAKE[session.get_bind().dialect.name], params).first() is not None:
             return None
+        tokens = session.execute(TOKENS_LEFT, params).scalar_one()
+        session.rollback()
+        wait = budget.wait_s(tokens)
+        with self._lock:
+            if len(self._empty_until) > 10_000:  # forget refilled buckets rather than grow without bound
+                self._empty_until = {k: until for k, until in self._empty_until.items() if until > now}
+            self._empty_until[key] = now + (1.0 - tokens) * REFILL_S / budget.per_minute
+        return wait

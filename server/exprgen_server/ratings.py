@@ -15,7 +15,8 @@ requests run here as constant Core statements on the tables, not ORM queries: th
 
 Assignment is balanced and safe under concurrent raters:
 - the rater's row is locked for the whole request (`FOR UPDATE` on PostgreSQL; on SQLite the writing
-  transaction is `BEGIN IMMEDIATE`), so one rater's requests run one at a time;
+  transaction is `BEGIN IMMEDIATE`), so one rater's requests run one at a time, and take from the rater's
+  request bucket on that row one at a time (ratelimit.py);
 - a stimulus is claimed by `UPDATE ... SET assigned_count = assigned_count + 1 WHERE assigned_count < need`,
   which one transaction at a time can win, so no stimulus gets more raters than the plan needs;
 - the least-assigned stimuli come first; ties go in the rater's own random order (`order_key`), which places
@@ -56,6 +57,7 @@ from exprgen_server.models import (
     as_utc,
     utc_now,
 )
+from exprgen_server.ratelimit import ADDRESS_LEFT, NOW, Budget, OverLimit, RateLimits, available
 from exprgen_server.schemas import AnswerIn, Finish, NextOut, Progress, Task
 
 PROMPTS = {
@@ -105,6 +107,8 @@ class RaterState:
     checks_failed: int
     last_seen_at: datetime
     finished_at: datetime | None
+    rate_tokens: float | None
+    rate_counted_at: float | None
 
 
 @dataclass(frozen=True)
@@ -128,7 +132,8 @@ def _columns(table, record) -> list:
 
 
 SAVED = ("status", "open_assignment_id", "open_answered", "stimuli_done", "checks_done", "checks_failed",
-         "last_seen_at", "finished_at")
+         "last_seen_at", "finished_at", "rate_tokens", "rate_counted_at")
+RATE_LEFT = available(RATERS.c.rate_tokens, RATERS.c.rate_counted_at, "rater_")
 _PLAN = "plan_"  # the prefix of the StudyPlan columns in a rater's row
 _RATER_ROW = (
     select(*_columns(RATERS, RaterState),
@@ -140,7 +145,12 @@ _RATER_ROW = (
     .with_for_update(of=RATERS)
 )
 LOCK_RATER = _RATER_ROW.where(RATERS.c.id == bindparam("rater_id"))
-LOCK_RATER_BY_TOKEN = _RATER_ROW.where(RATERS.c.token_hash == bindparam("token_hash"))
+LOCK_RATER_BY_TOKEN = (_RATER_ROW.add_columns(RATE_LEFT.label("rate_left"), ADDRESS_LEFT.label("address_left"))
+                       .where(RATERS.c.token_hash == bindparam("token_hash")))
+# A refused request's count, kept after its transaction was rolled back: relative to the row as it is now, so
+# a request of the rater's that ran in between keeps its own.
+COUNT_REFUSED = update(RATERS).where(RATERS.c.id == bindparam("rater_id")).values(
+    rate_tokens=RATE_LEFT - 1, rate_counted_at=NOW)
 SAVE_RATER = update(RATERS).where(RATERS.c.id == bindparam("rater_id")).values(
     {name: bindparam(f"new_{name}") for name in SAVED})
 STORED_ANSWER = union_all(
@@ -211,22 +221,41 @@ def save(session: Session, rater: RaterState) -> None:
     session.execute(SAVE_RATER, {"rater_id": rater.id, **{f"new_{name}": getattr(rater, name) for name in SAVED}})
 
 
-def begin_rater_request(session: Session, token_hash: str) -> tuple[RaterState, StudyPlan]:
-    """Lock the rater whose token this is (else UnknownRater) for a request of theirs, in one writing
-    transaction with no read before it, and read their study's plan in the same query; expire their session if
-    it was idle too long, else note that they were seen now. The caller saves the rater and commits."""
+def begin_rater_request(session: Session, token_hash: str, limits: RateLimits,
+                        address: str) -> tuple[RaterState, StudyPlan]:
+    """Lock the rater whose token this is (else UnknownRater) for a request of theirs from `address`, in one
+    writing transaction with no read before it, and read their study's plan and the buckets it counts against
+    in the same query; take the request from the rater's bucket (else ratelimit.OverLimit, with nothing
+    changed); expire their session if it was idle too long, else note that they were seen now. The caller
+    saves the rater and commits, or ends a refused request with `refuse`."""
     begin_write(session)
-    row = session.execute(LOCK_RATER_BY_TOKEN, {"token_hash": token_hash}).one_or_none()
+    now = utc_now()
+    row = session.execute(LOCK_RATER_BY_TOKEN, {"token_hash": token_hash,
+                                                **limits.request_params(now.timestamp(), address)}).one_or_none()
     if row is None:
         session.rollback()
         raise UnknownRater
+    try:
+        limits.check(row.rate_left, row.address_left)
+    except OverLimit:
+        session.rollback()
+        raise
     rater, study = _rater_and_plan(row)
-    now = utc_now()
+    rater.rate_tokens, rater.rate_counted_at = row.rate_left - 1, now.timestamp()
     if rater.status == "active" and as_utc(rater.last_seen_at) < idle_cutoff(study, now):
         expire(session, rater, now)
     else:
         rater.last_seen_at = now
     return rater, study
+
+
+def refuse(session: Session, rater: RaterState, budget: Budget) -> None:
+    """End a request that `begin_rater_request` began and that is refused: nothing it did is kept, but it still
+    counts against the rater's bucket, so requests that fail are limited as those that succeed."""
+    session.rollback()
+    begin_write(session)
+    session.execute(COUNT_REFUSED, {"rater_id": rater.id, **budget.params(rater.rate_counted_at, "rater_")})
+    session.commit()
 
 
 def idle_cutoff(study: StudyPlan, now: datetime) -> datetime:

@@ -669,15 +669,14 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
             assert SECRET.encode() not in body
 
         # X-Forwarded-For is nobody's to set without EXPRGEN_TRUSTED_PROXIES: new sessions count against the
-        # connection's address whatever the header says (two a minute here, in each worker process: each keeps
-        # its own count, so the starts may reach twice that per worker).
+        # connection's address whatever the header says, two a minute here, whichever worker takes them (the
+        # count is the database's).
         status, _, body = post("/api/studies", study_body(), {"Authorization": f"Bearer {ADMIN_TOKEN}"})
         assert status == 201, body
         study = json.loads(body)["id"]
         statuses = [post(f"/api/studies/{study}/sessions", {"consent": True, "participant": f"p{index}"},
                          {"X-Forwarded-For": f"203.0.113.{index}"})[0] for index in range(2 * workers + 1)]
-        assert statuses[:2] == [201, 201] and set(statuses) == {201, 429}, statuses
-        assert statuses.count(201) <= 2 * workers, statuses
+        assert statuses == [201, 201] + [429] * (2 * workers - 1), statuses
     finally:
         server.terminate()
         try:

@@ -4,6 +4,7 @@ uploads, rater sessions, tasks, answers, exports, deleting a rater; every refusa
 import csv
 import io
 import json
+import secrets
 import struct
 import threading
 import zlib
@@ -44,7 +45,7 @@ def test_migrations_create_every_table_once(client, settings):
     engine = client.app.state.engine
     tables = set(inspect(engine).get_table_names())
     assert {"studies", "images", "human_images", "stimuli", "raters", "assignments", "responses",
-            "attention_check_outcomes", "alembic_version"} <= tables
+            "attention_check_outcomes", "rate_buckets", "alembic_version"} <= tables
     with app_client(settings) as again:  # a second start finds the schema current
         assert again.get("/api/health").status_code == 200
 
@@ -500,7 +501,7 @@ def test_concurrent_raters_get_balanced_stimuli(client):
         try:
             barrier.wait()
             with factory() as session:
-                rater, study = begin_rater_request(session, token_hash)
+                rater, study = begin_rater_request(session, token_hash, client.app.state.rate_limits, "testclient")
                 step = next_step(session, rater, study)
                 save(session, rater)
                 session.commit()
@@ -519,15 +520,55 @@ def test_concurrent_raters_get_balanced_stimuli(client):
     assert [s["assigned_count"] for s in monitor["stimuli"]] == [2, 2, 2]
 
 
-def test_rate_limit_per_rater(database_url, tmp_path):
-    with app_client(make_settings(database_url, tmp_path, rater_requests_per_minute=3)) as client:
-        study_id = new_study(client)
-        one, two = join(client, study_id), join(client, study_id)
-        answers = [client.post("/api/tasks/next", headers=one.headers).status_code for _ in range(4)]
-        assert answers == [200, 200, 200, 429]
-        limited = client.post("/api/tasks/next", headers=one.headers)
-        assert int(limited.headers["retry-after"]) >= 1 and "slow down" in limited.json()["detail"]
-        assert client.post("/api/tasks/next", headers=two.headers).status_code == 200  # per rater
+def test_a_raters_limit_holds_across_servers_and_a_request_over_it_changes_nothing(database_url, tmp_path):
+    """Two app instances over one database (two processes, or two machines) take from the rater's one bucket;
+    a refused answer counts as well; the request over the limit is a 429 that stores and changes nothing."""
+    settings = make_settings(database_url, tmp_path, rater_requests_per_minute=4)
+    with app_client(settings) as one, app_client(settings) as two:
+        study_id = new_study(one)
+        rater, other = join(one, study_id), join(two, study_id)
+        task = one.post("/api/tasks/next", headers=rater.headers).json()["task"]
+        assert two.post("/api/answers", json=answer_for(task), headers=rater.headers).status_code == 200
+        assert one.post("/api/answers", json=answer_for(task), headers=rater.headers).status_code == 409  # answered
+        task = two.post("/api/tasks/next", headers=rater.headers).json()["task"]  # the fourth request
+
+        def rater_row():
+            with one.app.state.session_factory() as session:
+                row = session.scalars(select(Rater).where(Rater.platform_rater_id == rater.pid)).one()
+                return row.open_answered, row.last_seen_at, row.rate_tokens, row.rate_counted_at
+
+        before = rater_row()
+        over = one.post("/api/answers", json=answer_for(task), headers=rater.headers)
+        assert over.status_code == 429 and "slow down" in over.json()["detail"]
+        assert 1 <= int(over.headers["retry-after"]) <= 15  # four a minute: one more within 15 s
+        assert two.post("/api/tasks/next", headers=rater.headers).status_code == 429
+        image = f"/api/tasks/{task['assignment_id']}/images/character"
+        assert two.get(image, headers=rater.headers).status_code == 429
+        assert rater_row() == before and count(one, Response) == 1
+        assert one.post("/api/tasks/next", headers=other.headers).status_code == 200  # per rater
+
+
+def test_concurrent_requests_never_take_more_than_a_bucket_holds(database_url, tmp_path):
+    """Requests racing for a bucket's last tokens from two app instances: a rater's (their row's bucket) and
+    unknown tokens from one address (the address's row): exactly as many pass as the bucket holds."""
+    settings = make_settings(database_url, tmp_path, rater_requests_per_minute=5, unknown_tokens_per_ip_per_minute=5)
+    with app_client(settings) as one, app_client(settings) as two:
+        rater = join(one, new_study(one, n_humans=1))
+        for headers, passed in ((lambda: rater.headers, 200),
+                                (lambda: {"X-Rater-Token": secrets.token_urlsafe(32)}, 401)):
+            barrier = threading.Barrier(12)
+            statuses = []
+
+            def send(client, headers=headers):
+                barrier.wait()
+                statuses.append(client.post("/api/tasks/next", headers=headers()).status_code)
+
+            threads = [threading.Thread(target=send, args=((one, two)[index % 2],)) for index in range(12)]
+            for thread in threads:
+                thread.start()
+            for thread in threads:
+                thread.join()
+            assert sorted(statuses) == [passed] * 5 + [429] * 7, statuses
 
 
 # ---- exports and deletion

@@ -7,18 +7,22 @@ import hashlib
 import io
 import os
 import secrets
+import time
 from datetime import timedelta
 from types import SimpleNamespace
 
 import pytest
 from PIL import Image as PILImage
 from PIL import PngImagePlugin
-from sqlalchemy import MetaData, func, insert, select, update
+from fastapi.testclient import TestClient
+from sqlalchemy import MetaData, event, func, insert, select, update
 
 from exprgen_server.cli import newest_revision
 from exprgen_server.db import begin_write, create_db_engine, migrate, upgrade
-from exprgen_server.models import Assignment, HumanImage, Image, Rater, Response, Stimulus, Study, utc_now
+from exprgen_server.models import Assignment, HumanImage, Image, RateBucket, Rater, Response, Stimulus, Study, \
+    utc_now
 from exprgen_server.models import as_utc
+from exprgen_server.ratelimit import address_of
 from exprgen_server.ratings import ORDER_MODULUS, STIMULI, order_key, order_params
 from exprgen_server.uploads import pixel_digest
 
@@ -263,11 +267,13 @@ def test_session_keys_of_43_to_128_characters_are_taken(client):
 # ---- new sessions per client address
 
 def test_new_sessions_per_address_are_limited_and_a_resumed_start_is_not(database_url, tmp_path):
-    with app_client(make_settings(database_url, tmp_path, session_starts_per_ip_per_minute=2)) as client:
+    settings = make_settings(database_url, tmp_path, session_starts_per_ip_per_minute=2)
+    with app_client(settings) as client, app_client(settings) as other_server:  # over one database
         study_id = new_study(client, n_humans=1)
         key = session_key()
         assert start_session(client, study_id, "p1", session_key=key).status_code == 201
-        assert start_session(client, study_id, "p2").status_code == 201
+        assert start_session(other_server, study_id, "p2").status_code == 201
+        assert start_session(other_server, study_id, "p5").status_code == 429  # the count is the database's
         refused = start_session(client, study_id, "p3", session_key=session_key())
         assert refused.status_code == 429 and "Too many new sessions" in refused.json()["detail"]
         assert 1 <= int(refused.headers["retry-after"]) <= 30  # two a minute: one more within 30 s
@@ -279,6 +285,61 @@ def test_new_sessions_per_address_are_limited_and_a_resumed_start_is_not(databas
         assert start_session(client, study_id, "p4").status_code == 429
         assert next_step(client, join_as(key, "p1"))["task"] is not None  # rater requests have their own limit
         assert count(client, Rater) == 2
+
+
+def guess(client):
+    """A rater request with a token nobody has."""
+    return client.post("/api/tasks/next", headers={"X-Rater-Token": secrets.token_urlsafe(32)})
+
+
+def test_unknown_tokens_are_limited_per_address_across_servers_before_their_token_is_looked_up(database_url,
+                                                                                             tmp_path):
+    settings = make_settings(database_url, tmp_path, unknown_tokens_per_ip_per_minute=3)
+    with app_client(settings) as one, app_client(settings) as two:  # two servers over one database
+        flood_one, flood_two = (TestClient(app, client=("203.0.113.9", 40000)) for app in (one.app, two.app))
+        elsewhere = TestClient(two.app, client=("198.51.100.4", 40000))
+        study_id = new_study(one, n_humans=1)
+        rater, flooded_rater = join(elsewhere, study_id), join(flood_one, study_id)
+        with one.app.state.session_factory() as session:  # a bucket last counted over a minute ago
+            session.execute(insert(RateBucket).values(key="unknown-token:192.0.2.1", tokens=0,
+                                                      counted_at=time.time() - 61))
+            session.commit()
+
+        assert [guess(client).status_code for client in (flood_one, flood_two, flood_one)] == [401, 401, 401]
+        refused = guess(flood_two)  # the fourth, at the other server
+        assert refused.status_code == 429 and "unknown rater tokens" in refused.json()["detail"]
+        assert 1 <= int(refused.headers["retry-after"]) <= 20  # three a minute: one more within 20 s
+        with one.app.state.session_factory() as session:  # the stale bucket was deleted by a later take
+            assert sorted(session.scalars(select(RateBucket.key))) == [
+                "session-start:198.51.100.4", "session-start:203.0.113.9", "unknown-token:203.0.113.9"]
+
+        # Refused now at once, from the server's memory: no statement reaches the database.
+        statements = []
+
+        def record(_connection, _cursor, statement, *_args):
+            statements.append(statement)
+
+        event.listen(two.app.state.engine, "before_cursor_execute", record)
+        try:
+            assert {guess(flood_two).status_code for _ in range(20)} == {429}
+            assert flood_two.get("/api/tasks/1/images/character",
+                                 headers={"X-Rater-Token": "x" * 43}).status_code == 429
+        finally:
+            event.remove(two.app.state.engine, "before_cursor_execute", record)
+        assert statements == []
+        # One address, one budget: a rater behind it waits too. A rater elsewhere goes on, at either server.
+        assert flood_one.post("/api/tasks/next", headers=flooded_rater.headers).status_code == 429
+        for client in (elsewhere, TestClient(one.app, client=("198.51.100.4", 40000))):
+            assert client.post("/api/tasks/next", headers=rater.headers).status_code == 200
+        exported = [one.get(f"/api/studies/{study_id}/responses.{kind}", headers=ADMIN).text
+                    for kind in ("json", "csv")]
+        assert not any(address in text for text in exported for address in ("203.0.113", "198.51.100"))
+
+
+def test_an_ipv6_client_counts_as_its_64_network_and_an_ipv4_one_as_its_address():
+    assert address_of("2001:db8:0:1::7") == address_of("2001:db8:0:1:ffff:1:2:3") == "2001:db8:0:1::/64"
+    assert address_of("2001:db8:0:2::7") == "2001:db8:0:2::/64"
+    assert address_of("::ffff:203.0.113.9") == address_of("203.0.113.9") == "203.0.113.9"
 
 
 # ---- the order of stimuli

@@ -25,7 +25,7 @@ def submit_answer(answer: AnswerIn, call: RaterCallDep) -> HTTPResponse:
     earlier = stored_answer(session, rater, answer.idempotency_key)
     if earlier is not None:
         if earlier != answer:
-            session.rollback()  # let go of the rater's row at once, not when the request is torn down
+            call.refuse(rater)  # let go of the rater's row at once, not when the request is torn down
             raise HTTPException(422, [{"loc": ["body", "idempotency_key"], "type": "value_error",
                                        "msg": "this key was used for a different answer; use a new key per answer"}])
         step = next_step(session, rater, study)
@@ -41,11 +41,11 @@ def submit_answer(answer: AnswerIn, call: RaterCallDep) -> HTTPResponse:
         record_answer(session, rater, study, answer)
         session.flush()
     except NotTheCurrentQuestion:
-        session.rollback()
+        call.refuse(rater)
         raise HTTPException(409, "That is not the question being asked now (answered already, or not yet "
                                  "reached); POST /api/tasks/next for the current one.") from None
     except IntegrityError:  # only reachable if two identical requests raced past the rater lock
-        session.rollback()
+        call.refuse(rater)
         raise HTTPException(409, "That answer is already stored.") from None
     step = next_step(session, rater, study)
     save(session, rater)

@@ -1,7 +1,8 @@
 """Rater sessions: a rater who consented joins a study with the platform's parameters and gets a token.
 
 A start may carry a `session_key` the page drew; it becomes the token, so the same start sent again (its reply
-was lost, the page was reloaded) resumes that session. New sessions are rate-limited per client address.
+was lost, the page was reloaded) resumes that session. New sessions are rate-limited per client address, in
+the database (ratelimit.py), so the limit holds across processes and machines.
 Every rater arriving at once starts here, so it runs as Core statements, as the rest of their requests do
 (ratings.py).
 """
@@ -14,8 +15,7 @@ from sqlalchemy import bindparam, insert, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
-from exprgen_server.db import begin_write
-from exprgen_server.deps import SessionDep, hash_token
+from exprgen_server.deps import SessionDep, client_address, hash_token, too_many_requests
 from exprgen_server.models import Rater, utc_now
 from exprgen_server.ratings import draw_order_seed
 from exprgen_server.routes.studies import read_public_study
@@ -59,12 +59,10 @@ def start_session(study_id: RowId, body: SessionStart, session: SessionDep, requ
         raise HTTPException(409, public.notice)
     if body.preview:  # nothing stored: the worker has not accepted the HIT yet
         return session_reply(public, token=None)
-    client = request.client.host if request.client else "unknown"
-    retry_after = request.app.state.session_start_limiter.retry_after(client)
-    if retry_after is not None:
-        raise HTTPException(429, "Too many new sessions from this address; try again in a minute.",
-                            headers={"Retry-After": str(retry_after)})
-    begin_write(session)
+    limits = request.app.state.rate_limits
+    # Taken in the transaction that stores the session, so a start that fails (409) is not counted.
+    if (wait_s := limits.take(session, limits.session_starts, client_address(request))) is not None:
+        raise too_many_requests(wait_s, "Too many new sessions from this address; try again in a minute.")
     now = utc_now()
     try:
         session.execute(NEW_RATER, {
