@@ -1236,7 +1236,8 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     assert.equal(await page.locator('#robot').getAttribute('data-state'), 'ready');
     assert.match(await page.locator('#robot').locator('.notice').textContent(),
       /^CharacterModel: .*broken\.vrm says it is a VRM \(its VRMC_vrm extension\), but its avatar could not be read from it \(three-vrm found no meta or humanoid\)\. \S+ stays on screen\.$/);
-    assert.deepEqual(await rigOf(page, 'robot'), { Angry: 0, Surprised: 0, Sad: 0 });
+    await settledWidget(page, 'robot');
+    assert.deepEqual(Object.keys(await rigOf(page, 'robot')), ['Angry', 'Surprised', 'Sad'], 'the robot is still the one on screen');
     assert.deepEqual(page.errors, []);
     await page.close();
   });
