@@ -60,7 +60,7 @@ AVATARS = (
 class Stage:
     """One avatar on the renderer, its driver, and its crop from the keypoints found on its rest render."""
 
-    def __init__(self, avatar: Avatar, renderer, detector, primary: dict, avatars_dir: Path) -> None:
+    def __init__(self, avatar: Avatar, renderer, pipeline, primary: dict, avatars_dir: Path) -> None:
         self.avatar, self.renderer = avatar, renderer
         self.path = None if avatar.file is None else avatars_dir / avatar.file
         if self.path is None:
@@ -71,7 +71,7 @@ class Stage:
                            else VrmRig.bind(parameters, primary))
         self.primary = primary["name"]
         rest = self.frames([{}], RENDER_SIZE)[0]
-        self.keypoints = rest_keypoints(detector, rest, avatar.title)
+        self.keypoints = rest_keypoints(pipeline, rest, avatar.title)
         self.matrix = crop_matrix(self.keypoints, IMAGE_SIZE)
         self.rest_crop = crop_renders(rest[None], self.matrix)[0]
 
@@ -147,9 +147,9 @@ def evaluate_avatars(out_dir: Path, models_dir: Path, per_set: int, sheet_faces_
     out_dir.mkdir(parents=True, exist_ok=True)
     written, key = [], {}
     with CharacterRenderer(models_dir=models_dir) as renderer, \
-            FacePipeline(FacePipelineOptions(tiles=False, landmarks=True, models_dir=models_dir)) as detector:
+            FacePipeline(FacePipelineOptions(tiles=False, landmarks=True, models_dir=models_dir)) as pipeline:
         for avatar in tqdm(AVATARS, desc="avatars", leave=False):
-            stage = Stage(avatar, renderer, detector, primary, avatars_dir)
+            stage = Stage(avatar, renderer, pipeline, primary, avatars_dir)
             rigs = stage.rigs(primary_rigs)
             frames = stage.frames(rigs, RENDER_SIZE)
             readings = {"rest render": networks.perceive(crop_renders(frames, stage.matrix), stage.rest_crop)}

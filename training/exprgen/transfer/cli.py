@@ -76,25 +76,28 @@ def add_evaluate_transfer(evaluate: argparse._SubParsersAction) -> None:
     readability.add_argument("--out", type=Path, default=REPORTS_DIR / "readability", help="default: %(default)s")
     readability.add_argument("--per-class", type=int, default=4, help="faces per true class on each face sheet "
                              "(default: %(default)s)")
-    readability.add_argument("--score", action="store_true",
-                             help="score the names files (`NUMBER CLASS` a line) against the key")
-    readability.add_argument("--named-by", help="with --score: who named the sheets, for the report")
+    _add_scoring(readability)
     readability.set_defaults(run=_evaluate_readability)
 
     avatars = evaluate.add_parser(
         "avatars", help="whether the sample avatars (ARKit head, VRM), driven from the primary, read as the face",
         description="The test faces of `evaluate transfer` drive the primary and, through the page's drivers, "
         "the sample avatars of models/avatars; the SCNN reads each render against the avatar's rest render "
-        "(cropped by the face detector's keypoints): agreement with the HCNN's class, and a blind sheet per "
+        "(cropped at the face mesh's eyes, nose and mouth on it): agreement with the HCNN's class, and a blind sheet per "
         "avatar for a person (the key apart in key/). With --score: the names a person wrote, scored.")
     avatars.add_argument("--models-dir", type=Path, default=MODELS_DIR, help="default: %(default)s")
     avatars.add_argument("--out", type=Path, default=REPORTS_DIR / "avatars", help="default: %(default)s")
     avatars.add_argument("--per-set", type=int, default=200,
                          help="human test images per data set, drawn at random (default: %(default)s)")
-    avatars.add_argument("--score", action="store_true",
-                         help="score the names files (`NUMBER CLASS` a line) against the key")
-    avatars.add_argument("--named-by", help="with --score: who named the sheets, for the report")
+    _add_scoring(avatars)
     avatars.set_defaults(run=_evaluate_avatars)
+
+
+def _add_scoring(parser: argparse.ArgumentParser) -> None:
+    """`--score` and `--named-by`, for the commands that write blind sheets."""
+    parser.add_argument("--score", action="store_true",
+                        help="score the names files (`NUMBER CLASS` a line) against the key")
+    parser.add_argument("--named-by", help="with --score: who named the sheets, for the report")
 
 
 def _evaluate_readability(args: argparse.Namespace) -> int:
