@@ -24,9 +24,12 @@ WATCH_INTERVAL_S = 0.5
 def die_with_parent() -> None:
     """In a worker process (a multiprocessing child, as uvicorn's are): end with SIGTERM when the parent
     ends. Does nothing in a process nobody supervises, which a shell or a process manager started."""
-    if multiprocessing.parent_process() is None:
+    supervisor = multiprocessing.parent_process()
+    if supervisor is None:
         return
-    parent = os.getppid()
+    # The supervisor's pid as it started this process, not os.getppid() now: a supervisor that died while this
+    # worker was still importing the app has already been replaced by the reaper, which getppid() would name.
+    parent = supervisor.pid
     if sys.platform.startswith("linux"):
         libc = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True)
         if libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0) != 0:

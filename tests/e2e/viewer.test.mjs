@@ -65,15 +65,28 @@ function settle(page) {
 }
 
 /** RGBA pixels of what the panel's canvas shows on screen (a screenshot, decoded in the page). */
-async function canvasPixels(page, key) {
-  const png = await panel(page, key).locator('canvas').screenshot();
-  return page.evaluate(async (base64) => {
-    const blob = await (await fetch(`data:image/png;base64,${base64}`)).blob();
-    const bitmap = await createImageBitmap(blob);
+/**
+ * A PNG's pixels, decoded by the page's browser: { width, height, rgba } with rgba a Buffer. They come back as
+ * base64, not as an array of numbers, which for a 1024 px picture took a minute to pass through the protocol.
+ */
+async function pngPixels(page, png) {
+  const { width, height, base64 } = await page.evaluate(async (encoded) => {
+    const bitmap = await createImageBitmap(await (await fetch(`data:image/png;base64,${encoded}`)).blob());
     const context = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
     context.drawImage(bitmap, 0, 0);
-    return Array.from(context.getImageData(0, 0, bitmap.width, bitmap.height).data);
+    const { data } = context.getImageData(0, 0, bitmap.width, bitmap.height);
+    const url = await new Promise((resolve) => {
+      const reader = new FileReader();
+      reader.onload = () => resolve(reader.result);
+      reader.readAsDataURL(new Blob([data]));
+    });
+    return { width: bitmap.width, height: bitmap.height, base64: url.slice(url.indexOf(',') + 1) };
   }, png.toString('base64'));
+  return { width, height, rgba: Buffer.from(base64, 'base64') };
+}
+
+async function canvasPixels(page, key) {
+  return (await pngPixels(page, await panel(page, key).locator('canvas').screenshot())).rgba;
 }
 
 function luminanceVariance(rgba) {
@@ -163,8 +176,7 @@ function arkitHead() {
   return Buffer.concat([header, padded, binary]);
 }
 
-// Fourteen tests on one page (twelve: 261 s alone on the 2-core machine, 2026-12-21, 121 of them "Save picture"'s
-// 1024 px software render. The timeout guards against a hang; speed is measured in benchmarks/.
+// Fourteen tests on one page. The timeout guards against a hang; speed is measured in benchmarks/.
 describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
   test('shows every character of the manifest, each drawn (not a blank canvas)', async () => {
     const page = await openViewer();
@@ -242,25 +254,19 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
       assert.equal(file.suggestedFilename(), 'exprgen-mira.png');
       return readFileSync(await file.path());
     };
-    const pixelsOf = (png) => page.evaluate(async (base64) => {
-      const bitmap = await createImageBitmap(await (await fetch(`data:image/png;base64,${base64}`)).blob());
-      const context = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
-      context.drawImage(bitmap, 0, 0);
-      return { width: bitmap.width, height: bitmap.height, rgba: Array.from(context.getImageData(0, 0, bitmap.width, bitmap.height).data) };
-    }, png.toString('base64'));
     const canvasSize = () => page.evaluate(() => {
       const { domElement } = window.exprgenViewer.panel('mira').stage.renderer;
       return [domElement.width, domElement.height];
     });
     const shown = await canvasSize();
-    const rest = await pixelsOf(await save());
+    const rest = await pngPixels(page, await save());
     assert.deepEqual([rest.width, rest.height], [1024, 1024]);
     const variance = luminanceVariance(rest.rgba);
     assert.ok(variance > 100, `the picture looks blank (variance ${variance.toFixed(1)})`);
 
     await panel(page, 'mira').locator('button[data-pose="joy-3"]').click();
     await page.waitForFunction(() => !window.exprgenViewer.panel('mira').animator.isAnimating);
-    const joy = await pixelsOf(await save());
+    const joy = await pngPixels(page, await save());
     const changed = changedPixels(rest.rgba, joy.rgba);
     assert.ok(changed > 2000, `the joyful picture differs from the rest one in only ${changed} pixels`);
     // The panel's canvas is back at its size and still shows the character.
@@ -1105,13 +1111,7 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
       { id: 'joy', type: 'load', detail: { character: 'mira', parameters: mira.parameters.map(({ name }) => name) } },
     ]);
     const shot = await page.locator('#joy').screenshot();
-    const drawn = await page.evaluate(async (base64) => {
-      const bitmap = await createImageBitmap(await (await fetch(`data:image/png;base64,${base64}`)).blob());
-      const context = new OffscreenCanvas(bitmap.width, bitmap.height).getContext('2d');
-      context.drawImage(bitmap, 0, 0);
-      return Array.from(context.getImageData(0, 0, bitmap.width, bitmap.height).data);
-    }, shot.toString('base64'));
-    const variance = luminanceVariance(drawn);
+    const variance = luminanceVariance((await pngPixels(page, shot)).rgba);
     assert.ok(variance > 100, `the widget looks blank (variance ${variance.toFixed(1)})`);
 
     // A key pose by name, then a rig as JSON: each animates there.
