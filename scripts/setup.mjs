@@ -36,6 +36,10 @@ const MODELS_ENCODED = join(ROOT, 'var', 'encoded-models');
 const CHROMIUM = '/usr/bin/chromium';
 const POSTGRESQL = '/usr/lib/postgresql';
 const STAMP = '.exprgen-stamp';
+// uv installs the pinned environment, pip only bootstraps it: on a fresh machine (no cache) uv installed
+// requirements.lock in 37 s where pip took 264 s (2026-12-24), downloading torch's 3 GB of CUDA libraries
+// side by side rather than one after another.
+const UV = 'uv==0.13.15';
 
 class SetupError extends Error {}
 
@@ -114,7 +118,7 @@ function ensurePython({ full }) {
   const healthy = existsSync(EXPRGEN) && pythonWorks(VENV_PYTHON);
   if (healthy && (stampMatches(VENV, stamps.full) || (!full && stampMatches(VENV, stamps.serve)))) return;
   const lock = full ? fullLock : serveLock;
-  log(`installing the Python environment in .venv (pip install -r ${relative(ROOT, lock)}, then the project)...`);
+  log(`installing the Python environment in .venv (uv pip install -r ${relative(ROOT, lock)}, then the project)...`);
   if (!pythonWorks(VENV_PYTHON)) {
     const python = process.env.PYTHON || 'python3';
     const fix = 'Install Python 3.11 or newer with its venv module (Debian: apt-get install -y python3 python3-venv), '
@@ -126,9 +130,12 @@ function ensurePython({ full }) {
     must(python, ['-m', 'venv', VENV], { fix });
   }
   const fix = `Check the network to PyPI and ${relative(ROOT, lock)}; delete .venv to start over.`;
-  const env = { PIP_DISABLE_PIP_VERSION_CHECK: '1' };
-  must(VENV_PYTHON, ['-m', 'pip', 'install', '-r', lock], { env, fix });
-  must(VENV_PYTHON, ['-m', 'pip', 'install', '--no-deps', '-e', ROOT], { env, fix });
+  // uv's cache is usually on another file system than .venv: it copies, and says so unless told to.
+  const env = { PIP_DISABLE_PIP_VERSION_CHECK: '1', UV_LINK_MODE: 'copy' };
+  must(VENV_PYTHON, ['-m', 'pip', 'install', '--quiet', UV], { env, fix });
+  const uv = [VENV_PYTHON, '-m', 'uv', 'pip', 'install', '--python', VENV_PYTHON];
+  must(uv[0], [...uv.slice(1), '-r', lock], { env, fix });
+  must(uv[0], [...uv.slice(1), '--no-deps', '-e', ROOT], { env, fix });
   writeStamp(VENV, full ? stamps.full : stamps.serve);
 }
 

@@ -69,8 +69,8 @@ class PipelineConfig:
             geometry_humans=1500,
             validation_limit=300,
             variants=replace(VariantConfig(), count=3, images_per_variant=280),
-            scnn=replace(ScnnTrainConfig(), epochs=5, lr=0.03),
-            judge=replace(ScnnTrainConfig.judge(), epochs=6),
+            scnn=replace(ScnnTrainConfig(), epochs=3, lr=0.03),
+            judge=replace(ScnnTrainConfig.judge(), epochs=4),
             fcnn=replace(FcnnTrainConfig(), epochs=6, pool=128),
             cmlp=replace(CmlpTrainConfig(), epochs=400),
         )
