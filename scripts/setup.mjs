@@ -45,6 +45,13 @@ class SetupError extends Error {}
 
 const log = (message) => console.log(`[setup] ${message}`);
 
+/** Log that a step begins; the function it returns logs that it ended and how long it took. */
+function begin(message) {
+  log(`${message}...`);
+  const started = Date.now();
+  return () => log(`  done in ${((Date.now() - started) / 1000).toFixed(1)} s`);
+}
+
 /** Run a command with inherited stdio; return its exit status (or throw SetupError if it cannot start). */
 function run(command, args, { env = {}, fix } = {}) {
   const result = spawnSync(command, args, { cwd: ROOT, stdio: 'inherit', env: { ...process.env, ...env } });
@@ -118,7 +125,7 @@ function ensurePython({ full }) {
   const healthy = existsSync(EXPRGEN) && pythonWorks(VENV_PYTHON);
   if (healthy && (stampMatches(VENV, stamps.full) || (!full && stampMatches(VENV, stamps.serve)))) return;
   const lock = full ? fullLock : serveLock;
-  log(`installing the Python environment in .venv (uv pip install -r ${relative(ROOT, lock)}, then the project)...`);
+  const done = begin(`installing the Python environment in .venv (uv pip install -r ${relative(ROOT, lock)}, then the project)`);
   if (!pythonWorks(VENV_PYTHON)) {
     const python = process.env.PYTHON || 'python3';
     const fix = 'Install Python 3.11 or newer with its venv module (Debian: apt-get install -y python3 python3-venv), '
@@ -137,6 +144,7 @@ function ensurePython({ full }) {
   must(uv[0], [...uv.slice(1), '-r', lock], { env, fix });
   must(uv[0], [...uv.slice(1), '--no-deps', '-e', ROOT], { env, fix });
   writeStamp(VENV, full ? stamps.full : stamps.serve);
+  done();
 }
 
 function ensureNodeModules() {
@@ -144,7 +152,7 @@ function ensureNodeModules() {
   const hash = hashFiles([lock]);
   if (existsSync(NODE_MODULES) && stampMatches(NODE_MODULES, hash)) return;
   const hasLock = existsSync(lock);
-  log(`installing npm packages (npm ${hasLock ? 'ci' : 'install'})...`);
+  const done = begin(`installing npm packages (npm ${hasLock ? 'ci' : 'install'})`);
   const npm = process.env.npm_execpath && process.env.npm_execpath.endsWith('.js')
     ? [process.execPath, process.env.npm_execpath]
     : ['npm'];
@@ -154,6 +162,7 @@ function ensureNodeModules() {
       + 'delete node_modules to start over.',
   });
   writeStamp(NODE_MODULES, hashFiles([lock]));
+  done();
 }
 
 function ensureWebBuild() {
@@ -163,7 +172,7 @@ function ensureWebBuild() {
   }
   const hash = hashFiles([...filesUnder(WEB, [WEB_DIST, join(WEB, 'node_modules')]), join(ROOT, 'package-lock.json')]);
   if (existsSync(join(WEB_DIST, 'index.html')) && stampMatches(WEB_DIST, hash)) return;
-  log('building the web app and the widget into web/dist (vite build)...');
+  const done = begin('building the web app and the widget into web/dist (vite build)');
   for (const config of [VITE_CONFIG, VITE_WIDGET_CONFIG]) {
     must(join(NODE_MODULES, '.bin', 'vite'), ['build', '--config', config], {
       fix: `Fix the build error above (web/ sources or ${relative(ROOT, config)}); delete node_modules if vite is broken.`,
@@ -173,6 +182,7 @@ function ensureWebBuild() {
     throw new SetupError('vite build wrote no web/dist: web/vite.config.js must set build.outDir to web/dist.');
   }
   writeStamp(WEB_DIST, hash);
+  done();
 }
 
 /**
@@ -186,7 +196,7 @@ function ensureEncodedModels() {
   const files = filesUnder(MODELS, []).filter((file) => isCompressible(file));
   const hash = hashFiles(files);
   if (stampMatches(MODELS_ENCODED, hash)) return;
-  log(`compressing models/ into ${relative(ROOT, MODELS_ENCODED)} (brotli and gzip, by content hash)...`);
+  const done = begin(`compressing models/ into ${relative(ROOT, MODELS_ENCODED)} (brotli and gzip, by content hash)`);
   mkdirSync(MODELS_ENCODED, { recursive: true });
   const wanted = new Set([STAMP]);
   for (const file of files) {
@@ -198,6 +208,7 @@ function ensureEncodedModels() {
     if (!wanted.has(name)) rmSync(join(MODELS_ENCODED, name), { force: true });
   }
   writeStamp(MODELS_ENCODED, hash);
+  done();
 }
 
 /**
@@ -207,7 +218,7 @@ function ensureEncodedModels() {
 let aptUpdated = false;
 function ensureDebianPackage(pkg, path, purpose) {
   if (existsSync(path)) return;
-  log(`installing Debian's ${pkg} (apt-get install -y ${pkg}) ${purpose}...`);
+  const done = begin(`installing Debian's ${pkg} (apt-get install -y ${pkg}) ${purpose}`);
   const fix = `Install it by hand (as root: apt-get update && apt-get install -y ${pkg}) so that ${path} exists.`;
   if (typeof process.getuid === 'function' && process.getuid() !== 0) {
     throw new SetupError(`${path} is missing and installing it needs root. ${fix}`);
@@ -217,6 +228,7 @@ function ensureDebianPackage(pkg, path, purpose) {
   aptUpdated = true;
   must('apt-get', ['install', '-y', pkg], { env, fix });
   if (!existsSync(path)) throw new SetupError(`apt-get installed ${pkg} but ${path} is missing. ${fix}`);
+  done();
 }
 
 function checkNode() {
