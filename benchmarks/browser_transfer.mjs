@@ -7,8 +7,10 @@
 // photos and the camera's frames, where the time goes: each stage in the page, median and 95th percentile
 // (`timings` of the photo panel's `transfer` events: decode the picture to pixels, detect, face mesh, align
 // the crop, transfer network; `other`, the rest of a photo's time in the panel; `render`, one character's
-// frame drawn, timed around its stage's render(); the "Reads as" readouts done meanwhile; the page's frame
-// interval with the camera and without).
+// frame drawn, timed around its stage's render(); the "Reads as" readouts done meanwhile). The page's main
+// thread idle, while the camera runs and while the photos are read: the interval between its animation
+// frames (median, p95, longest) and its long tasks (busy over 50 ms at a stretch), how many and their ms a
+// second; and the same with the characters animating to new rigs and no picture read (the renders alone).
 //
 //     node benchmarks/browser_transfer.mjs [--rounds 20] [--seconds 10]
 //
@@ -68,21 +70,64 @@ function collectTimings() {
   } };
 }
 
-/** In the page: the intervals between animation frames over `seconds`, in ms. */
-async function frameIntervals(seconds) {
+/**
+ * In the page: watches the main thread until the returned function is called, which gives the intervals
+ * between animation frames (ms) and the long tasks meanwhile (the main thread busy for over 50 ms at a
+ * stretch, which no frame can interrupt; their ms).
+ */
+function watchMainThread() {
   const intervals = [];
+  const longTasks = [];
+  const observer = new PerformanceObserver((list) => longTasks.push(...list.getEntries().map((entry) => entry.duration)));
+  observer.observe({ type: 'longtask' });
   let last = performance.now();
-  const end = last + seconds * 1000;
-  await new Promise((resolve) => {
-    const frame = (now) => {
-      intervals.push(now - last);
-      last = now;
-      if (now < end) requestAnimationFrame(frame);
-      else resolve();
-    };
-    requestAnimationFrame(frame);
-  });
-  return intervals;
+  let watching = true;
+  const frame = (now) => {
+    intervals.push(now - last);
+    last = now;
+    if (watching) requestAnimationFrame(frame);
+  };
+  requestAnimationFrame(frame);
+  return () => {
+    watching = false;
+    longTasks.push(...observer.takeRecords().map((entry) => entry.duration));
+    observer.disconnect();
+    return { intervals, longTasks };
+  };
+}
+
+/** In the page: watchMainThread() over `seconds`. */
+async function frameIntervals(seconds) {
+  const stop = window.exprgenWatchMainThread();
+  await new Promise((resolve) => setTimeout(resolve, seconds * 1000));
+  return stop();
+}
+
+/**
+ * In the page: watchMainThread() over `seconds` while every character animates to a new rig every 150 ms,
+ * with no picture read: what the renders alone cost the page. The characters go back to rest after.
+ */
+async function animatingIntervals(seconds) {
+  const panels = [...window.exprgenViewer.panels.values()].filter((panel) => panel.stage);
+  let step = 0;
+  const timer = setInterval(() => {
+    step += 1;
+    for (const panel of panels) {
+      const rig = Object.fromEntries(Object.keys(panel.model.getRig()).map((name) => [name, (step % 2) * ((step * name.length) % 7) / 8]));
+      panel.animateTo(rig);
+    }
+  }, 150);
+  const thread = await window.exprgenFrameIntervals(seconds);
+  clearInterval(timer);
+  await Promise.all(panels.map((panel) => panel.animateTo({})));
+  return thread;
+}
+
+/** One line of the page's frame interval and long tasks over `seconds` of watchMainThread(). */
+function mainThread({ intervals, longTasks }, seconds) {
+  const busy = longTasks.reduce((sum, ms) => sum + ms, 0);
+  return `${median(intervals).toFixed(1)} ms median (p95 ${quantile(intervals, 0.95).toFixed(1)}, longest `
+    + `${Math.max(...intervals).toFixed(0)}), ${longTasks.length} long tasks, ${(busy / seconds).toFixed(0)} ms of them a second`;
 }
 
 const photos = makeTestPhotos();
@@ -100,26 +145,27 @@ try {
   for (const query of ['?characters=mira', '']) {
     const context = await browser.newContext({ permissions: ['camera'] });
     // The page's measuring helpers, for the evaluate()s below.
-    await context.addInitScript(`window.exprgenCollectTimings = ${collectTimings}; window.exprgenFrameIntervals = ${frameIntervals};`);
+    await context.addInitScript(`window.exprgenCollectTimings = ${collectTimings}; window.exprgenWatchMainThread = ${watchMainThread}; window.exprgenFrameIntervals = ${frameIntervals};`);
     const page = await context.newPage();
     await page.goto(`${origin}/${query}`);
     await page.waitForFunction(() => window.exprgenViewer?.photos);
     await page.evaluate(() => window.exprgenViewer.ready);
     const threads = await page.evaluate(() => ({ isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency }));
-    const [first, times] = await page.evaluate(async ([base64, count]) => {
+    const [first, times, photoThread] = await page.evaluate(async ([base64, count]) => {
       const file = new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], 'face.png', { type: 'image/png' });
       const { photos: panel } = window.exprgenViewer;
       const loading = performance.now();
       await panel.open(file); // the first loads the networks
       const firstMs = performance.now() - loading;
       window.exprgenCollectTimings();
+      const stop = window.exprgenWatchMainThread();
       const list = [];
       for (let i = 0; i < count; i += 1) {
         const began = performance.now();
         await panel.open(file);
         list.push(performance.now() - began);
       }
-      return [firstMs, list];
+      return [firstMs, list, stop()];
     }, [photo, rounds]);
     const photoTimings = await page.evaluate(() => {
       const { timings, readings, stop } = window.exprgenTimings;
@@ -127,7 +173,9 @@ try {
       return { ...timings, readings: readings.count };
     });
     photoTimings.other = times.map((ms, i) => ms - STAGES.slice(0, 5).reduce((sum, stage) => sum + (photoTimings[stage]?.[i] ?? 0), 0));
-    const idle = await page.evaluate(frameIntervals, Math.min(seconds, 3));
+    const idleSeconds = Math.min(seconds, 3);
+    const idle = await page.evaluate((duration) => window.exprgenFrameIntervals(duration), idleSeconds);
+    const animating = await page.evaluate(animatingIntervals, idleSeconds);
     const { frames, cameraTimings, live } = await page.evaluate(async (duration) => {
       const { photos: panel } = window.exprgenViewer;
       let count = 0;
@@ -136,11 +184,11 @@ try {
       await new Promise((resolve) => setTimeout(resolve, 1000)); // the first frames
       const before = count;
       window.exprgenCollectTimings();
-      const intervals = await window.exprgenFrameIntervals(duration);
+      const thread = await window.exprgenFrameIntervals(duration);
       const { timings, readings, stop } = window.exprgenTimings;
       stop();
       panel.stopCamera();
-      return { frames: count - before, cameraTimings: { ...timings, readings: readings.count }, live: intervals };
+      return { frames: count - before, cameraTimings: { ...timings, readings: readings.count }, live: thread };
     }, seconds);
     const webm = await recordWebm(page, readFileSync(join(photos, 'one-face.png')), seconds);
     const video = await page.evaluate(async (base64) => {
@@ -160,8 +208,11 @@ try {
     const cameraReads = cameraTimings.landmarks?.length ?? 0;
     console.log(`    a camera frame, by stage (${cameraReads} frames; ${cameraTimings.readings} "Reads as" readouts meanwhile):`);
     console.log(breakdown(cameraTimings, cameraReads));
-    console.log(`    the page's frame interval: ${median(idle).toFixed(1)} ms median (p95 ${quantile(idle, 0.95).toFixed(1)}) without `
-      + `the camera, ${median(live).toFixed(1)} ms (p95 ${quantile(live, 0.95).toFixed(1)}) with it`);
+    console.log('    the page\'s main thread: frame interval and long tasks (over 50 ms)');
+    console.log(`      idle       ${mainThread(idle, idleSeconds)}`);
+    console.log(`      animating  ${mainThread(animating, idleSeconds)} (no picture read)`);
+    console.log(`      camera     ${mainThread(live, seconds)}`);
+    console.log(`      photos     ${mainThread(photoThread, times.reduce((sum, ms) => sum + ms, 0) / 1000)}`);
     await context.close();
   }
 } finally {
