@@ -1002,6 +1002,37 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     await page.context().close();
   });
 
+  test('the generator\'s ARKit head follows the camera through Mira\'s rig, with no set-up', async () => {
+    const page = await openCameraViewer(['camera']);
+    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`);
+    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await page.locator('.camera-button').click();
+    await page.waitForFunction(() => window.transfers.length >= 3, null, { timeout: LOAD_TIMEOUT_MS });
+    // Live: the head goes where the latest frame drives it.
+    await page.waitForFunction(() => {
+      const rig = window.exprgenViewer.panel('file').model.getRig();
+      const driven = window.exprgenViewer.fileDriver.rigFromPrimary(window.transfers.at(-1).rigs.mira);
+      return Object.entries(driven).every(([name, value]) => Math.abs(rig[name] - value) < 0.05);
+    }, null, { timeout: LOAD_TIMEOUT_MS });
+
+    // Stopped, it keeps the last expression: each of its 52 shapes its controls' sum of Mira's rig.
+    await page.locator('.camera-button').click();
+    await page.waitForFunction(
+      () => [...window.exprgenViewer.panels.values()].every((viewerPanel) => !viewerPanel.animator.isAnimating),
+      null,
+      { timeout: LOAD_TIMEOUT_MS },
+    );
+    const [mira, head] = await page.evaluate(() => ['mira', 'file'].map((key) => window.exprgenViewer.panel(key).model.getRig()));
+    assert.deepEqual(Object.keys(head), Object.keys(ARKIT.shapes));
+    for (const [shape, { from }] of Object.entries(ARKIT.shapes)) {
+      const weight = Math.min(1, Math.max(0, Object.entries(from).reduce((sum, [control, factor]) => sum + factor * mira[control], 0)));
+      assert.ok(Math.abs(head[shape] - weight) < 1e-6, `${shape}: ${head[shape]}, from Mira's rig ${weight}`);
+    }
+    assert.ok(Object.values(head).filter((weight) => weight > 0.05).length >= 3, `the camera left the head near rest: ${JSON.stringify(head)}`);
+    assert.deepEqual(page.errors, []);
+    await page.context().close();
+  });
+
   test('a camera the browser may not use gets a message saying what to do', async () => {
     const page = await openCameraViewer([]);
     await page.locator('.camera-button').click();
