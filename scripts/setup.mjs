@@ -11,10 +11,12 @@
 //   models' brotli and gzip  var/encoded-models/.exprgen-stamp  <- every file under models/
 // `test` also makes sure Debian's chromium is at /usr/bin/chromium (the browser tests drive it) and Debian's
 // postgresql is in /usr/lib/postgresql (the API tests start a server of their own).
+// The Python environment, the npm packages (then the web build) and Debian's packages install side by side,
+// each step's output in var/setup/<step>.log.
 
 import { spawn, spawnSync } from 'node:child_process';
 import { createHash } from 'node:crypto';
-import { existsSync, mkdirSync, readdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
+import { closeSync, existsSync, mkdirSync, openSync, readdirSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { constants } from 'node:os';
 import { dirname, join, relative } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -36,6 +38,9 @@ const MODELS_ENCODED = join(ROOT, 'var', 'encoded-models');
 const CHROMIUM = '/usr/bin/chromium';
 const POSTGRESQL = '/usr/lib/postgresql';
 const STAMP = '.exprgen-stamp';
+// The install steps' output: they run side by side (the Python environment, the npm packages and the web
+// build, Debian's packages), each into a log of its own, printed where a step fails.
+const SETUP_LOGS = join(ROOT, 'var', 'setup');
 // uv installs the pinned environment, pip only bootstraps it: on a fresh machine (no cache) uv installed
 // requirements.lock in 37 s where pip took 264 s (2026-12-24), downloading torch's 3 GB of CUDA libraries
 // side by side rather than one after another.
@@ -45,27 +50,54 @@ class SetupError extends Error {}
 
 const log = (message) => console.log(`[setup] ${message}`);
 
-/** Log that a step begins; the function it returns logs that it ended and how long it took. */
-function begin(message) {
-  log(`${message}...`);
+/**
+ * Log that an install step begins; the function it returns logs that it ended and how long it took. Its
+ * commands' output goes to `var/setup/<name>.log` (the returned function's `output`).
+ */
+function begin(name, message) {
+  const output = join(SETUP_LOGS, `${name}.log`);
+  mkdirSync(SETUP_LOGS, { recursive: true });
+  writeFileSync(output, '');
+  log(`${message} (output in ${relative(ROOT, output)})...`);
   const started = Date.now();
-  return () => log(`  done in ${((Date.now() - started) / 1000).toFixed(1)} s`);
+  const done = () => log(`${name}: done in ${((Date.now() - started) / 1000).toFixed(1)} s`);
+  done.output = output;
+  return done;
 }
 
-/** Run a command with inherited stdio; return its exit status (or throw SetupError if it cannot start). */
-function run(command, args, { env = {}, fix } = {}) {
-  const result = spawnSync(command, args, { cwd: ROOT, stdio: 'inherit', env: { ...process.env, ...env } });
-  if (result.error) {
-    throw new SetupError(`cannot run ${command}: ${result.error.message}${fix ? `. ${fix}` : ''}`);
-  }
-  return result.status ?? 128 + (constants.signals[result.signal] ?? 0);
+/**
+ * Run a command, its output to the terminal or appended to the file `output`; resolves to its exit status
+ * (rejects with a SetupError if it cannot start).
+ */
+function run(command, args, { env = {}, fix, output } = {}) {
+  return new Promise((resolve, reject) => {
+    const fd = output ? openSync(output, 'a') : null;
+    const stdio = fd === null ? 'inherit' : ['ignore', fd, fd];
+    const child = spawn(command, args, { cwd: ROOT, stdio, env: { ...process.env, ...env } });
+    const close = () => fd !== null && closeSync(fd);
+    child.on('error', (error) => {
+      close();
+      reject(new SetupError(`cannot run ${command}: ${error.message}${fix ? `. ${fix}` : ''}`));
+    });
+    child.on('close', (code, signal) => {
+      close();
+      resolve(code ?? 128 + (constants.signals[signal] ?? 0));
+    });
+  });
 }
 
-/** Run a command that must succeed. */
-function must(command, args, { env, fix }) {
-  const status = run(command, args, { env, fix });
+/** The last lines of a log, indented, for a failure's message. */
+function tail(output, lines = 40) {
+  const text = readFileSync(output, 'utf8').trimEnd().split('\n').slice(-lines);
+  return text.map((line) => `    ${line}`).join('\n');
+}
+
+/** Run a command that must succeed; a failure's message carries the end of its output. */
+async function must(command, args, { env, fix, output }) {
+  const status = await run(command, args, { env, fix, output });
   if (status !== 0) {
-    throw new SetupError(`\`${[command, ...args].join(' ')}\` failed (exit ${status}). ${fix}`);
+    const shown = output ? `\n  the end of ${relative(ROOT, output)}:\n${tail(output)}\n ` : '';
+    throw new SetupError(`\`${[command, ...args].join(' ')}\` failed (exit ${status}).${shown} ${fix}`);
   }
 }
 
@@ -114,7 +146,7 @@ function writeStamp(folder, hash) {
  * onnxruntime); `test` needs everything (requirements.lock: torch, playwright, pytest too). A full install
  * serves `start` as well, so `npm start` after `npm test` installs nothing.
  */
-function ensurePython({ full }) {
+async function ensurePython({ full }) {
   const serveLock = join(ROOT, 'requirements-serve.lock');
   const fullLock = join(ROOT, 'requirements.lock');
   const pyproject = join(ROOT, 'pyproject.toml');
@@ -125,7 +157,8 @@ function ensurePython({ full }) {
   const healthy = existsSync(EXPRGEN) && pythonWorks(VENV_PYTHON);
   if (healthy && (stampMatches(VENV, stamps.full) || (!full && stampMatches(VENV, stamps.serve)))) return;
   const lock = full ? fullLock : serveLock;
-  const done = begin(`installing the Python environment in .venv (uv pip install -r ${relative(ROOT, lock)}, then the project)`);
+  const done = begin('python', `installing the Python environment in .venv (uv pip install -r ${relative(ROOT, lock)}, then the project)`);
+  const { output } = done;
   if (!pythonWorks(VENV_PYTHON)) {
     const python = process.env.PYTHON || 'python3';
     const fix = 'Install Python 3.11 or newer with its venv module (Debian: apt-get install -y python3 python3-venv), '
@@ -134,30 +167,31 @@ function ensurePython({ full }) {
     if (version.error || version.stdout.trim() !== 'True') {
       throw new SetupError(`${python} is missing or older than 3.11. ${fix}`);
     }
-    must(python, ['-m', 'venv', VENV], { fix });
+    await must(python, ['-m', 'venv', VENV], { fix, output });
   }
   const fix = `Check the network to PyPI and ${relative(ROOT, lock)}; delete .venv to start over.`;
   // uv's cache is usually on another file system than .venv: it copies, and says so unless told to.
   const env = { PIP_DISABLE_PIP_VERSION_CHECK: '1', UV_LINK_MODE: 'copy' };
-  must(VENV_PYTHON, ['-m', 'pip', 'install', '--quiet', UV], { env, fix });
+  await must(VENV_PYTHON, ['-m', 'pip', 'install', '--quiet', UV], { env, fix, output });
   const uv = [VENV_PYTHON, '-m', 'uv', 'pip', 'install', '--python', VENV_PYTHON];
-  must(uv[0], [...uv.slice(1), '-r', lock], { env, fix });
-  must(uv[0], [...uv.slice(1), '--no-deps', '-e', ROOT], { env, fix });
+  await must(uv[0], [...uv.slice(1), '-r', lock], { env, fix, output });
+  await must(uv[0], [...uv.slice(1), '--no-deps', '-e', ROOT], { env, fix, output });
   writeStamp(VENV, full ? stamps.full : stamps.serve);
   done();
 }
 
-function ensureNodeModules() {
+async function ensureNodeModules() {
   const lock = join(ROOT, 'package-lock.json');
   const hash = hashFiles([lock]);
   if (existsSync(NODE_MODULES) && stampMatches(NODE_MODULES, hash)) return;
   const hasLock = existsSync(lock);
-  const done = begin(`installing npm packages (npm ${hasLock ? 'ci' : 'install'})`);
+  const done = begin('npm', `installing npm packages (npm ${hasLock ? 'ci' : 'install'})`);
   const npm = process.env.npm_execpath && process.env.npm_execpath.endsWith('.js')
     ? [process.execPath, process.env.npm_execpath]
     : ['npm'];
-  must(npm[0], [...npm.slice(1), hasLock ? 'ci' : 'install', '--no-audit', '--no-fund'], {
+  await must(npm[0], [...npm.slice(1), hasLock ? 'ci' : 'install', '--no-audit', '--no-fund'], {
     env: { PLAYWRIGHT_SKIP_BROWSER_DOWNLOAD: '1' },
+    output: done.output,
     fix: 'Check the network to the npm registry and package-lock.json (npm install updates it); '
       + 'delete node_modules to start over.',
   });
@@ -165,17 +199,18 @@ function ensureNodeModules() {
   done();
 }
 
-function ensureWebBuild() {
+async function ensureWebBuild() {
   if (!existsSync(VITE_CONFIG)) {
     log('no web/vite.config.js yet: skipping the web build (the server answers / with 503 until it exists).');
     return;
   }
   const hash = hashFiles([...filesUnder(WEB, [WEB_DIST, join(WEB, 'node_modules')]), join(ROOT, 'package-lock.json')]);
   if (existsSync(join(WEB_DIST, 'index.html')) && stampMatches(WEB_DIST, hash)) return;
-  const done = begin('building the web app and the widget into web/dist (vite build)');
+  const done = begin('web-build', 'building the web app and the widget into web/dist (vite build)');
   for (const config of [VITE_CONFIG, VITE_WIDGET_CONFIG]) {
-    must(join(NODE_MODULES, '.bin', 'vite'), ['build', '--config', config], {
-      fix: `Fix the build error above (web/ sources or ${relative(ROOT, config)}); delete node_modules if vite is broken.`,
+    await must(join(NODE_MODULES, '.bin', 'vite'), ['build', '--config', config], {
+      output: done.output,
+      fix: `Fix the build error it shows (web/ sources or ${relative(ROOT, config)}); delete node_modules if vite is broken.`,
     });
   }
   if (!existsSync(WEB_DIST)) {
@@ -196,7 +231,7 @@ function ensureEncodedModels() {
   const files = filesUnder(MODELS, []).filter((file) => isCompressible(file));
   const hash = hashFiles(files);
   if (stampMatches(MODELS_ENCODED, hash)) return;
-  const done = begin(`compressing models/ into ${relative(ROOT, MODELS_ENCODED)} (brotli and gzip, by content hash)`);
+  log(`compressing models/ into ${relative(ROOT, MODELS_ENCODED)} (brotli and gzip, by content hash)...`);
   mkdirSync(MODELS_ENCODED, { recursive: true });
   const wanted = new Set([STAMP]);
   for (const file of files) {
@@ -208,26 +243,29 @@ function ensureEncodedModels() {
     if (!wanted.has(name)) rmSync(join(MODELS_ENCODED, name), { force: true });
   }
   writeStamp(MODELS_ENCODED, hash);
-  done();
 }
 
 /**
- * Make sure a Debian package is installed (apt-get, as root), judged by a path it provides. `apt-get update`
- * runs once per set-up, before the first install.
+ * Make sure Debian's packages are installed (apt-get, as root), each judged by a path it provides:
+ * `{ package: [path, purpose] }`. One `apt-get update`, then one install of those missing.
  */
-let aptUpdated = false;
-function ensureDebianPackage(pkg, path, purpose) {
-  if (existsSync(path)) return;
-  const done = begin(`installing Debian's ${pkg} (apt-get install -y ${pkg}) ${purpose}`);
-  const fix = `Install it by hand (as root: apt-get update && apt-get install -y ${pkg}) so that ${path} exists.`;
+async function ensureDebianPackages(wanted) {
+  const missing = Object.entries(wanted).filter(([, [path]]) => !existsSync(path));
+  if (missing.length === 0) return;
+  const names = missing.map(([pkg]) => pkg).join(' ');
+  const paths = (entries) => entries.map(([, [path]]) => path).join(' and ');
+  const exist = (entries) => `${paths(entries)} ${entries.length > 1 ? 'exist' : 'exists'}`;
+  const fix = `Install by hand (as root: apt-get update && apt-get install -y ${names}) so that ${exist(missing)}.`;
   if (typeof process.getuid === 'function' && process.getuid() !== 0) {
-    throw new SetupError(`${path} is missing and installing it needs root. ${fix}`);
+    throw new SetupError(`${paths(missing)} missing, and installing it needs root. ${fix}`);
   }
+  const purposes = missing.map(([pkg, [, purpose]]) => `${pkg} ${purpose}`).join('; ');
+  const done = begin('debian', `installing Debian's packages (apt-get install -y ${names}): ${purposes}`);
   const env = { DEBIAN_FRONTEND: 'noninteractive' };
-  if (!aptUpdated) must('apt-get', ['update'], { env, fix });
-  aptUpdated = true;
-  must('apt-get', ['install', '-y', pkg], { env, fix });
-  if (!existsSync(path)) throw new SetupError(`apt-get installed ${pkg} but ${path} is missing. ${fix}`);
+  await must('apt-get', ['update'], { env, fix, output: done.output });
+  await must('apt-get', ['install', '-y', ...missing.map(([pkg]) => pkg)], { env, fix, output: done.output });
+  const still = missing.filter(([, [path]]) => !existsSync(path));
+  if (still.length > 0) throw new SetupError(`apt-get installed ${names} but not ${paths(still)}. ${fix}`);
   done();
 }
 
@@ -238,22 +276,30 @@ function checkNode() {
   }
 }
 
-function install({ forTests }) {
+/**
+ * Every install step, side by side where they do not wait on each other: most of their time is the
+ * network's (PyPI, npm, Debian), not the cores'. Each goes on when another fails; the first failure is thrown
+ * once all have ended, so a rerun finds the others' work done.
+ */
+async function install({ forTests }) {
   checkNode();
-  ensurePython({ full: forTests });
-  ensureNodeModules();
-  ensureWebBuild();
   ensureEncodedModels();
+  const steps = [ensurePython({ full: forTests }), ensureNodeModules().then(ensureWebBuild)];
   if (forTests) {
-    ensureDebianPackage('chromium', CHROMIUM, 'for the browser tests');
-    ensureDebianPackage('postgresql', POSTGRESQL, 'for the API tests, which start their own server');
+    steps.push(ensureDebianPackages({
+      chromium: [CHROMIUM, 'for the browser tests'],
+      postgresql: [POSTGRESQL, 'for the API tests, which start their own server'],
+    }));
   }
+  const failed = (await Promise.allSettled(steps)).filter((result) => result.status === 'rejected');
+  for (const { reason } of failed.slice(1)) console.error(`[setup] ${reason.message}`);
+  if (failed.length > 0) throw failed[0].reason;
 }
 
 // ---- commands
 
-function start() {
-  install({ forTests: false });
+async function start() {
+  await install({ forTests: false });
   log(`starting the server: .venv/bin/exprgen serve (HOST=${process.env.HOST ?? '127.0.0.1'}, `
     + `PORT=${process.env.PORT ?? '8000'})`);
   const server = spawn(EXPRGEN, ['serve'], { cwd: ROOT, stdio: 'inherit' });
@@ -280,8 +326,8 @@ function testFiles(folder, pattern) {
   return filesUnder(folder, []).filter((file) => pattern.test(file));
 }
 
-function test() {
-  install({ forTests: true });
+async function test() {
+  await install({ forTests: true });
   const suites = [
     {
       name: 'python (pytest)',
@@ -314,7 +360,7 @@ function test() {
       console.error(`[setup] ${suite.empty}: nothing to run`);
       status = 1;
     } else {
-      status = run(suite.command, suite.args);
+      status = await run(suite.command, suite.args);
     }
     results.push({ ...suite, status, seconds: (Date.now() - started) / 1000 });
   }
@@ -330,8 +376,8 @@ function test() {
 
 const command = process.argv[2];
 try {
-  if (command === 'start') start();
-  else if (command === 'test') test();
+  if (command === 'start') await start();
+  else if (command === 'test') await test();
   else {
     console.error('usage: node scripts/setup.mjs start|test');
     process.exitCode = 2;
