@@ -1,6 +1,7 @@
 // What the first visit costs on the wire: the viewer opened fresh (an empty cache) in Chromium, a photo handed
 // to it as soon as its photo panel exists, and every response counted until the network is quiet: the bytes
-// as sent (CDP's encodedDataLength: headers and body, compressed where the server compressed), by file type
+// as sent (Playwright's request sizes: headers and body, compressed where the server compressed; the page's
+// requests and its networks' worker's), by file type
 // and in all, those sent before the first rigs, the milliseconds from navigation to the first rigs (the
 // photo panel's first `transfer` event), and every URL fetched more than once, with its statuses. Twice: once
 // with `Accept-Encoding: identity` (as before the server compressed) and once with Chromium's own header.
@@ -30,33 +31,33 @@ const megabytes = (bytes) => `${(bytes / 1e6).toFixed(2)} MB`;
  * bytes on the wire, when it finished, in the page's milliseconds) and when the first rigs came.
  */
 async function visit(browser, origin, photo, acceptEncoding) {
-  const context = await browser.newContext();
+  // Playwright's network events, not a CDP session of the page's: they include the networks' worker's
+  // requests (a dedicated worker is a CDP target of its own), and its extra headers reach the worker too.
+  const context = await browser.newContext(acceptEncoding ? { extraHTTPHeaders: { 'Accept-Encoding': acceptEncoding } } : {});
   const page = await context.newPage();
-  const cdp = await context.newCDPSession(page);
-  await cdp.send('Network.enable');
-  if (acceptEncoding) await cdp.send('Network.setExtraHTTPHeaders', { headers: { 'Accept-Encoding': acceptEncoding } });
   const requests = new Map();
   let lastActivity = Date.now();
-  cdp.on('Network.requestWillBeSent', ({ requestId, request }) => {
-    requests.set(requestId, { url: request.url, status: null, coding: 'identity', bytes: 0, done: false });
+  page.on('request', (request) => {
+    requests.set(request, { url: request.url(), status: null, coding: 'identity', bytes: 0, done: false });
     lastActivity = Date.now();
   });
-  cdp.on('Network.responseReceived', ({ requestId, response }) => {
-    const entry = requests.get(requestId);
+  page.on('response', async (response) => {
+    const entry = requests.get(response.request());
     if (!entry) return;
-    entry.status = response.status;
-    entry.fromCache = response.fromDiskCache || response.fromMemoryCache;
-    const coding = Object.entries(response.headers).find(([name]) => name.toLowerCase() === 'content-encoding');
-    if (coding) entry.coding = coding[1];
+    entry.status = response.status();
+    entry.fromCache = response.status() === 304;
+    entry.coding = (await response.allHeaders())['content-encoding'] ?? 'identity';
   });
-  cdp.on('Network.loadingFinished', ({ requestId, encodedDataLength }) => {
-    const entry = requests.get(requestId);
+  const finish = async (request) => {
+    const entry = requests.get(request);
     if (!entry) return;
-    entry.bytes = encodedDataLength;
+    const sizes = await request.sizes().catch(() => null);
+    entry.bytes = sizes ? sizes.responseHeadersSize + sizes.responseBodySize : 0;
     entry.done = true;
     entry.finishedAt = Date.now();
     lastActivity = Date.now();
-  });
+  };
+  page.on('requestfinished', finish);
   const navigated = Date.now();
   await page.goto(`${origin}/${query}`, { waitUntil: 'commit' });
   await page.waitForFunction(() => window.exprgenViewer?.photos, null, { timeout: 120_000 });

@@ -42,6 +42,13 @@ export default defineConfig({
   // renderer's fake origin).
   base: './',
   plugins: [serveModels(), onnxRuntimePlugin(), manifestValidatorPlugin(), precompressPlugin()],
+  // The networks' worker: one self-contained ES module (a page of another origin starts the widget's from a
+  // blob: URL, where no relative import resolves).
+  worker: {
+    format: 'es',
+    plugins: () => [onnxRuntimePlugin({ files: false }), manifestValidatorPlugin()],
+    rolldownOptions: { output: { codeSplitting: false } },
+  },
   build: {
     outDir: resolve(webDir, 'dist'),
     emptyOutDir: true,

@@ -17,7 +17,16 @@ const webDir = fileURLToPath(new URL('.', import.meta.url));
 export default defineConfig({
   root: webDir,
   publicDir: false,
+  // Relative asset URLs (the networks' worker script): found beside the widget's own, whatever page loads it.
+  base: './',
   plugins: [onnxRuntimePlugin(), manifestValidatorPlugin(), precompressPlugin()],
+  // The networks' worker: one self-contained ES module (a page of another origin starts the widget's from a
+  // blob: URL, where no relative import resolves).
+  worker: {
+    format: 'es',
+    plugins: () => [onnxRuntimePlugin({ files: false }), manifestValidatorPlugin()],
+    rolldownOptions: { output: { codeSplitting: false } },
+  },
   build: {
     outDir: resolve(webDir, 'dist', 'embed'),
     emptyOutDir: true,

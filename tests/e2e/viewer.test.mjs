@@ -59,6 +59,12 @@ async function openViewer(query = '', { route } = {}) {
 
 const panel = (page, key) => page.locator(`.character-panel[data-character="${key}"]`);
 
+/** In a page or a worker: the URLs it fetched (Resource Timing, each context its own). */
+const resourceNames = () => performance.getEntriesByType('resource').map((entry) => entry.name);
+
+/** The networks' and onnxruntime's files among fetched URLs, as sorted paths. */
+const networkFiles = (urls) => urls.filter((url) => /\.onnx$|\/ort-wasm/.test(url)).map((url) => new URL(url).pathname).sort();
+
 /** Waits until the panel has drawn whatever was asked of it (two animation frames). */
 function settle(page) {
   return page.evaluate(() => new Promise((resolve) => requestAnimationFrame(() => requestAnimationFrame(resolve))));
@@ -688,6 +694,11 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
       }
     }
     await slide('1');
+    // The networks answer from their worker: the rig changes once the transfer comes back, not at the slide.
+    await page.waitForFunction((before) => {
+      const rig = window.exprgenViewer.panels.get('mira').model.getRig();
+      return Object.keys(rig).some((name) => Math.abs(rig[name] - before[name]) > 1e-3);
+    }, bolderShown.mira, { timeout: LOAD_TIMEOUT_MS });
     await settled();
     for (const [name, value] of Object.entries(twoFaces.rigs.mira)) {
       assert.ok(Math.abs((await miraRig())[name] - value) < 2e-3, `mira.${name} back at 1`);
@@ -724,6 +735,26 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
       assert.ok(Math.abs(mira[name] - value) < 2e-3, `mira.${name}: ${mira[name]} in the page, ${value} from exprgen transfer`);
     }
     assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 0);
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
+});
+
+describe('viewer page, its networks', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  test('run in a worker: the page fetches and runs none of them, the worker each once', async () => {
+    const page = await openViewer('?characters=finn');
+    await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));
+    await page.waitForFunction(() => window.exprgenViewer.photos.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    // A pose read as "Reads as": the SCNN, in the same worker.
+    await panel(page, 'finn').locator('button[data-pose="anger-1"]').click();
+    await page.waitForFunction(() => document.querySelector('.reading')?.dataset.expression, null, { timeout: LOAD_TIMEOUT_MS });
+    assert.deepEqual(networkFiles(await page.evaluate(resourceNames)), []);
+    const workers = page.workers();
+    assert.equal(workers.length, 1, 'one worker for the networks');
+    assert.deepEqual(networkFiles(await workers[0].evaluate(resourceNames)), [
+      '/models/face_detection_short_range.onnx', '/models/face_landmark.onnx', '/models/scnn.onnx', '/models/transfer.onnx',
+      '/ort/ort-wasm-simd-threaded.mjs', '/ort/ort-wasm-simd-threaded.wasm',
+    ]);
     assert.deepEqual(page.errors, []);
     await page.close();
   });
@@ -1383,8 +1414,17 @@ describe('embeddable widget, <exprgen-character>, on another origin', { timeout:
     assertNear(first.detail.expression, oneFace.expression, 'expression');
     assert.equal(first.detail.face.count, 1);
     assertNear(await rigOf(page, 'finn'), oneFace.rigs.finn, 'shown rig');
-    // onnxruntime's WebAssembly came from the ExprGen server beside the widget, as a file of its own.
+    // onnxruntime's WebAssembly came from the ExprGen server beside the widget, as a file of its own, to the
+    // networks' worker (started from a blob: URL, as a page of another origin must): the page itself has none.
     assert.ok(requests.includes(`${origin}/embed/ort/ort-wasm-simd-threaded.wasm`), requests.join('\n'));
+    assert.deepEqual(networkFiles(await page.evaluate(resourceNames)), []);
+    const workers = page.workers();
+    assert.equal(workers.length, 1, 'one worker for the networks');
+    assert.match(workers[0].url(), /^blob:/);
+    assert.deepEqual(networkFiles(await workers[0].evaluate(resourceNames)), [
+      '/embed/ort/ort-wasm-simd-threaded.mjs', '/embed/ort/ort-wasm-simd-threaded.wasm',
+      '/models/face_detection_short_range.onnx', '/models/face_landmark.onnx', '/models/transfer.onnx',
+    ]);
 
     // The visitor's own picture, through the widget's button: two faces, the larger is followed.
     const picker = page.locator('#finn').locator('.photo-input');

@@ -22,10 +22,8 @@ function fakeNetworks({ hold = null, fail = null } = {}) {
         rigs: { mira: { smile: image.data[0] / 255 * expressiveness } },
       };
     },
-    transfer: {
-      async transfer(crop, landmarks, { expressiveness }) {
-        return { rigs: { mira: { smile: expressiveness, from: `${crop}+${landmarks}` } } };
-      },
+    async transfer({ crop, landmarks }, { expressiveness }) {
+      return { rigs: { mira: { smile: expressiveness, from: `${crop}+${landmarks}` } } };
     },
   };
   return { photos, calls, networks: async () => photos };

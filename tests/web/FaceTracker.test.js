@@ -70,4 +70,27 @@ describe('FaceTracker', () => {
     expect(() => new FaceTracker({ minPresence: 1 })).toThrow('minPresence must be in [0, 1)');
     expect(new FaceTracker().options).toEqual({ redetectEvery: 30, minPresence: 0.5 });
   });
+
+  it('follows a snapshot elsewhere (a worker) and adopts its track back, unless reset meanwhile', () => {
+    const tracker = new FaceTracker({ redetectEvery: 5 });
+    tracker.detected(detection, landmarks(), 2);
+    const from = structuredClone(tracker.snapshot());
+    const elsewhere = FaceTracker.fromSnapshot(from);
+    expect(elsewhere.options).toEqual({ redetectEvery: 5, minPresence: 0.5 });
+    expect(elsewhere.faces).toBe(2);
+    const moved = elsewhere.tracked(landmarks(([x, y]) => [x + 10, y]), 0.99);
+    expect(tracker.adopt(structuredClone(elsewhere.snapshot()), from)).toBe(true);
+    expect(tracker.region().box).toEqual(moved.box);
+    expect(tracker.faces).toBe(2);
+
+    // A new source reset the track while a frame was read: the reset stands.
+    const next = structuredClone(tracker.snapshot());
+    const worker = FaceTracker.fromSnapshot(next);
+    worker.tracked(landmarks(([x, y]) => [x + 20, y]), 0.99);
+    tracker.reset();
+    expect(tracker.adopt(structuredClone(worker.snapshot()), next)).toBe(false);
+    expect(tracker.region()).toBe(null);
+    // So does a snapshot older than the last adopted one.
+    expect(tracker.adopt(structuredClone(worker.snapshot()), from)).toBe(false);
+  });
 });

@@ -20,9 +20,13 @@ const contentTypes = { '.mjs': 'text/javascript', '.wasm': 'application/wasm' };
  * WebAssembly is compiled while it streams in, and cached apart from the scripts. Node (vitest) resolves
  * its own build.
  *
+ * The networks run in a Web Worker (web/src/transfer/worker.js), whose bundle is built apart: its build takes
+ * this plugin with `{files: false}` (the variant, not a second copy of the files).
+ *
+ * @param {{files?: boolean}} [options] - `files` (default true): write `ort/` (and serve it in dev mode).
  * @returns {import('vite').Plugin}
  */
-export function onnxRuntimePlugin() {
+export function onnxRuntimePlugin({ files = true } = {}) {
   return {
     name: 'exprgen-onnxruntime',
     config: () => ({
@@ -32,6 +36,7 @@ export function onnxRuntimePlugin() {
       },
     }),
     configureServer(server) {
+      if (!files) return;
       server.middlewares.use('/ort', (request, response, next) => {
         const file = ONNX_RUNTIME_FILES.find((name) => new URL(request.url, 'http://dev').pathname === `/${name}`);
         if (!file) {
@@ -43,6 +48,7 @@ export function onnxRuntimePlugin() {
       });
     },
     generateBundle() {
+      if (!files) return;
       for (const file of ONNX_RUNTIME_FILES) {
         this.emitFile({ type: 'asset', fileName: `ort/${file}`, source: readFileSync(resolve(onnxRuntimeDir, file)) });
       }

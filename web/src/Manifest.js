@@ -67,6 +67,13 @@ export class Manifest {
     this.url = url;
 
     /**
+     * The manifest's format version.
+     *
+     * @type {number}
+     */
+    this.version = json.version;
+
+    /**
      * The expression classes, in their canonical order.
      *
      * @type {string[]}
@@ -99,6 +106,16 @@ export class Manifest {
      * @type {Object[]}
      */
     this.networks = networks;
+  }
+
+  /**
+   * The manifest as JSON again, for `new Manifest(json, url)` elsewhere (a worker: no second fetch).
+   *
+   * @returns {{version: number, classes: string[], characters: Object[], networks: Object[]}}
+   */
+  toJSON() {
+    const { version, classes, characters, networks } = this;
+    return { version, classes, characters, networks };
   }
 
   /**

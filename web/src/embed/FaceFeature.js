@@ -338,7 +338,7 @@ export const FaceFeature = (Base) => class extends Base {
   /** The `expressiveness` attribute, checked against the networks' range. */
   #expressivenessFor(photos) {
     const value = this.expressiveness;
-    const [low, high] = photos.transfer.expressivenessRange;
+    const [low, high] = photos.expressivenessRange;
     if (!(Number.isFinite(value) && value >= low && value <= high)) {
       throw new Error(`exprgen-character: expressiveness must be a number from ${low} to ${high} (1 is the trained `
         + `strength), not ${JSON.stringify(this.getAttribute('expressiveness'))}`);

@@ -6,12 +6,17 @@ import { VideoFile } from './VideoFile.js';
 
 /**
  * @typedef {Object} FaceFollowerOptions
- * @property {function(): Promise<import('../transfer/PhotoTransfer.js').PhotoTransfer>} networks - Where the
- *   face and transfer networks come from; asked at every picture or frame (the owner caches them, and may
- *   load them again after a failure).
- * @property {function(import('../transfer/PhotoTransfer.js').PhotoTransfer): number} [expressiveness] - How
- *   strongly the characters show the face's expression, asked at every picture or frame with the networks it
- *   is for (their range); default: always 1, the trained strength. What it throws fails that read.
+ * @property {function(): Promise<Networks>} networks - Where the face and transfer networks come from; asked at
+ *   every picture or frame (the owner caches them, and may load them again after a failure).
+ * @property {function(Networks): number} [expressiveness] - How strongly the characters show the face's
+ *   expression, asked at every picture or frame with the networks it is for (their `expressivenessRange`);
+ *   default: always 1, the trained strength. What it throws fails that read.
+ */
+
+/**
+ * @typedef {import('../transfer/WorkerPhotoTransfer.js').WorkerPhotoTransfer
+ *   |import('../transfer/PhotoTransfer.js').PhotoTransfer} Networks
+ *   The pages' WorkerPhotoTransfer (the networks in a worker), or a PhotoTransfer: the same methods.
  */
 
 /**
@@ -60,7 +65,8 @@ export class FaceFollower extends EventTarget {
   constructor({ networks, expressiveness = () => 1 } = {}) {
     super();
     if (typeof networks !== 'function') {
-      throw new Error('FaceFollower: give `networks`, a function that resolves to the PhotoTransfer to read with');
+      throw new Error('FaceFollower: give `networks`, a function that resolves to the networks to read with '
+        + '(WorkerPhotoTransfer)');
     }
     this.#networks = networks;
     this.#expressiveness = expressiveness;
@@ -112,8 +118,7 @@ export class FaceFollower extends EventTarget {
   async transferAgain(reading) {
     return this.#unlessSuperseded(this.#token, null, async () => {
       const photos = await this.#networks();
-      const { rigs } = await photos.transfer.transfer(reading.face.crop, reading.face.landmarks,
-        { expressiveness: this.#expressiveness(photos) });
+      const { rigs } = await photos.transfer(reading.face, { expressiveness: this.#expressiveness(photos) });
       return rigs;
     });
   }

@@ -33,6 +33,10 @@ const DEFAULTS = { redetectEvery: 30, minPresence: 0.5 };
  * const next = tracker.tracked(landmarks);   // this frame's detection, and the next frame's region
  * tracker.reset();                           // a new video or camera
  * ```
+ *
+ * A read in a worker (WorkerPhotoTransfer) follows a copy of the track: snapshot() is the track as plain data,
+ * FaceTracker.fromSnapshot() the worker's tracker of it, and adopt() takes back the worker's track unless this
+ * one changed meanwhile (a new source reset it while the frame was read).
  */
 export class FaceTracker {
   /**
@@ -53,12 +57,27 @@ export class FaceTracker {
     this.options = settings;
   }
 
+  /**
+   * A worker's tracker of a snapshot: the same options and track.
+   *
+   * @param {FaceTrackerSnapshot} snapshot - What snapshot() gave (structured-cloned).
+   * @returns {FaceTracker}
+   * @throws {Error} `FaceTracker: ...` for a snapshot's options out of range.
+   */
+  static fromSnapshot(snapshot) {
+    const tracker = new FaceTracker(snapshot.options);
+    tracker.#take(snapshot);
+    return tracker;
+  }
+
   /** The detection the detector gave, and the rigid landmarks it was found with. */
   #anchor = null;
   /** The last frame's detection, moved with its landmarks: the next frame's region. */
   #current = null;
   #framesTracked = 0;
   #faces = 0;
+  /** How many times the track changed: a snapshot taken at another count is of an older track. */
+  #changes = 0;
 
   /**
    * How many faces the detector saw when it last ran (the track follows the largest); 0 without a track.
@@ -90,6 +109,7 @@ export class FaceTracker {
    * @returns {import('./BlazeFace.js').Detection} `detection` itself.
    */
   detected(detection, landmarks, faces = 1) {
+    this.#changes += 1;
     this.#faces = faces;
     this.#anchor = { detection, points: rigidPoints(landmarks) };
     this.#current = detection;
@@ -112,6 +132,7 @@ export class FaceTracker {
       this.reset();
       return null;
     }
+    this.#changes += 1;
     this.#framesTracked += 1;
     this.#current = moveDetection(this.#anchor.detection, similarityMatrix(this.#anchor.points, rigidPoints(landmarks)));
     return this.#current;
@@ -119,12 +140,62 @@ export class FaceTracker {
 
   /** Ends the track: the next frame runs the detector (a new camera or video, or no face found). */
   reset() {
+    this.#changes += 1;
     this.#anchor = null;
     this.#current = null;
     this.#framesTracked = 0;
     this.#faces = 0;
   }
+
+  /**
+   * The track as plain data, for a worker to follow it from (FaceTracker.fromSnapshot) and hand back (adopt()).
+   *
+   * @returns {FaceTrackerSnapshot}
+   */
+  snapshot() {
+    return {
+      options: { ...this.options },
+      anchor: this.#anchor,
+      current: this.#current,
+      framesTracked: this.#framesTracked,
+      faces: this.#faces,
+      changes: this.#changes,
+    };
+  }
+
+  /**
+   * Takes the track a worker followed from a snapshot of this tracker, unless this one changed since that
+   * snapshot (reset() for a new source while the worker read the frame: the reset stands).
+   *
+   * @param {FaceTrackerSnapshot} moved - The worker's tracker's snapshot() after the frame.
+   * @param {FaceTrackerSnapshot} from - This tracker's snapshot() the worker started from.
+   * @returns {boolean} Whether the track was taken.
+   */
+  adopt(moved, from) {
+    if (from.changes !== this.#changes) return false;
+    this.#take(moved);
+    this.#changes = from.changes + 1;
+    return true;
+  }
+
+  #take({ anchor, current, framesTracked, faces }) {
+    this.#anchor = anchor;
+    this.#current = current;
+    this.#framesTracked = framesTracked;
+    this.#faces = faces;
+  }
 }
+
+/**
+ * @typedef {Object} FaceTrackerSnapshot
+ * @property {Required<FaceTrackerOptions>} options
+ * @property {?{detection: import('./BlazeFace.js').Detection, points: number[][]}} anchor - The detector's
+ *   detection the track started from, and its rigid landmarks.
+ * @property {?import('./BlazeFace.js').Detection} current - The next frame's region.
+ * @property {number} framesTracked - Frames tracked since the detector ran.
+ * @property {number} faces - How many faces the detector saw.
+ * @property {number} changes - How many times the tracker's track had changed when the snapshot was taken.
+ */
 
 function rigidPoints(landmarks) {
   return RIGID_LANDMARKS.map((index) => [landmarks[index][0], landmarks[index][1]]);

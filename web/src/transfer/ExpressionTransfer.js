@@ -4,6 +4,9 @@ import { alignedCrop, cropMatrix, equalizeHistogram } from '../face/align.js';
 import { FEATURES, geometricFeatures } from '../face/geometry.js';
 import { Manifest } from '../Manifest.js';
 
+// Where Node's scripts (benchmarks/rig_smoothing.mjs) have imported it from.
+export { mostLikely } from './mostLikely.js';
+
 /**
  * @typedef {Object} ExpressionTransferOptions
  * @property {Manifest|Object|null} [manifest=null] - The manifest, or its parsed JSON; null: fetched from
@@ -25,16 +28,6 @@ import { Manifest } from '../Manifest.js';
  * @typedef {Object} Perception
  * @property {Object<string, number>} expression - Class to probability, in the manifest's class order.
  */
-
-/**
- * The most likely class of an expression and its probability (the first of a tie, in class order).
- *
- * @param {Object<string, number>} expression - Class to probability, as transfer() and perceive() give it.
- * @returns {[string, number]}
- */
-export function mostLikely(expression) {
-  return Object.entries(expression).reduce((best, entry) => (entry[1] > best[1] ? entry : best));
-}
 
 const DEFAULTS = {
   manifest: null,

@@ -5,8 +5,6 @@ import { ExpressionTransfer } from './ExpressionTransfer.js';
  * @typedef {Object} PhotoTransferOptions
  * @property {import('../Manifest.js').Manifest} manifest - A loaded manifest (Manifest.load()): it names the
  *   face networks' and the transfer networks' files, resolved against its URL.
- * @property {?ExpressionTransfer} [transfer=null] - Transfer networks to use (a page that also reads renders
- *   shares them); null: loaded from the manifest, and closed by close().
  */
 
 /**
@@ -17,17 +15,20 @@ import { ExpressionTransfer } from './ExpressionTransfer.js';
  */
 
 /**
- * A picture to the expression of its largest face and every character's rig for it, in the page: the face
- * pipeline (with landmarks) and then the transfer networks, as `exprgen transfer` runs them.
+ * A picture to the expression of its largest face and every character's rig for it: the face pipeline (with
+ * landmarks) and then the transfer networks, as `exprgen transfer` runs them; and the SCNN's readings of
+ * renders, on the same networks. The page runs it in a worker (WorkerPhotoTransfer, the same methods), so
+ * that its renders never wait on the networks; Node's tests run it as it is.
  *
  * ```js
  * const photos = await PhotoTransfer.create({ manifest });
  * const reading = await photos.read(file); // null: no face
  * animator.animateTo(reading.rigs.mira);
+ * const { rigs } = await photos.transfer(reading.face, { expressiveness: 1.5 }); // a slider moved
  * await photos.close();
  * ```
  *
- * onnxruntime-web is configured through `ort.env` by the page (threads, WASM paths).
+ * onnxruntime-web is configured through `ort.env` by whoever runs it (threads, WASM paths).
  */
 export class PhotoTransfer {
   /**
@@ -36,7 +37,7 @@ export class PhotoTransfer {
    * @throws {Error} `PhotoTransfer: ...` for bad options; the networks' own errors (`BlazeFace: ...`,
    *   `FaceMesh: ...`, `ExpressionTransfer: ...`, `Manifest: ...`) when one cannot be loaded.
    */
-  static async create({ manifest, transfer = null, ...rest } = {}) {
+  static async create({ manifest, ...rest } = {}) {
     const unknown = Object.keys(rest);
     if (unknown.length > 0) throw new Error(`PhotoTransfer: unknown option ${unknown.join(', ')}`);
     if (!manifest) throw new Error('PhotoTransfer: give the loaded manifest (Manifest.load())');
@@ -46,9 +47,8 @@ export class PhotoTransfer {
       landmarkModel: url('face-landmarker'),
       landmarks: true,
     });
-    if (transfer) return new PhotoTransfer(pipeline, transfer, false);
     try {
-      return new PhotoTransfer(pipeline, await ExpressionTransfer.create({ manifest }), true);
+      return new PhotoTransfer(pipeline, await ExpressionTransfer.create({ manifest }));
     } catch (error) {
       await pipeline.close();
       throw error;
@@ -60,17 +60,24 @@ export class PhotoTransfer {
    *
    * @param {FacePipeline} pipeline
    * @param {ExpressionTransfer} transfer
-   * @param {boolean} ownsTransfer - Whether close() closes the transfer networks too.
    */
-  constructor(pipeline, transfer, ownsTransfer) {
-    /** The transfer networks (for the characters they drive, say). @type {ExpressionTransfer} */
-    this.transfer = transfer;
+  constructor(pipeline, transfer) {
+    /** The manifest the networks are described by. @type {import('../Manifest.js').Manifest} */
+    this.manifest = transfer.manifest;
+    /** Side of the crop the transfer networks read (48). @type {number} */
+    this.cropSize = transfer.cropSize;
+    /**
+     * The expressiveness read() and transfer() take, `[lowest, highest]` (1 is the trained strength).
+     *
+     * @type {number[]}
+     */
+    this.expressivenessRange = transfer.expressivenessRange;
     this.#pipeline = pipeline;
-    this.#ownsTransfer = ownsTransfer;
+    this.#transfer = transfer;
   }
 
   #pipeline;
-  #ownsTransfer;
+  #transfer;
 
   /**
    * The largest face of a picture, its expression and every character's rig.
@@ -100,21 +107,57 @@ export class PhotoTransfer {
     return this.#transferFace(await this.#pipeline.detectForVideo(source, tracker), options);
   }
 
+  /**
+   * A face read before, transferred again (at another expressiveness, say).
+   *
+   * @param {{crop: import('../face/align.js').Crop, landmarks: number[][]}} face - A reading's `face`.
+   * @param {{expressiveness?: number}} [options] - As read() takes them.
+   * @returns {Promise<import('./ExpressionTransfer.js').Transfer>} Its expression and every character's rig.
+   * @throws {Error} `ExpressionTransfer: ...` for an expressiveness out of range, or after close().
+   */
+  async transfer(face, { expressiveness = 1 } = {}) {
+    return this.#transfer.transfer(face.crop, face.landmarks, { expressiveness });
+  }
+
+  /**
+   * How the SCNN reads a crop against a rest crop (ExpressionTransfer.perceive).
+   *
+   * @param {import('../face/align.js').Crop} crop
+   * @param {string|import('../face/align.js').Crop} rest
+   * @returns {Promise<import('./ExpressionTransfer.js').Perception>}
+   * @throws {Error} `ExpressionTransfer: ...`, as ExpressionTransfer.perceive() throws.
+   */
+  async perceive(crop, rest) {
+    return this.#transfer.perceive(crop, rest);
+  }
+
+  /**
+   * How the SCNN reads a render of a shipped character (ExpressionTransfer.perceiveRender).
+   *
+   * @param {import('../face/warp.js').RGBImage} render
+   * @param {string} character
+   * @returns {Promise<import('./ExpressionTransfer.js').Perception>}
+   * @throws {Error} `ExpressionTransfer: ...`, as ExpressionTransfer.perceiveRender() throws.
+   */
+  async perceiveRender(render, character) {
+    return this.#transfer.perceiveRender(render, character);
+  }
+
   /** A face's reading; the face's `timings` gain `transfer`, the milliseconds of the transfer network. */
-  async #transferFace(face, { expressiveness = 1 }) {
+  async #transferFace(face, options) {
     if (face === null) return null;
     const began = performance.now();
-    const { expression, rigs } = await this.transfer.transfer(face.crop, face.landmarks, { expressiveness });
+    const { expression, rigs } = await this.transfer(face, options);
     face.timings.transfer = performance.now() - began;
     return { face, expression, rigs };
   }
 
   /**
-   * Releases the face pipeline, and the transfer networks if create() loaded them; read() fails after this.
+   * Releases the networks; read() and the others fail after this.
    *
    * @returns {Promise<void>}
    */
   async close() {
-    await Promise.all([this.#pipeline.close(), this.#ownsTransfer ? this.transfer.close() : null]);
+    await Promise.all([this.#pipeline.close(), this.#transfer.close()]);
   }
 }

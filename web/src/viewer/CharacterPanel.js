@@ -1,6 +1,6 @@
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 import { CharacterView } from '../stage/CharacterView.js';
-import { mostLikely } from '../transfer/ExpressionTransfer.js';
+import { mostLikely } from '../transfer/mostLikely.js';
 import { KeyPoseButtons } from './KeyPoseButtons.js';
 import { RigSliders } from './RigSliders.js';
 

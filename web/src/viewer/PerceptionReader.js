@@ -1,5 +1,4 @@
 import { alignedCrop, cropMatrix } from '../face/align.js';
-import { FacePipeline } from '../face/FacePipeline.js';
 import { alignmentKeypoints } from '../face/geometry.js';
 import { RenderHarness } from '../render/RenderHarness.js';
 
@@ -16,33 +15,31 @@ const READING_INTERVAL_MS = 1000;
 /**
  * How a character's rig reads to the SCNN, the paper's check that an expression reads as intended: the rig
  * rendered as the SCNN's training images were (128x128, on the viewer's own stage, off screen), cropped and
- * read by ExpressionTransfer.perceiveRender. One off-screen WebGL context for the page; readings run one at
- * a time, in the order asked, at most one a second; a character's reading asked for while its last is still
+ * read by the SCNN (perceiveRender, in the networks' worker). One off-screen WebGL context for the page;
+ * readings run one at a time, in the order asked, at most one a second; a character's reading asked for while its last is still
  * waiting to start joins it, and both get the reading of the newer rig (the one the character shows now).
  *
  * ```js
- * const reader = new PerceptionReader(() => transferPromise);
+ * const reader = new PerceptionReader(() => networksPromise);
  * const { expression } = await reader.read('mira', rig);
  * reader.dispose();
  * ```
  */
 export class PerceptionReader {
   /**
-   * @param {function(): Promise<import('../transfer/ExpressionTransfer.js').ExpressionTransfer>} transfer -
+   * @param {function(): Promise<import('../transfer/WorkerPhotoTransfer.js').WorkerPhotoTransfer>} networks -
    *   Where the networks come from (the viewer's, shared with the photo panel), asked for at each reading.
    */
-  constructor(transfer) {
-    this.#transferNetworks = transfer;
+  constructor(networks) {
+    this.#networks = networks;
   }
 
-  #transferNetworks;
+  #networks;
   #harness = null;
   /** The character (a manifest name, or a file's key) on the harness. */
   #loaded = null;
   /** The loaded file's crop matrix and rest crop. */
   #fileCrop = null;
-  /** The face pipeline that places a user's character's crop, once one is read. */
-  #faces = null;
   #queue = Promise.resolve();
   /** Character to its reading that has not started yet: `{rig, reading}`. */
   #waiting = new Map();
@@ -61,8 +58,8 @@ export class PerceptionReader {
 
   /**
    * How a character of the user's own reads to the SCNN (the unseen-character path): its rest pose rendered,
-   * the face pipeline's face mesh on that render placing the crop (the eye corners, nose tip and mouth a
-   * manifest character's keypoints are made of, geometry.js's alignmentKeypoints; one crop for every rig,
+   * the face pipeline's face mesh on that render placing the crop (the networks' read() of it: the eye
+   * corners, nose tip and mouth a manifest character's keypoints are made of, geometry.js's alignmentKeypoints; one crop for every rig,
    * since the character does not move), and the rig's render read against the rest pose's crop. As
    * `exprgen evaluate avatars` reads the sample avatars.
    *
@@ -111,53 +108,47 @@ export class PerceptionReader {
     this.#harness?.dispose();
     this.#harness = null;
     this.#loaded = null;
-    this.#faces?.then((pipeline) => pipeline.close(), () => {});
-    this.#faces = null;
   }
 
   async #read(character, rig) {
-    const transfer = await this.#transferNetworks();
+    const networks = await this.#networks();
     this.#harness ??= new RenderHarness(document.createElement('canvas'));
     if (this.#loaded !== character) {
       this.#loaded = null;
-      await this.#harness.load(character, RENDER_SIZE, { manifest: transfer.manifest });
+      await this.#harness.load(character, RENDER_SIZE, { manifest: networks.manifest });
       this.#loaded = character;
     }
-    return transfer.perceiveRender(this.#render(rig).rgb, character);
+    return networks.perceiveRender(this.#render(rig).rgb, character);
   }
 
   async #readFile(file, rig) {
-    const transfer = await this.#transferNetworks();
+    const networks = await this.#networks();
     this.#harness ??= new RenderHarness(document.createElement('canvas'));
     if (this.#loaded !== file.key) {
       this.#loaded = null;
       await this.#harness.loadFile(file.bytes, RENDER_SIZE);
-      this.#fileCrop = await this.#restCrop(this.#render({}), file.title, transfer);
+      this.#fileCrop = await this.#restCrop(this.#render({}), file.title, networks);
       this.#loaded = file.key;
     }
     const { matrix, rest } = this.#fileCrop;
-    return transfer.perceive(alignedCrop(this.#render(rig).rgb, matrix, transfer.cropSize, true, false), rest);
+    return networks.perceive(alignedCrop(this.#render(rig).rgb, matrix, networks.cropSize, true, false), rest);
   }
 
-  /** The crop matrix and the rest crop of a character's rest render, from the face mesh on it. */
-  async #restCrop(render, title, transfer) {
-    const { manifest } = transfer;
-    this.#faces ??= FacePipeline.create({
-      detectorModel: manifest.fileUrl(manifest.network('face-detector')),
-      landmarkModel: manifest.fileUrl(manifest.network('face-landmarker')),
-      landmarks: true,
-      tiles: false,
-    });
-    this.#faces.catch(() => { this.#faces = null; });
-    const face = await (await this.#faces).detect(render.rgba);
+  /**
+   * The crop matrix and the rest crop of a character's rest render, from the face mesh on it (the networks'
+   * read(), once a file: the face pipeline the photos use, its transfer's answer unused).
+   */
+  async #restCrop(render, title, networks) {
+    const { manifest } = networks;
+    const face = (await networks.read(render.rgba))?.face ?? null;
     if (face === null) {
       throw new Error(`PerceptionReader: the face pipeline finds no face on ${title} at rest, so the SCNN has no `
         + 'crop to read; "Reads as" needs a face with eyes and a mouth where a person\'s are');
     }
     const { landmarks: named } = manifest.network('transfer').inputs.find((input) => input.landmarks);
     const points = Object.fromEntries(Object.entries(named).map(([name, index]) => [name, face.landmarks[index]]));
-    const matrix = cropMatrix(alignmentKeypoints(points), transfer.cropSize);
-    return { matrix, rest: alignedCrop(render.rgb, matrix, transfer.cropSize, true, false) };
+    const matrix = cropMatrix(alignmentKeypoints(points), networks.cropSize);
+    return { matrix, rest: alignedCrop(render.rgb, matrix, networks.cropSize, true, false) };
   }
 
   /** A rig of the character on the harness: its RGBA and RGB pixels, rows top first. */

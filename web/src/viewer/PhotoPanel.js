@@ -1,7 +1,6 @@
 import { FaceFollower } from '../face/FaceFollower.js';
 import { VideoFile } from '../face/VideoFile.js';
-import { mostLikely } from '../transfer/ExpressionTransfer.js';
-import { PhotoTransfer } from '../transfer/PhotoTransfer.js';
+import { mostLikely } from '../transfer/mostLikely.js';
 
 /** File name endings of the photos the panel opens (the browser decodes them; pixels.js reads them). */
 const PHOTO_ENDINGS = ['.jpg', '.jpeg', '.png', '.webp', '.gif', '.bmp', '.avif'];
@@ -40,9 +39,10 @@ const CAMERA_STOP = 'Stop the camera';
 
 /**
  * The user's face in the viewer, from a photo or live from the camera: finds the largest face, reads its
- * expression and gives every character's rig for it, all in the page (onnxruntime-web), so neither photo nor
- * video leaves the device. Shows the picture with the face's box, the aligned crop the networks read and the
- * expression's probabilities; a photo that cannot be read or has no face gets a message and leaves the
+ * expression and gives every character's rig for it, all in the page (onnxruntime-web, in the networks'
+ * worker: WorkerPhotoTransfer), so neither photo nor video leaves the device. Shows the picture with the
+ * face's box, the aligned crop the networks read and the expression's probabilities; a photo that cannot be
+ * read or has no face gets a message and leaves the
  * characters as they were. The camera reads one frame after another, as fast as the networks go; so does a
  * video file (a recorded performance), read through once, slowly, the video waiting while each frame is read.
  *
@@ -52,7 +52,7 @@ const CAMERA_STOP = 'Stop the camera';
  * element carries `data-state`: `empty`, `working`, `ready`, `live` (the camera or a video runs) or `error`.
  *
  * ```js
- * const photos = new PhotoPanel({ manifest });
+ * const photos = new PhotoPanel({ networks: () => networksPromise });
  * photos.addEventListener('transfer', ({ detail }) => panels.get('mira').animateTo(detail.rigs.mira));
  * photos.connect(toolbar);
  * await photos.open(file);
@@ -73,12 +73,11 @@ export class PhotoPanel extends EventTarget {
   }
 
   /**
-   * @param {{manifest: import('../Manifest.js').Manifest, transfer: function(): Promise<import(
-   *   '../transfer/ExpressionTransfer.js').ExpressionTransfer>}} options - The loaded manifest (it names the
-   *   face networks' files), and where the transfer networks come from (the viewer shares them; they are
-   *   asked for at the first photo, and again after a failure).
+   * @param {{networks: function(): Promise<import('../transfer/WorkerPhotoTransfer.js').WorkerPhotoTransfer>}}
+   *   options - Where the networks come from (the viewer's, shared with its readings; asked for at every
+   *   photo or frame, loaded at the first and again after a failure).
    */
-  constructor({ manifest, transfer }) {
+  constructor({ networks }) {
     super();
     /**
      * The panel's root element.
@@ -153,21 +152,17 @@ export class PhotoPanel extends EventTarget {
     figures.append(this.#caption, images);
 
     this.element.append(heading, sources, this.#message, figures);
-    this.#manifest = manifest;
-    this.#transferNetworks = transfer;
+    this.#follower = new FaceFollower({ networks, expressiveness: () => this.expressiveness });
     this.#setState('empty', '');
   }
 
-  #manifest;
-  #transferNetworks;
   #preview;
   #crop;
   #bars;
   #caption;
   #message;
-  #networks = null;
   #container = null;
-  #follower = new FaceFollower({ networks: () => this.#loadNetworks(), expressiveness: () => this.expressiveness });
+  #follower;
   /** The name of the video being read, for its frames' captions. */
   #videoName = '';
   #expressivenessValue;
@@ -268,19 +263,11 @@ export class PhotoPanel extends EventTarget {
   }
 
   /**
-   * Like {@link PhotoPanel#disconnect}, and releases the face pipeline (the transfer networks are the
-   * viewer's); open() fails after this.
-   *
-   * @returns {Promise<void>}
+   * Like {@link PhotoPanel#disconnect}; the panel reads nothing after this (the networks are the viewer's).
    */
-  async dispose() {
+  dispose() {
     this.disconnect();
     this.#follower.close();
-    const networks = this.#networks;
-    this.#networks = Promise.reject(new Error('PhotoPanel: open() after dispose()'));
-    this.#networks.catch(() => {});
-    const photos = await networks?.catch(() => null);
-    await photos?.close();
   }
 
   /**
@@ -396,19 +383,6 @@ export class PhotoPanel extends EventTarget {
     const { detail, reading } = this.#lastPhoto;
     const rigs = await this.#follower.transferAgain(reading);
     if (rigs !== null) this.dispatchEvent(new CustomEvent('transfer', { detail: { ...detail, rigs } }));
-  }
-
-  /** The networks, asked for at the first photo (the page does not pay for them until then). */
-  #loadNetworks() {
-    if (!this.#networks) {
-      const manifest = this.#manifest;
-      this.#networks = this.#transferNetworks().then((transfer) => PhotoTransfer.create({ manifest, transfer }));
-      // A network that failed to load is tried again with the next photo.
-      this.#networks.catch(() => {
-        this.#networks = null;
-      });
-    }
-    return this.#networks;
   }
 
   /** The photo (the ImageData readPixels gives for a file), scaled to fit the preview, with the face's box. */

@@ -3,7 +3,7 @@ import { Manifest } from '../Manifest.js';
 import { ArkitRig } from '../rigs/ArkitRig.js';
 import { CharacterModel } from '../stage/CharacterModel.js';
 import { VrmRig } from '../rigs/VrmRig.js';
-import { ExpressionTransfer } from '../transfer/ExpressionTransfer.js';
+import { WorkerPhotoTransfer } from '../transfer/WorkerPhotoTransfer.js';
 import { CharacterPanel } from './CharacterPanel.js';
 import { FileDrop } from './FileDrop.js';
 import { ModelFilePicker } from './ModelFilePicker.js';
@@ -33,10 +33,12 @@ const READING_DELAY_MS = 150;
  */
 export class ViewerApp {
   /**
-   * @param {{manifestUrl?: string, search?: string}} [options] - Where the manifest is, and the page's
-   *   query string (`characters=mira,finn` picks characters; default: all of them).
+   * @param {{manifestUrl?: string, search?: string, wasmPaths?: string|URL}} [options] - Where the manifest is,
+   *   the page's query string (`characters=mira,finn` picks characters; default: all of them), and where
+   *   onnxruntime's loader and WebAssembly are (default: `ort/` beside the page, where the app's build puts
+   *   them, web/vite.config.js).
    */
-  constructor({ manifestUrl = Manifest.DEFAULT_URL, search = '' } = {}) {
+  constructor({ manifestUrl = Manifest.DEFAULT_URL, search = '', wasmPaths = new URL('ort/', document.baseURI) } = {}) {
     /**
      * The panels by key: character name, or `file` for the user's file.
      *
@@ -73,6 +75,7 @@ export class ViewerApp {
     this.recorder = null;
 
     this.#manifestUrl = manifestUrl;
+    this.#wasmPaths = wasmPaths;
     this.#requested = new URLSearchParams(search)
       .get('characters')
       ?.split(',')
@@ -92,6 +95,7 @@ export class ViewerApp {
   }
 
   #manifestUrl;
+  #wasmPaths;
   #requested;
   #picker;
   #samples;
@@ -99,8 +103,9 @@ export class ViewerApp {
   #fileMessage = null;
   #photoArea = null;
   #grid = null;
-  #transfer = null;
-  #reader = new PerceptionReader(() => this.#transferNetworks());
+  /** The networks (a WorkerPhotoTransfer) as they load; null before the first picture or reading. */
+  #networks = null;
+  #reader = new PerceptionReader(() => this.#loadNetworks());
   #readingTimers = new Map();
   /**
    * The file panel, its file and bytes, and what drives it from the primary's rig: a VrmRig, an ArkitRig, or
@@ -240,7 +245,8 @@ export class ViewerApp {
   }
 
   /**
-   * Like {@link ViewerApp#disconnect}, and removes the page's elements and releases the photo's networks.
+   * Like {@link ViewerApp#disconnect}, and removes the page's elements and releases the networks (their worker
+   * ends).
    */
   dispose() {
     this.disconnect();
@@ -252,20 +258,25 @@ export class ViewerApp {
     this.photos?.dispose();
     this.photos = null;
     this.#reader.dispose();
-    this.#transfer?.then((transfer) => transfer.close(), () => {});
-    this.#transfer = null;
+    this.#networks?.then((networks) => networks.close(), () => {});
+    this.#networks = Promise.reject(new Error('ViewerApp: the networks were asked for after dispose()'));
+    this.#networks.catch(() => {});
     this.#grid?.parentElement?.remove();
   }
 
-  /** The transfer networks, shared by the photo panel and the readings; asked for again after a failure. */
-  #transferNetworks() {
-    if (!this.#transfer) {
-      this.#transfer = ExpressionTransfer.create({ manifest: this.manifest });
-      this.#transfer.catch(() => {
-        this.#transfer = null;
+  /**
+   * The networks, in their worker, shared by the photo panel and the readings: loaded at the first picture or
+   * reading (the page does not pay for them until then), and again after a failure.
+   */
+  #loadNetworks() {
+    if (!this.#networks) {
+      const loading = WorkerPhotoTransfer.create({ manifest: this.manifest, wasmPaths: this.#wasmPaths });
+      this.#networks = loading;
+      loading.catch(() => {
+        if (this.#networks === loading) this.#networks = null;
       });
     }
-    return this.#transfer;
+    return this.#networks;
   }
 
   /**
@@ -318,7 +329,7 @@ export class ViewerApp {
       );
       return;
     }
-    this.photos = new PhotoPanel({ manifest: this.manifest, transfer: () => this.#transferNetworks() });
+    this.photos = new PhotoPanel({ networks: () => this.#loadNetworks() });
     this.photos.addEventListener('transfer', this.#handleTransfer);
     this.photos.connect(this.#photoArea);
     this.recorder = new TakeRecorder({ manifest: this.manifest, photos: this.photos, file: () => this.#takeFile() });
