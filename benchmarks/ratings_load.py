@@ -11,7 +11,9 @@ For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/
    server believes from 127.0.0.1 here), send rater requests with random tokens, FLOOD_RATE a second in all
    (or as fast as they are answered, if slower); the latency printed is still the real raters' alone. The
    rate is fixed so that the clients' own CPU, which this machine's server shares, is the same whatever the
-   server answers.
+   server answers. `--flood-oversize N`: meanwhile N more clients, an address each too, post bodies over the
+   JSON cap (a declared 10 MB, of which they send the first 64 KiB, or chunked until refused), in turn a
+   session start and an answer with a random token, OVERSIZE_RATE a second in all.
 2. Crash: the same load; after KILL_AFTER seconds a process of the first server gets SIGKILL (--kill: its main
    process, then started again on the same port and database at once; one of its --workers, which uvicorn's
    supervisor replaces; or all of them, then started again). Raters retry requests that got no reply, with
@@ -21,7 +23,7 @@ Bounded: at most --raters raters (default 500) and --time-limit seconds per run 
     .venv/bin/python benchmarks/ratings_load.py [--raters 500] [--think 4] [--backends sqlite,postgresql]
         [--servers 2]  (server processes over one database, requests spread over them in turn)
         [--workers 2]  (each server is `exprgen serve --workers 2`)  [--kill main|worker|all]
-        [--phases load,crash]  [--flood-bad-tokens 32 [--flood-rate 300]]
+        [--phases load,crash]  [--flood-bad-tokens 32 [--flood-rate 300]]  [--flood-oversize 8 [--oversize-rate 50]]
 """
 
 import argparse
@@ -172,9 +174,9 @@ class Reply:
 
 class Load:
     def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float,
-                 flood_rate: float = 0.0) -> None:
+                 flood_rate: float = 0.0, oversize_rate: float = 0.0) -> None:
         self.bases, self.study_id, self.think, self.ramp, self.deadline = bases, study_id, think, ramp, deadline
-        self.flood_rate = flood_rate
+        self.flood_rate, self.oversize_rate = flood_rate, oversize_rate
         self.latencies: list[tuple[float, float]] = []  # (when it was sent, in seconds from the start; latency)
         self.started = time.perf_counter()
         self.errors: list[str] = []
@@ -184,6 +186,7 @@ class Load:
         self.record_latency = True
         self._turn = itertools.count()
         self.flood_replies: dict[int, int] = {}  # status -> how many, of the bad tokens' requests
+        self.oversize_replies: dict[int | str, int] = {}  # status (or "closed": cut off unanswered) -> how many
         self.flooding = True
 
     async def call(self, client: aiohttp.ClientSession, method: str, path: str, **kwargs) -> Reply | None:
@@ -273,7 +276,38 @@ class Load:
             except CONNECTION_ERRORS:
                 await asyncio.sleep(0.2)
 
-    async def run(self, raters: int, flood: int = 0) -> None:
+    async def oversize(self, index: int, clients: int) -> None:
+        """Bodies over the JSON cap from one address, its share of the oversize rate, until the raters are done:
+        raw HTTP/1.1, a connection each (the server closes one whose body it did not read)."""
+        interval = clients / self.oversize_rate
+        due = time.monotonic() + random.uniform(0, interval)
+        for turn in itertools.count():
+            if not self.flooding or time.monotonic() >= self.deadline:
+                return
+            await asyncio.sleep(max(0.0, due - time.monotonic()))
+            due = max(due, time.monotonic()) + interval
+            host, port = self.bases[next(self._turn) % len(self.bases)].removeprefix("http://").split(":")
+            path = f"/api/studies/{self.study_id}/sessions" if turn % 2 else "/api/answers"
+            chunked = turn % 4 >= 2
+            head = (f"POST {path} HTTP/1.1\r\nHost: {host}\r\nContent-Type: application/json\r\n"
+                    f"X-Forwarded-For: 198.18.{index // 250}.{index % 250 + 1}\r\n"
+                    f"X-Rater-Token: {secrets.token_urlsafe(32)}\r\n"
+                    + ("Transfer-Encoding: chunked\r\n" if chunked else f"Content-Length: {10 << 20}\r\n") + "\r\n")
+            piece = b"[" + b"0," * (1 << 15)
+            body = b"".join(b"%x\r\n%s\r\n" % (len(piece), piece) for _ in range(2)) if chunked else piece
+            try:
+                reader, writer = await asyncio.open_connection(host, int(port))
+                try:
+                    writer.write(head.encode() + body)
+                    status_line = await asyncio.wait_for(reader.readline(), 30)
+                finally:
+                    writer.close()
+                status = int(status_line.split()[1]) if status_line else "closed"
+            except (OSError, asyncio.TimeoutError, IndexError, ValueError):
+                status = "closed"
+            self.oversize_replies[status] = self.oversize_replies.get(status, 0) + 1
+
+    async def run(self, raters: int, flood: int = 0, oversize: int = 0) -> None:
         self.started = time.perf_counter()
         # aiohttp: httpx's pool costs the client so much CPU per request at 500 connections that the client,
         # not the server, set the latency measured.
@@ -282,6 +316,7 @@ class Load:
         async with aiohttp.ClientSession(connector=connector, timeout=timeout) as client, \
                 aiohttp.ClientSession(connector=aiohttp.TCPConnector(limit=max(flood, 1)), timeout=timeout) as bad:
             floods = [asyncio.ensure_future(self.flood(bad, index, flood)) for index in range(flood)]
+            floods += [asyncio.ensure_future(self.oversize(index, oversize)) for index in range(oversize)]
             await asyncio.gather(*(self.rater(client, index, self.ramp * index / raters) for index in range(raters)))
             self.flooding = False
             await asyncio.gather(*floods)
@@ -312,7 +347,8 @@ def run_backend(name: str, database_url: str, args) -> None:
                 server.start()
             bases = [f"http://127.0.0.1:{server.port}" for server in servers]
             study_id = make_study(bases[0], args.stimuli)
-            load = Load(bases, study_id, args.think, args.ramp, time.monotonic() + args.time_limit, args.flood_rate)
+            load = Load(bases, study_id, args.think, args.ramp, time.monotonic() + args.time_limit, args.flood_rate,
+                        args.oversize_rate)
             if phase == "crash":
                 load.record_latency = False
 
@@ -333,7 +369,7 @@ def run_backend(name: str, database_url: str, args) -> None:
                 uvloop.run(both())
             else:
                 started = time.perf_counter()
-                uvloop.run(load.run(args.raters, args.flood_bad_tokens))
+                uvloop.run(load.run(args.raters, args.flood_bad_tokens, args.flood_oversize))
             wall = time.perf_counter() - started
         finally:
             for server in servers:
@@ -352,6 +388,10 @@ def run_backend(name: str, database_url: str, args) -> None:
                 replies = ", ".join(f"{n} {status}" for status, n in sorted(load.flood_replies.items()))
                 print(f"{'':12s}        meanwhile {args.flood_bad_tokens} clients sent "
                       f"{sum(load.flood_replies.values()) / wall:.0f} requests/s with bad tokens: {replies}")
+            if args.flood_oversize:
+                replies = ", ".join(f"{n} {status}" for status, n in sorted(load.oversize_replies.items(), key=str))
+                print(f"{'':12s}        meanwhile {args.flood_oversize} clients sent "
+                      f"{sum(load.oversize_replies.values()) / wall:.0f} oversize bodies/s: {replies}")
             # Most of the load's peak is its first RAMP seconds: every rater starts, asks for a question and loads
             # its images then, and none of them is thinking yet.
             print(f"{'':12s}        p99 while the raters arrive (first {args.ramp:.0f} s, {len(arriving)} requests) "
@@ -403,6 +443,10 @@ def main() -> None:
                         help="N clients, an address each, sending random rater tokens during the load phase")
     parser.add_argument("--flood-rate", type=float, default=300.0,
                         help="the flood's requests a second, all its clients together (default: %(default)s)")
+    parser.add_argument("--flood-oversize", type=int, default=0, metavar="N",
+                        help="N more clients, an address each, posting bodies over the JSON cap during the load phase")
+    parser.add_argument("--oversize-rate", type=float, default=50.0,
+                        help="the oversize bodies a second, all their clients together (default: %(default)s)")
     args = parser.parse_args()
     if not 1 <= args.raters <= 500:
         sys.exit("ratings_load.py: --raters must be 1 to 500")

@@ -3,17 +3,20 @@ and a rater's request (their token, with a database session and the rate limits 
 
 import hashlib
 import hmac
-from collections.abc import AsyncIterator, Iterator
+import re
+from collections.abc import AsyncIterator, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Annotated
 
-from fastapi import Depends, Header, HTTPException, Request
+from fastapi import APIRouter, Depends, Header, HTTPException, Request
+from fastapi.routing import APIRoute
 from sqlalchemy.exc import SQLAlchemyError
 from sqlalchemy.orm import Session
+from starlette.routing import compile_path
 
 from exprgen_server.config import Settings
-from exprgen_server.ratelimit import OverLimit, RateLimits, address_of
+from exprgen_server.ratelimit import OverLimit, RateLimits, scope_address
 from exprgen_server.ratings import RaterState, StudyPlan, UnknownRater, begin_rater_request, refuse
 
 
@@ -64,9 +67,8 @@ def hash_token(token: str) -> str:
 
 
 def client_address(request: Request) -> str:
-    """The address a client's requests count against: the connection's, which `exprgen serve` takes from
-    X-Forwarded-For only when a proxy that EXPRGEN_TRUSTED_PROXIES names sent it (cli.py)."""
-    return address_of(request.client.host if request.client else "unknown")
+    """The address a client's requests count against (ratelimit.scope_address)."""
+    return scope_address(request.scope)
 
 
 def too_many_requests(wait_s: int, detail: str) -> HTTPException:
@@ -90,10 +92,11 @@ class RaterCall:
     limits: RateLimits
     address: str
 
-    def unknown_token(self) -> HTTPException:
-        """The refusal of a token that matches no rater, counted against the client's address: a 401, or a 429
-        once the address has sent more than its budget of them."""
-        wait_s = self.limits.take(self.session, self.limits.unknown_tokens, self.address)
+    def unknown_token(self, begun: bool = False) -> HTTPException:
+        """The refusal of a token that matches no rater, counted against the client's address (in the writing
+        transaction that found no rater, if `begun`): a 401, or a 429 once the address has sent more than its
+        budget of them."""
+        wait_s = self.limits.take(self.session, self.limits.unknown_tokens, self.address, begun)
         if wait_s is not None:
             return too_many_requests(wait_s, UNKNOWN_TOKENS)
         self.session.commit()
@@ -116,19 +119,26 @@ async def rater_call(
     """The rater's token and a session (async for the reason `get_session` is). One dependency, not two:
     FastAPI's per-dependency cost shows on the raters' hot path. The endpoint finds the rater in the
     transaction that locks their row (`rater_request`): one database round, no read before it. An address that
-    has sent too many unknown tokens is refused first, from this process's memory of its bucket, before the
-    database is asked about the token."""
+    this process has seen send too many unknown tokens was refused before the app (refused_addresses.py)."""
     if not x_rater_token:
         raise HTTPException(401, "No rater token: send the X-Rater-Token header that starting a session returned.")
-    limits: RateLimits = request.app.state.rate_limits
-    address = client_address(request)
-    if (wait_s := limits.refused(limits.unknown_tokens, address)) is not None:
-        raise too_many_requests(wait_s, UNKNOWN_TOKENS)
     with request_session(request) as session:
-        yield RaterCall(hash_token(x_rater_token), session, limits, address)
+        yield RaterCall(hash_token(x_rater_token), session, request.app.state.rate_limits, client_address(request))
 
 
 RaterCallDep = Annotated[RaterCall, Depends(rater_call)]
+
+
+def rater_routes(routers: Iterable[APIRouter], prefix: str) -> tuple[tuple[frozenset[str], re.Pattern], ...]:
+    """The (methods, path pattern) of the routes of `routers`, included under `prefix`, that take a rater's
+    request (those that depend on `rater_call`), for refused_addresses.RefusedAddresses."""
+
+    def depends_on_rater_call(dependant) -> bool:
+        return any(sub.call is rater_call or depends_on_rater_call(sub) for sub in dependant.dependencies)
+
+    return tuple((frozenset(route.methods), compile_path(prefix + route.path)[0])
+                 for router in routers for route in router.routes
+                 if isinstance(route, APIRoute) and depends_on_rater_call(route.dependant))
 
 
 def rater_request(call: RaterCall) -> tuple[RaterState, StudyPlan]:
@@ -137,7 +147,7 @@ def rater_request(call: RaterCall) -> tuple[RaterState, StudyPlan]:
     try:
         rater, study = begin_rater_request(call.session, call.token_hash, call.limits, call.address)
     except UnknownRater:
-        raise call.unknown_token() from None
+        raise call.unknown_token(begun=True) from None
     except OverLimit as over:
         raise call.over_limit(over) from None
     if study.status == "closed":

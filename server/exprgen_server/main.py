@@ -13,7 +13,9 @@ from sqlalchemy.exc import SQLAlchemyError
 from exprgen_server.body_limit import BodyLimit
 from exprgen_server.config import Settings, get_settings
 from exprgen_server.db import Schema, create_db_engine, create_session_factory
+from exprgen_server.deps import rater_routes
 from exprgen_server.ratelimit import RateLimits
+from exprgen_server.refused_addresses import RefusedAddresses
 from exprgen_server.routes import (
     answers,
     exports,
@@ -77,9 +79,14 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
     app.state.session_factory = create_session_factory(engine)
     app.state.rate_limits = RateLimits(settings)
 
-    for router in (tasks, answers, sessions, health, studies, stimuli, exports, results, raters):
-        app.include_router(router.router, prefix="/api")
+    routers = [module.router for module in (tasks, answers, sessions, health, studies, stimuli, exports, results,
+                                            raters)]
+    for router in routers:
+        app.include_router(router, prefix="/api")
     app.add_exception_handler(RequestValidationError, validation_error_reply)
+    # Added first, so innermost of these: a body over its cap is still a 413 first, and the refusal gets the
+    # API's headers.
+    app.add_middleware(RefusedAddresses, limits=app.state.rate_limits, routes=rater_routes(routers, "/api"))
     # JSON bodies are small; the upload route takes the most renders, every image at its cap, plus the form.
     upload_cap = (stimuli.MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20)
     app.add_middleware(BodyLimit, max_bytes=settings.json_max_bytes,

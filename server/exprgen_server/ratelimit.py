@@ -12,7 +12,8 @@ requests. Each is a token bucket: N a minute is a burst of N, refilled at N a mi
 - Only failures count against an address (tokens that match no rater), but once its bucket is empty every
   rater request from it is refused: a known token learns it in the query that locks the rater's row, at no
   cost of its own (`ADDRESS_LEFT`), and a process that found the bucket empty refuses the address's requests
-  before asking the database anything (`RateLimits.refused`).
+  before asking the database anything (`RateLimits.refused`; for rater requests before the app sees them,
+  refused_addresses.py).
 
 A bucket's tokens are computed in SQL (`available`) from the row the transaction sees, so one expression
 decides in the rater's lock query and in the upsert. Times are seconds since the epoch by each server's clock:
@@ -87,6 +88,13 @@ PRUNE = delete(BUCKETS).where(BUCKETS.c.key.in_(
     select(BUCKETS.c.key).where(BUCKETS.c.counted_at < bindparam("cutoff")).with_for_update(skip_locked=True)))
 
 
+def scope_address(scope) -> str:
+    """The address an ASGI request counts against: its connection's, which `exprgen serve` takes from
+    X-Forwarded-For only when a proxy that EXPRGEN_TRUSTED_PROXIES names sent it (cli.py)."""
+    client = scope.get("client")
+    return address_of(client[0] if client else "unknown")
+
+
 def address_of(host: str) -> str:
     """The address a client's requests count against: an IPv6 client's /64 network (what one subscriber is
     given, so one host cannot pick a new address per request), else the address as given."""
@@ -149,13 +157,16 @@ class RateLimits:
                 return None
         return max(1, math.ceil(until - now))
 
-    def take(self, session: Session, budget: Budget, address: str) -> int | None:
-        """Take one request from `address`'s bucket. None: taken, in the writing transaction begun here (the
-        caller commits it, with what else it writes). Else the seconds to wait, and the transaction ended."""
+    def take(self, session: Session, budget: Budget, address: str, begun: bool = False) -> int | None:
+        """Take one request from `address`'s bucket, in a writing transaction begun here, or (`begun`) in the one
+        the caller began and has written nothing in. None: taken (the caller commits it, with what else it
+        writes). Else the seconds to wait, and the transaction ended."""
         if (wait := self.refused(budget, address)) is not None:
+            session.rollback()
             return wait
         key, now = f"{budget.name}:{address}", time.time()
-        begin_write(session)
+        if not begun:
+            begin_write(session)
         session.execute(PRUNE, {"cutoff": now - REFILL_S})
         params = {"key": key, **budget.params(now)}
         if session.execute(TAKE[session.get_bind().dialect.name], params).first() is not None:

@@ -223,17 +223,18 @@ def save(session: Session, rater: RaterState) -> None:
 
 def begin_rater_request(session: Session, token_hash: str, limits: RateLimits,
                         address: str) -> tuple[RaterState, StudyPlan]:
-    """Lock the rater whose token this is (else UnknownRater) for a request of theirs from `address`, in one
-    writing transaction with no read before it, and read their study's plan and the buckets it counts against
-    in the same query; take the request from the rater's bucket (else ratelimit.OverLimit, with nothing
-    changed); expire their session if it was idle too long, else note that they were seen now. The caller
-    saves the rater and commits, or ends a refused request with `refuse`."""
+    """Lock the rater whose token this is for a request of theirs from `address`, in one writing transaction
+    with no read before it, and read their study's plan and the buckets it counts against in the same query;
+    take the request from the rater's bucket (else ratelimit.OverLimit, with nothing changed); expire their
+    session if it was idle too long, else note that they were seen now. The caller saves the rater and
+    commits, or ends a refused request with `refuse`. A token of no rater is UnknownRater, with the writing
+    transaction left open (it has changed nothing): the caller counts it against the address in it
+    (`RateLimits.take(..., begun=True)`), rather than queue for the write lock a second time."""
     begin_write(session)
     now = utc_now()
     row = session.execute(LOCK_RATER_BY_TOKEN, {"token_hash": token_hash,
                                                 **limits.request_params(now.timestamp(), address)}).one_or_none()
     if row is None:
-        session.rollback()
         raise UnknownRater
     try:
         limits.check(row.rate_left, row.address_left)

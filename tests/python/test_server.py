@@ -611,6 +611,7 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
         "DATABASE_URL": f"sqlite:///{site.root / 'serve' / 'db.sqlite3'}",
         "EXPRGEN_ADMIN_TOKEN": ADMIN_TOKEN,
         "EXPRGEN_SESSION_STARTS_PER_IP_PER_MINUTE": "2",
+        "EXPRGEN_UNKNOWN_TOKENS_PER_IP_PER_MINUTE": "2",
     }
     env.pop("EXPRGEN_TRUSTED_PROXIES", None)
     exprgen = exprgen_command if install == "full" else thin_python(SERVER_COMMANDS, without_training=True)
@@ -677,6 +678,13 @@ def test_exprgen_serve(site, free_port, exprgen_command, install, workers):
         statuses = [post(f"/api/studies/{study}/sessions", {"consent": True, "participant": f"p{index}"},
                          {"X-Forwarded-For": f"203.0.113.{index}"})[0] for index in range(2 * workers + 1)]
         assert statuses == [201, 201] + [429] * (2 * workers - 1), statuses
+        # Nor can a flood of bad tokens pick a new address per request: two unknown tokens a minute here, then
+        # every rater request from the connection's address is refused, at every worker (by the database, then
+        # by each worker's memory of it, before the app) with the same reply.
+        replies = [post("/api/tasks/next", {}, {"X-Forwarded-For": f"198.51.100.{index}", "X-Rater-Token": "bad"})
+                   for index in range(4 * workers + 2)]
+        assert [status for status, _, _ in replies] == [401, 401] + [429] * (4 * workers), replies
+        assert len({(body, headers["content-type"]) for status, headers, body in replies if status == 429}) == 1
     finally:
         server.terminate()
         try:
