@@ -17,6 +17,12 @@ import { CHROMIUM, CHROMIUM_ARGS, EXPRGEN, ROOT, freePort, makeTestPhotos, recor
 const ROBOT = fileURLToPath(new URL('../shared/assets/third-party/RobotExpressive.glb', `file://${ROOT}`));
 const MANIFEST = JSON.parse(readFileSync(`${ROOT}models/manifest.json`, 'utf8'));
 const ARKIT = JSON.parse(readFileSync(`${ROOT}core/exprgen_core/arkit.json`, 'utf8'));
+
+/** The generator's ARKit head at Mira's rig, as core/exprgen_core/arkit.json maps it: each shape its controls' sum. */
+function arkitShapes(mira) {
+  return Object.fromEntries(Object.entries(ARKIT.shapes).map(([shape, { from }]) => [shape,
+    Math.min(1, Math.max(0, Object.entries(from).reduce((sum, [control, factor]) => sum + factor * mira[control], 0)))]));
+}
 // Software WebGL draws four characters slowly; loading them all takes seconds, not milliseconds.
 const LOAD_TIMEOUT_MS = 60_000;
 
@@ -456,8 +462,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     );
     const [miraNow, generated] = await page.evaluate(() => ['mira', 'file'].map((key) => window.exprgenViewer.panel(key).model.getRig()));
     assert.deepEqual(Object.keys(generated), Object.keys(ARKIT.shapes));
-    for (const [shape, { from }] of Object.entries(ARKIT.shapes)) {
-      const weight = Math.min(1, Math.max(0, Object.entries(from).reduce((sum, [control, factor]) => sum + factor * miraNow[control], 0)));
+    for (const [shape, weight] of Object.entries(arkitShapes(miraNow))) {
       assert.ok(Math.abs(generated[shape] - weight) < 1e-6, `${shape}: ${generated[shape]}, from Mira's rig ${weight}`);
     }
     assert.deepEqual(page.errors, []);
@@ -805,10 +810,11 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     take.times.forEach((time, k) => assert.ok(Math.abs(time - (frames[k].time - frames[0].time)) < 1e-9, `take time ${time}`));
     const head = take.characters['arkit-head.glb'];
     assert.equal(head.values.length, frames.length);
-    const shapes = (frame) => head.parameters.map((shape) => Math.min(1, Math.max(0, Object.entries(ARKIT.shapes[shape].from)
-      .reduce((sum, [control, factor]) => sum + factor * frames[frame].rigs.mira[control], 0))));
-    head.values.forEach((values, frame) => values.forEach((value, index) => assert.ok(Math.abs(value - shapes(frame)[index]) < 1e-6,
-      `frame ${frame} ${head.parameters[index]}: ${value}, from Mira's rig ${shapes(frame)[index]}`)));
+    head.values.forEach((values, frame) => {
+      const shapes = arkitShapes(frames[frame].rigs.mira);
+      values.forEach((value, index) => assert.ok(Math.abs(value - shapes[head.parameters[index]]) < 1e-6,
+        `frame ${frame} ${head.parameters[index]}: ${value}, from Mira's rig ${shapes[head.parameters[index]]}`));
+    });
     await page.waitForFunction(() => !window.exprgenViewer.panel('file').animator.isAnimating, null, { timeout: LOAD_TIMEOUT_MS });
     const shown = await page.evaluate(() => window.exprgenViewer.panel('file').model.getRig());
     head.parameters.forEach((shape, index) => assert.ok(Math.abs(shown[shape] - head.values.at(-1)[index]) < 1e-6, `${shape} shown`));
@@ -1055,8 +1061,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     );
     const [mira, head] = await page.evaluate(() => ['mira', 'file'].map((key) => window.exprgenViewer.panel(key).model.getRig()));
     assert.deepEqual(Object.keys(head), Object.keys(ARKIT.shapes));
-    for (const [shape, { from }] of Object.entries(ARKIT.shapes)) {
-      const weight = Math.min(1, Math.max(0, Object.entries(from).reduce((sum, [control, factor]) => sum + factor * mira[control], 0)));
+    for (const [shape, weight] of Object.entries(arkitShapes(mira))) {
       assert.ok(Math.abs(head[shape] - weight) < 1e-6, `${shape}: ${head[shape]}, from Mira's rig ${weight}`);
     }
     assert.ok(Object.values(head).filter((weight) => weight > 0.05).length >= 3, `the camera left the head near rest: ${JSON.stringify(head)}`);
