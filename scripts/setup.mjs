@@ -38,8 +38,7 @@ const MODELS_ENCODED = join(ROOT, 'var', 'encoded-models');
 const CHROMIUM = '/usr/bin/chromium';
 const POSTGRESQL = '/usr/lib/postgresql';
 const STAMP = '.exprgen-stamp';
-// The install steps' output: they run side by side (the Python environment, the npm packages and the web
-// build, Debian's packages), each into a log of its own, printed where a step fails.
+// Where each install step's output goes (var/setup/<step>.log).
 const SETUP_LOGS = join(ROOT, 'var', 'setup');
 // uv installs the pinned environment, pip only bootstraps it: on a fresh machine (no cache) uv installed
 // requirements.lock in 37 s where pip took 264 s (2026-12-24), downloading torch's 3 GB of CUDA libraries
@@ -172,10 +171,11 @@ async function ensurePython({ full }) {
   const fix = `Check the network to PyPI and ${relative(ROOT, lock)}; delete .venv to start over.`;
   // uv's cache is usually on another file system than .venv: it copies, and says so unless told to.
   const env = { PIP_DISABLE_PIP_VERSION_CHECK: '1', UV_LINK_MODE: 'copy' };
+  const uvInstall = (...args) => must(VENV_PYTHON, ['-m', 'uv', 'pip', 'install', '--python', VENV_PYTHON, ...args],
+    { env, fix, output });
   await must(VENV_PYTHON, ['-m', 'pip', 'install', '--quiet', UV], { env, fix, output });
-  const uv = [VENV_PYTHON, '-m', 'uv', 'pip', 'install', '--python', VENV_PYTHON];
-  await must(uv[0], [...uv.slice(1), '-r', lock], { env, fix, output });
-  await must(uv[0], [...uv.slice(1), '--no-deps', '-e', ROOT], { env, fix, output });
+  await uvInstall('-r', lock);
+  await uvInstall('--no-deps', '-e', ROOT);
   writeStamp(VENV, full ? stamps.full : stamps.serve);
   done();
 }
