@@ -198,6 +198,11 @@ CANDIDATES = (
     .order_by(STIMULI.c.assigned_count, order_key(), STIMULI.c.id)
     .limit(CLAIM_BATCH)
 )
+# Every rater's first choice is the same least-assigned stimulus, and on PostgreSQL a claim holds its row until
+# it commits: the best candidate that no other claim holds, locked by this query (SKIP LOCKED), spreads claims
+# made at once over rows instead of queueing them on one. SQLite has no row locks (the clause is left out):
+# there it is simply the best candidate.
+FREE_CANDIDATE = CANDIDATES.limit(1).with_for_update(of=STIMULI, skip_locked=True)
 
 
 def draw_order_seed() -> int:
@@ -327,7 +332,10 @@ def claim_stimulus(session: Session, study: StudyPlan, rater: RaterState) -> int
     expire_idle_sessions(session, study, rater)
     query = {"study_id": study.id, "rater_id": rater.id, "need": study.ratings_per_stimulus,
              **order_params(rater.order_seed)}
-    while batch := session.execute(CANDIDATES, query).scalars().all():
+    free = session.execute(FREE_CANDIDATE, query).scalars().all()
+    # None free: every candidate is being claimed by someone else, or none is left; waiting on them tells which.
+    while batch := free or session.execute(CANDIDATES, query).scalars().all():
+        free = []
         for stimulus_id in batch:
             if session.execute(CLAIM, {"stimulus_id": stimulus_id, "need": study.ratings_per_stimulus}).rowcount:
                 assignment_id = session.execute(OPEN_ASSIGNMENT, {

@@ -520,6 +520,43 @@ def test_concurrent_raters_get_balanced_stimuli(client):
     assert [s["assigned_count"] for s in monitor["stimuli"]] == [2, 2, 2]
 
 
+def test_a_claim_in_progress_does_not_hold_up_another_raters_claim(postgres_server, tmp_path):
+    """PostgreSQL: while one rater's claim of the least-assigned stimulus is not yet committed (its row locked),
+    another rater's claim takes the next stimulus at once instead of waiting for that commit."""
+    with app_client(make_settings(postgres_server(), tmp_path)) as client:
+        study_id = new_study(client, n_humans=2, stimuli_per_rater=1, attention_checks=[])
+        join(client, study_id), join(client, study_id)
+        factory, limits = client.app.state.session_factory, client.app.state.rate_limits
+        with factory() as session:
+            first, second = session.scalars(select(Rater.token_hash).order_by(Rater.id)).all()
+
+        def claim(session, token_hash):
+            rater, study = begin_rater_request(session, token_hash, limits, "testclient")
+            task = next_step(session, rater, study).task
+            save(session, rater)
+            return task
+
+        claimed = []
+
+        def claim_and_commit():
+            with factory() as session:
+                claimed.append(claim(session, second))
+                session.commit()
+
+        with factory() as holding:
+            held = claim(holding, first)  # not committed: its stimulus's row stays locked
+            other = threading.Thread(target=claim_and_commit)
+            other.start()
+            other.join(timeout=10)
+            waited = other.is_alive()
+            holding.commit()
+        other.join()
+        assert not waited, "the second claim waited for the first one's commit"
+        assert held is not None and claimed[0] is not None and claimed[0].assignment_id != held.assignment_id
+        monitor = client.get(f"/api/studies/{study_id}", headers=ADMIN).json()
+        assert [s["assigned_count"] for s in monitor["stimuli"]] == [1, 1]
+
+
 def test_a_raters_limit_holds_across_servers_and_a_request_over_it_changes_nothing(database_url, tmp_path):
     """Two app instances over one database (two processes, or two machines) take from the rater's one bucket;
     a refused answer counts as well; the request over the limit is a 429 that stores and changes nothing."""
