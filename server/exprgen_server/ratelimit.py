@@ -11,9 +11,9 @@ requests. Each is a token bucket: N a minute is a burst of N, refilled at N a mi
   minute after its last counted request, and nothing exports it.
 - Only failures count against an address (tokens that match no rater), but once its bucket is empty every
   rater request from it is refused: a known token learns it in the query that locks the rater's row, at no
-  cost of its own (`ADDRESS_LEFT`), and a process that found the bucket empty refuses the address's requests
-  before asking the database anything (`RateLimits.refused`; for rater requests before the app sees them,
-  refused_addresses.py).
+  cost of its own (`ADDRESS_LEFT`), and a process that found the bucket empty, or emptied it, refuses the
+  address's requests before asking the database anything (`RateLimits.refused`; for rater requests before the
+  app sees them, refused_addresses.py).
 
 A bucket's tokens are computed in SQL (`available`) from the row the transaction sees, so one expression
 decides in the rater's lock query and in the upsert. Times are seconds since the epoch by each server's clock:
@@ -67,14 +67,14 @@ class Budget:
 
 
 def _take(insert):
-    """Take one token from the bucket `key`, a full one if there is no row: the row's key if taken, no row
+    """Take one token from the bucket `key`, a full one if there is no row: the tokens left if taken, no row
     if the bucket holds less than one (then nothing changes)."""
     left = available(BUCKETS.c.tokens, BUCKETS.c.counted_at)
     return (insert(BUCKETS).values(key=bindparam("key"), tokens=bindparam("capacity", type_=Double) - 1,
                                    counted_at=NOW)
             .on_conflict_do_update(index_elements=[BUCKETS.c.key], set_={"tokens": left - 1, "counted_at": NOW},
                                    where=left >= 1)
-            .returning(BUCKETS.c.key))
+            .returning(BUCKETS.c.tokens))
 
 
 TAKE = {"sqlite": _take(sqlite.insert), "postgresql": _take(postgresql.insert)}
@@ -118,7 +118,7 @@ class OverLimit(Exception):
 
 
 class RateLimits:
-    """The server's budgets, and this process's memory of the address buckets it found empty.
+    """The server's budgets, and this process's memory of the address buckets it found or left empty.
 
     The memory lets a process refuse an address whose bucket it saw empty, until that bucket has refilled one
     token, with no database statement at all: a flood of bad tokens then costs the database one take per
@@ -169,13 +169,19 @@ class RateLimits:
             begin_write(session)
         session.execute(PRUNE, {"cutoff": now - REFILL_S})
         params = {"key": key, **budget.params(now)}
-        if session.execute(TAKE[session.get_bind().dialect.name], params).first() is not None:
+        left = session.execute(TAKE[session.get_bind().dialect.name], params).scalar()
+        if left is not None:
+            if left < 1:  # this took the last token: the next request need not ask the database to learn that
+                self._remember_empty(key, budget, left, now)
             return None
         tokens = session.execute(TOKENS_LEFT, params).scalar_one()
         session.rollback()
-        wait = budget.wait_s(tokens)
+        self._remember_empty(key, budget, tokens, now)
+        return budget.wait_s(tokens)
+
+    def _remember_empty(self, key: str, budget: Budget, tokens: float, now: float) -> None:
+        """Note that bucket `key` held `tokens` (< 1) at `now`, until it refills to one."""
         with self._lock:
             if len(self._empty_until) > 10_000:  # forget refilled buckets rather than grow without bound
                 self._empty_until = {k: until for k, until in self._empty_until.items() if until > now}
             self._empty_until[key] = now + (1.0 - tokens) * REFILL_S / budget.per_minute
-        return wait

@@ -50,10 +50,14 @@ def test_an_address_over_budget_gets_the_databases_refusal_before_the_app_and_an
         flood_one, flood_two = (TestClient(app, client=FLOOD) for app in (one.app, two.app))
         study_id = new_study(one, n_humans=1)
         rater = join(one, study_id)
-        assert [guess(flood_one).status_code for _ in range(2)] == [401, 401]
-        from_database = guess(flood_one)  # the take that found the bucket empty
+        assert [guess(flood_one).status_code for _ in range(2)] == [401, 401]  # the second takes the last token
+        # The other server has not seen the address over budget: it asks the database, which refuses.
+        with statements_of(two.app) as sent:
+            from_database = guess(flood_two)
+        assert sent
         assert from_database.status_code == 429 and "unknown rater tokens" in from_database.json()["detail"]
 
+        # The server that took the last token refuses from memory at once, before the app.
         with statements_of(one.app) as sent:
             from_memory = guess(flood_one)
             # Never parsed: the app would answer a body that is not JSON with its 422 before any dependency ran.
@@ -74,11 +78,8 @@ def test_an_address_over_budget_gets_the_databases_refusal_before_the_app_and_an
         oversize = guess(flood_one, "/api/answers", content=b"0" * (settings.json_max_bytes + 1))
         assert oversize.status_code == 413
 
-        # The other server has not seen the address over budget: it asks the database, which refuses (a real
-        # rater's token from that address included), and from then on it refuses from memory too.
-        with statements_of(two.app) as sent:
-            assert guess(flood_two).status_code == 429
-        assert sent
+        # The other server, once the database refused it, refuses from memory too (a real rater's token from that
+        # address included).
         assert flood_two.post("/api/tasks/next", headers=rater.headers).status_code == 429
         with statements_of(two.app) as sent:
             assert without_retry_after(guess(flood_two)) == without_retry_after(from_database)
