@@ -13,7 +13,8 @@ For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/
    rate is fixed so that the clients' own CPU, which this machine's server shares, is the same whatever the
    server answers. `--flood-oversize N`: meanwhile N more clients, an address each too, post bodies over the
    JSON cap (a declared 10 MB, of which they send the first 64 KiB, or chunked until refused), in turn a
-   session start and an answer with a random token, OVERSIZE_RATE a second in all.
+   session start and an answer with a random token, OVERSIZE_RATE a second in all. The attack's clients run in
+   a process of their own (class Attack), as an attacker's would.
 2. Crash: the same load; after KILL_AFTER seconds a process of the first server gets SIGKILL (--kill: its main
    process, then started again on the same port and database at once; one of its --workers, which uvicorn's
    supervisor replaces; or all of them, then started again). Raters retry requests that got no reply, with
@@ -31,6 +32,7 @@ import asyncio
 import io
 import itertools
 import json
+import multiprocessing
 import os
 import random
 import secrets
@@ -173,10 +175,8 @@ class Reply:
 
 
 class Load:
-    def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float,
-                 flood_rate: float = 0.0, oversize_rate: float = 0.0) -> None:
+    def __init__(self, bases: list[str], study_id: int, think: float, ramp: float, deadline: float) -> None:
         self.bases, self.study_id, self.think, self.ramp, self.deadline = bases, study_id, think, ramp, deadline
-        self.flood_rate, self.oversize_rate = flood_rate, oversize_rate
         self.latencies: list[tuple[float, float]] = []  # (when it was sent, in seconds from the start; latency)
         self.started = time.perf_counter()
         self.errors: list[str] = []
@@ -185,9 +185,6 @@ class Load:
         self.lost_starts = 0
         self.record_latency = True
         self._turn = itertools.count()
-        self.flood_replies: dict[int, int] = {}  # status -> how many, of the bad tokens' requests
-        self.oversize_replies: dict[int | str, int] = {}  # status (or "closed": cut off unanswered) -> how many
-        self.flooding = True
 
     async def call(self, client: aiohttp.ClientSession, method: str, path: str, **kwargs) -> Reply | None:
         """The reply; a request that got none is sent again (same body, so the same key) until the deadline.
@@ -259,6 +256,61 @@ class Load:
         if step is not None and step["finish"] is not None:
             self.finished += 1
 
+    async def run(self, raters: int) -> None:
+        self.started = time.perf_counter()
+        # aiohttp: httpx's pool costs the client so much CPU per request at 500 connections that the client,
+        # not the server, set the latency measured.
+        connector = aiohttp.TCPConnector(limit=raters)
+        async with aiohttp.ClientSession(connector=connector, timeout=aiohttp.ClientTimeout(total=30)) as client:
+            await asyncio.gather(*(self.rater(client, index, self.ramp * index / raters) for index in range(raters)))
+
+
+class Attack:
+    """`--flood-bad-tokens` and `--flood-oversize`: their clients in a process of their own, as an attacker's
+    are, so that the raters' latency is the server's and not also the time the raters' own event loop spends
+    sending the attack (on this machine they still share its cores with the servers)."""
+
+    def __init__(self, bases: list[str], study_id: int, deadline: float, flood: int, flood_rate: float,
+                 oversize: int, oversize_rate: float) -> None:
+        self.bases, self.study_id, self.deadline = bases, study_id, deadline
+        self.clients, self.flood_rate = flood, flood_rate
+        self.oversize_clients, self.oversize_rate = oversize, oversize_rate
+        self._turn = itertools.count()
+        self.flood_replies: dict[int, int] = {}  # status -> how many, of the bad tokens' requests
+        self.oversize_replies: dict[int | str, int] = {}  # status (or "closed": cut off unanswered) -> how many
+        self.flooding = True
+        self._stop = multiprocessing.get_context("fork").Event()
+        self._replies_from, self._replies_to = multiprocessing.get_context("fork").Pipe(duplex=False)
+        self._process = None
+
+    def start(self) -> None:
+        if self.clients or self.oversize_clients:
+            self._process = multiprocessing.get_context("fork").Process(target=self._main, daemon=True)
+            self._process.start()
+
+    def stop(self) -> None:
+        """End the attack; its replies' counts are in `flood_replies` and `oversize_replies` then."""
+        if self._process is None:
+            return
+        self._stop.set()
+        self.flood_replies, self.oversize_replies = self._replies_from.recv()
+        self._process.join()
+
+    def _main(self) -> None:
+        uvloop.run(self._attack())
+        self._replies_to.send((self.flood_replies, self.oversize_replies))
+
+    async def _attack(self) -> None:
+        timeout = aiohttp.ClientTimeout(total=30)
+        async with aiohttp.ClientSession(connector=aiohttp.TCPConnector(limit=max(self.clients, 1)),
+                                         timeout=timeout) as bad:
+            floods = [asyncio.ensure_future(self.flood(bad, index, self.clients)) for index in range(self.clients)]
+            floods += [asyncio.ensure_future(self.oversize(index, self.oversize_clients))
+                       for index in range(self.oversize_clients)]
+            await asyncio.to_thread(self._stop.wait, max(0.0, self.deadline - time.monotonic()))
+            self.flooding = False
+            await asyncio.gather(*floods)
+
     async def flood(self, client: aiohttp.ClientSession, index: int, clients: int) -> None:
         """Rater requests with random tokens from one address, its share of the flood rate, until the raters are
         done."""
@@ -307,20 +359,6 @@ class Load:
                 status = "closed"
             self.oversize_replies[status] = self.oversize_replies.get(status, 0) + 1
 
-    async def run(self, raters: int, flood: int = 0, oversize: int = 0) -> None:
-        self.started = time.perf_counter()
-        # aiohttp: httpx's pool costs the client so much CPU per request at 500 connections that the client,
-        # not the server, set the latency measured.
-        connector = aiohttp.TCPConnector(limit=raters)
-        timeout = aiohttp.ClientTimeout(total=30)
-        async with aiohttp.ClientSession(connector=connector, timeout=timeout) as client, \
-                aiohttp.ClientSession(connector=aiohttp.TCPConnector(limit=max(flood, 1)), timeout=timeout) as bad:
-            floods = [asyncio.ensure_future(self.flood(bad, index, flood)) for index in range(flood)]
-            floods += [asyncio.ensure_future(self.oversize(index, oversize)) for index in range(oversize)]
-            await asyncio.gather(*(self.rater(client, index, self.ramp * index / raters) for index in range(raters)))
-            self.flooding = False
-            await asyncio.gather(*floods)
-
 
 def stored_keys(database_url: str) -> dict[str, int]:
     engine = create_engine(database_url)
@@ -347,8 +385,10 @@ def run_backend(name: str, database_url: str, args) -> None:
                 server.start()
             bases = [f"http://127.0.0.1:{server.port}" for server in servers]
             study_id = make_study(bases[0], args.stimuli)
-            load = Load(bases, study_id, args.think, args.ramp, time.monotonic() + args.time_limit, args.flood_rate,
-                        args.oversize_rate)
+            deadline = time.monotonic() + args.time_limit
+            load = Load(bases, study_id, args.think, args.ramp, deadline)
+            attack = Attack(bases, study_id, deadline, args.flood_bad_tokens, args.flood_rate, args.flood_oversize,
+                            args.oversize_rate)
             if phase == "crash":
                 load.record_latency = False
 
@@ -368,8 +408,12 @@ def run_backend(name: str, database_url: str, args) -> None:
                 started = time.perf_counter()
                 uvloop.run(both())
             else:
+                attack.start()
                 started = time.perf_counter()
-                uvloop.run(load.run(args.raters, args.flood_bad_tokens, args.flood_oversize))
+                try:
+                    uvloop.run(load.run(args.raters))
+                finally:
+                    attack.stop()
             wall = time.perf_counter() - started
         finally:
             for server in servers:
@@ -385,13 +429,13 @@ def run_backend(name: str, database_url: str, args) -> None:
                   f"p99 {percentile(lat, 99) * 1000:.1f} ms, max {lat[-1] * 1000:.1f} ms; "
                   f"{load.finished} finished; errors {len(load.errors)}")
             if args.flood_bad_tokens:
-                replies = ", ".join(f"{n} {status}" for status, n in sorted(load.flood_replies.items()))
+                replies = ", ".join(f"{n} {status}" for status, n in sorted(attack.flood_replies.items()))
                 print(f"{'':12s}        meanwhile {args.flood_bad_tokens} clients sent "
-                      f"{sum(load.flood_replies.values()) / wall:.0f} requests/s with bad tokens: {replies}")
+                      f"{sum(attack.flood_replies.values()) / wall:.0f} requests/s with bad tokens: {replies}")
             if args.flood_oversize:
-                replies = ", ".join(f"{n} {status}" for status, n in sorted(load.oversize_replies.items(), key=str))
+                replies = ", ".join(f"{n} {status}" for status, n in sorted(attack.oversize_replies.items(), key=str))
                 print(f"{'':12s}        meanwhile {args.flood_oversize} clients sent "
-                      f"{sum(load.oversize_replies.values()) / wall:.0f} oversize bodies/s: {replies}")
+                      f"{sum(attack.oversize_replies.values()) / wall:.0f} oversize bodies/s: {replies}")
             # Most of the load's peak is its first RAMP seconds: every rater starts, asks for a question and loads
             # its images then, and none of them is thinking yet.
             print(f"{'':12s}        p99 while the raters arrive (first {args.ramp:.0f} s, {len(arriving)} requests) "
