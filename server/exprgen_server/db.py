@@ -17,6 +17,7 @@ import os
 import sqlite3
 import threading
 import time
+from collections.abc import Callable
 from functools import partial
 from pathlib import Path
 from typing import Literal
@@ -57,8 +58,8 @@ def create_db_engine(database_url: str, sqlite_synchronous: Literal["normal", "f
         writers = _SqliteWriters(timeout_s=SQLITE_BUSY_TIMEOUT_MS / 1000, lock_file=lock_file)
         event.listen(engine, "connect", partial(_configure_sqlite, synchronous=sqlite_synchronous.upper()))
         event.listen(engine, "begin", writers.begin)
-        event.listen(engine, "commit", writers.end)
-        event.listen(engine, "rollback", writers.end)
+        engine.dialect.do_commit = writers.ending(engine.dialect.do_commit)
+        engine.dialect.do_rollback = writers.ending(engine.dialect.do_rollback)
         event.listen(engine.pool, "checkin", writers.checkin)
     return engine
 
@@ -93,10 +94,9 @@ def _switch_to_wal(cursor) -> None:
 
 
 class _SqliteWriters:
-    """Queues writing transactions, taken at BEGIN IMMEDIATE, given back at the end: a thread lock for this
-    process's threads, then an flock on `lock_file` (if any) for the other processes on the same database."""
-
-    HELD = "exprgen_holds_write_lock"
+    """Queues writing transactions, taken at BEGIN IMMEDIATE, given back once their COMMIT or ROLLBACK is done:
+    a thread lock for this process's threads, then an flock on `lock_file` (if any) for the other processes on
+    the same database. One connection of the process holds them at a time (`_holder`, its DBAPI connection)."""
 
     def __init__(self, timeout_s: float, lock_file: Path | None) -> None:
         self._lock = threading.Lock()
@@ -104,6 +104,7 @@ class _SqliteWriters:
         self._lock_file = lock_file
         self._fd: int | None = None
         self._pid: int | None = None
+        self._holder = None
 
     def _file_lock(self) -> int | None:
         """This process's descriptor of the lock file (a forked child opens its own: flocks follow the open)."""
@@ -120,26 +121,38 @@ class _SqliteWriters:
             return
         if not self._lock.acquire(timeout=self.timeout_s):
             raise OperationalError("BEGIN IMMEDIATE", None, TimeoutError("database is busy: no write slot in time"))
-        connection.info[self.HELD] = True
+        self._holder = connection.connection.dbapi_connection
         try:
             if (fd := self._file_lock()) is not None:
                 # Blocking: every holder is a short transaction of this server, and a dead one's lock is freed.
                 fcntl.flock(fd, fcntl.LOCK_EX)
             connection.exec_driver_sql("BEGIN IMMEDIATE")
         except BaseException:
-            self.end(connection)
+            self._release_if_held(self._holder)
             raise
 
-    def end(self, connection, *_args) -> None:
-        if connection.info.pop(self.HELD, False):
-            self._release()
+    def ending(self, end_transaction: Callable) -> Callable:
+        """`end_transaction` (the dialect's do_commit or do_rollback), then the write slot given back. Not at
+        SQLAlchemy's commit and rollback events: they come before the driver's COMMIT, and a slot given back
+        there let the next writer's BEGIN IMMEDIATE meet SQLite's own lock, held through the COMMIT's sync to
+        disk, where SQLite's busy handler sleeps 1, 2, 5, ... up to 100 ms at a time."""
 
-    def checkin(self, _dbapi_connection, connection_record) -> None:
+        def end_then_release(connection) -> None:  # the pool's proxy of a DBAPI connection
+            try:
+                end_transaction(connection)
+            finally:
+                self._release_if_held(connection.dbapi_connection)
+
+        return end_then_release
+
+    def checkin(self, dbapi_connection, _connection_record) -> None:
         """A connection back in the pool holds nothing (if its transaction was never ended, say)."""
-        if connection_record.info.pop(self.HELD, False):
-            self._release()
+        self._release_if_held(dbapi_connection)
 
-    def _release(self) -> None:
+    def _release_if_held(self, dbapi_connection) -> None:
+        if dbapi_connection is None or dbapi_connection is not self._holder:
+            return
+        self._holder = None
         if self._fd is not None and self._pid == os.getpid():
             fcntl.flock(self._fd, fcntl.LOCK_UN)
         self._lock.release()

@@ -9,6 +9,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 from types import SimpleNamespace
@@ -16,10 +17,10 @@ from types import SimpleNamespace
 import anyio
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import text
+from sqlalchemy import event, text
 
 from exprgen_server.config import Settings
-from exprgen_server.db import create_db_engine
+from exprgen_server.db import WRITE, create_db_engine
 from exprgen_server.main import create_app
 from study_client import ADMIN_TOKEN, study_body
 from thin_install import thin_python
@@ -470,6 +471,36 @@ def test_sqlite_synchronous_setting(tmp_path, setting, level):
     engine.dispose()
     with pytest.raises(ValueError, match="'normal' or 'full'"):
         create_db_engine(f"sqlite:///{tmp_path / 'db.sqlite3'}", sqlite_synchronous="off")
+
+
+def test_sqlite_writers_never_meet_sqlites_own_lock(tmp_path):
+    """A writer is let in only once the one before it has committed: with SQLite's busy wait off, so that
+    meeting its lock is an error at once rather than a sleep of 1 to 100 ms, eight threads writing at once
+    never meet it and lose nothing."""
+    engine = create_db_engine(f"sqlite:///{tmp_path / 'db.sqlite3'}")
+    event.listen(engine, "connect", lambda dbapi_connection, _record: dbapi_connection.execute("PRAGMA busy_timeout=0"))
+    with engine.begin() as connection:
+        connection.execute(text("CREATE TABLE counter (n INTEGER)"))
+        connection.execute(text("INSERT INTO counter VALUES (0)"))
+    errors = []
+
+    def write(times: int) -> None:
+        try:
+            for _ in range(times):
+                with engine.connect().execution_options(**{WRITE: True}) as connection, connection.begin():
+                    connection.execute(text("UPDATE counter SET n = n + 1"))
+        except Exception as error:  # noqa: BLE001 - reported below
+            errors.append(error)
+
+    threads = [threading.Thread(target=write, args=(50,)) for _ in range(8)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert errors == []
+    with engine.connect() as connection:
+        assert connection.execute(text("SELECT n FROM counter")).scalar_one() == 400
+    engine.dispose()
 
 
 def test_sqlite_writers_of_other_processes_queue_on_the_lock_file(tmp_path):
