@@ -326,18 +326,29 @@ function testFiles(folder, pattern) {
   return filesUnder(folder, []).filter((file) => pattern.test(file));
 }
 
+/** Run one suite; resolves to its result: the suite, its exit status and its seconds. */
+async function runSuite(suite, output) {
+  const started = Date.now();
+  let status;
+  if (suite.empty && suite.args.length === 1) {
+    console.error(`[setup] ${suite.empty}: nothing to run`);
+    status = 1;
+  } else {
+    status = await run(suite.command, suite.args, { output });
+  }
+  return { ...suite, status, seconds: (Date.now() - started) / 1000 };
+}
+
 async function test() {
   await install({ forTests: true });
-  const suites = [
-    {
-      name: 'python (pytest)',
-      command: VENV_PYTHON,
-      args: ['-m', 'pytest', '-n', '2', '--dist', 'loadgroup', '--durations=15'],
-      // pytest exits 5 when it collected no test: that is a failure here. Two processes (pytest-xdist): the
-      // quick training runs (one xdist_group, in one process) take two threads while most other tests, which
-      // wait on servers and subprocesses, use about one core. --durations: the slowest tests, so the suite's
-      // time is visible where it is spent.
-    },
+  // pytest exits 5 when it collected no test: that is a failure here. --durations: the slowest tests, so the
+  // suite's time is visible where it is spent.
+  const pytest = (name, marker) => ({
+    name, command: VENV_PYTHON, args: ['-m', 'pytest', '-m', marker, '--durations=15'],
+  });
+  const training = pytest('python, training (pytest -m training)', 'training');
+  const others = [
+    pytest('python, the rest (pytest)', 'not training'),
     {
       name: 'web units (vitest)',
       command: join(NODE_MODULES, '.bin', 'vitest'),
@@ -351,23 +362,27 @@ async function test() {
       empty: 'no test files (*.test.js, *.test.mjs, ...) under tests/e2e',
     },
   ];
+  // The quick training runs (two torch threads, about 16 minutes on a fresh clone) beside every other suite in
+  // turn: those mostly wait on servers, subprocesses and the browser, so they take about one core, and none of
+  // them waits for the training. The training's output goes to a log, shown when it ends.
+  const trainingLog = join(SETUP_LOGS, 'tests-training.log');
+  mkdirSync(SETUP_LOGS, { recursive: true });
+  writeFileSync(trainingLog, '');
+  log(`running ${training.name} beside the other suites (output in ${relative(ROOT, trainingLog)})...`);
+  const trainingDone = runSuite(training, trainingLog);
   const results = [];
-  for (const suite of suites) {
+  for (const suite of others) {
     log(`running ${suite.name}...`);
-    const started = Date.now();
-    let status;
-    if (suite.empty && suite.args.length === 1) {
-      console.error(`[setup] ${suite.empty}: nothing to run`);
-      status = 1;
-    } else {
-      status = await run(suite.command, suite.args);
-    }
-    results.push({ ...suite, status, seconds: (Date.now() - started) / 1000 });
+    results.push(await runSuite(suite));
   }
+  log(`waiting for ${training.name}...`);
+  results.unshift(await trainingDone);
+  log(`${training.name}, its output:`);
+  process.stdout.write(readFileSync(trainingLog, 'utf8'));
   console.log('');
   for (const { name, status, seconds } of results) {
     const verdict = status === 0 ? 'ok' : `FAILED (exit ${status})`;
-    log(`${name.padEnd(34)} ${verdict} in ${seconds.toFixed(1)} s`);
+    log(`${name.padEnd(40)} ${verdict} in ${seconds.toFixed(1)} s`);
   }
   const failed = results.filter((result) => result.status !== 0).length;
   log(`test suites: ${results.length - failed} of ${results.length} ok`);

@@ -785,7 +785,9 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
       window.exprgenViewer.photos.addEventListener('videoend', ({ detail }) => window.videoEnds.push(detail));
     });
     await page.locator('.photo-picker input').setInputFiles(video);
-    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    // Read through at a quarter of its speed, each frame waited for: about 25 s on a quiet machine, over a
+    // minute in a fresh clone's `npm test` on a busy one.
+    await page.waitForFunction(() => document.querySelector('.take-recorder').dataset.state === 'ready', null, { timeout: 3 * LOAD_TIMEOUT_MS });
     assert.equal(await page.evaluate(() => window.exprgenViewer.photos.state), 'ready');
     const frames = await page.evaluate(() => window.transfers);
     // Most frames read: the video plays slowly and waits while one is. (How many frames Chromium's recorder

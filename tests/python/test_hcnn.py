@@ -24,8 +24,9 @@ from exprgen.stages.hcnn import TrainConfig, model_from_checkpoint, predict, tra
 from exprgen.networks.views import ViewAveraged, zoom_matrix
 from exprgen_core.paths import MANIFEST_PATH
 
-# One process of `pytest -n 2` takes every test of the quick training runs, which they share (conftest.py).
-pytestmark = pytest.mark.xdist_group("quick-training")
+# The quick training runs, which these tests share (conftest.py): `npm test` runs them (`pytest -m training`)
+# beside every other suite.
+pytestmark = pytest.mark.training
 
 # A network small enough for whole training loops in milliseconds; it reads its 16x16 crops as they are.
 TINY = HcnnConfig(widths=(4, 8), kernels=(3, 3), depths=(1, 1), image_size=16, hidden=8, read_size=None)

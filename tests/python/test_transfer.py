@@ -19,8 +19,9 @@ from exprgen.stages.fcnn import FcnnTrainConfig, Side, triplet_masks
 from exprgen.stages.inputs import sure_classes
 from exprgen.stages.pipeline import PipelineConfig
 
-# One process of `pytest -n 2` takes every test of the quick training runs, which they share (conftest.py).
-pytestmark = pytest.mark.xdist_group("quick-training")
+# The quick training runs, which these tests share (conftest.py): `npm test` runs them (`pytest -m training`)
+# beside every other suite.
+pytestmark = pytest.mark.training
 
 
 @pytest.fixture(scope="module")
