@@ -3,10 +3,11 @@
 // completion code and the redirect, on a phone-sized screen, answered with clicks and with the number keys;
 // then the answers checked in `exprgen study export` and `exprgen study results` and on the results page.
 import assert from 'node:assert/strict';
-import { execFileSync } from 'node:child_process';
+import { execFile } from 'node:child_process';
 import { mkdtempSync, readFileSync, rmSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { join } from 'node:path';
+import { promisify } from 'node:util';
 import { after, before, test } from 'node:test';
 import { crc32, deflateSync } from 'node:zlib';
 import { chromium } from 'playwright-core';
@@ -55,14 +56,24 @@ async function api(method, path, body) {
   return reply;
 }
 
+// Asynchronous, never execFileSync: a command that blocked this process for longer than the server keeps an
+// idle connection open (5 s, a slow start of Python on a busy machine) left fetch a pooled connection the
+// server had closed meanwhile, and the next POST failed ("fetch failed").
+const execFileAsync = promisify(execFile);
+
+/** `exprgen ARGS...`: its output. */
+async function exprgen(...args) {
+  return (await execFileAsync(EXPRGEN, args, { encoding: 'utf8' })).stdout;
+}
+
 /** `exprgen study ACTION ...` against the test server, with the admin token from a file; its output. */
-function studyCli(...args) {
+async function studyCli(...args) {
   const tokenFile = join(databaseDir, 'admin.token');
   writeFileSync(tokenFile, ADMIN_TOKEN);
   const env = { ...process.env };
   delete env.EXPRGEN_ADMIN_TOKEN;
-  return execFileSync(EXPRGEN, ['study', ...args, '--server', origin, '--token-file', tokenFile],
-    { encoding: 'utf8', env });
+  return (await execFileAsync(EXPRGEN, ['study', ...args, '--server', origin, '--token-file', tokenFile],
+    { encoding: 'utf8', env })).stdout;
 }
 
 before(async () => {
@@ -87,9 +98,9 @@ test('a whole Prolific session on a phone: consent, instructions, every question
     ratings_per_stimulus: 1, stimuli_per_rater: 2, attention_check_every: 1, completion_code: CODE,
     prompt: 'Please select surprise.',
   }).reduce((text, [name, value]) => text.replace(new RegExp(`^${name} = .*$`, 'm'), `${name} = ${JSON.stringify(value)}`),
-    execFileSync(EXPRGEN, ['study', 'template'], { encoding: 'utf8' }));
+    await exprgen('study', 'template'));
   writeFileSync(join(databaseDir, 'study.toml'), settings);
-  const created = studyCli('create', join(databaseDir, 'study.toml'));
+  const created = await studyCli('create', join(databaseDir, 'study.toml'));
   const study = { id: Number(/^study (\d+) created \(open\)/.exec(created)[1]) };
   assert.match(created, new RegExp(`Prolific: ${origin}/rate.html\\?study=${study.id}&PROLIFIC_PID=`));
   const form = new FormData();
@@ -180,11 +191,11 @@ test('a whole Prolific session on a phone: consent, instructions, every question
   assert.ok(exported.responses.every((r) => r.platform_rater_id === 'e2erater' && !r.excluded));
   assert.deepEqual(exported.attention_checks.map((c) => c.passed), [true]);
   // The same answers through the terminal: the export's file and Table 2's row for anger.
-  studyCli('export', String(study.id), '--out', join(databaseDir, 'answers.csv'));
+  await studyCli('export', String(study.id), '--out', join(databaseDir, 'answers.csv'));
   const csvRows = readFileSync(join(databaseDir, 'answers.csv'), 'utf8').trim().split('\n');
   assert.equal(csvRows.length, 1 + 6);
   assert.ok(csvRows.slice(1).every((row) => row.includes(',e2erater,') && row.includes(',anger,')), csvRows.join('\n'));
-  assert.match(studyCli('results', String(study.id)), /^ {2}anger +100% \(2\/2\) +0% \(0\/1\) +0% \(0\/1\)$/m);
+  assert.match(await studyCli('results', String(study.id)), /^ {2}anger +100% \(2\/2\) +0% \(0\/1\) +0% \(0\/1\)$/m);
 
   // The results page draws those answers and downloads the exports.
   // One context for the researcher's visits: what the page keeps on this device is shared by its tabs.
