@@ -362,7 +362,7 @@ async function test() {
       empty: 'no test files (*.test.js, *.test.mjs, ...) under tests/e2e',
     },
   ];
-  // The quick training runs (two torch threads, about 16 minutes on a fresh clone) beside every other suite in
+  // The quick training runs (two torch threads, 19 minutes on a fresh clone here) beside every other suite in
   // turn: those mostly wait on servers, subprocesses and the browser, so they take about one core, and none of
   // them waits for the training. The training's output goes to a log, shown when it ends.
   const trainingLog = join(SETUP_LOGS, 'tests-training.log');

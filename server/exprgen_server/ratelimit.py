@@ -123,7 +123,9 @@ class RateLimits:
     The memory lets a process refuse an address whose bucket it saw empty, until that bucket has refilled one
     token, with no database statement at all: a flood of bad tokens then costs the database one take per
     process per refill, not one per request. It only caches what the table said (other processes' takes can
-    only empty a bucket further), so the count stays the table's.
+    only empty a bucket further), so the count stays the table's; or what this process's own take of the last
+    token left, which a rollback of its request undoes, and then one refill's worth of requests is refused that
+    the table would let through.
     """
 
     def __init__(self, settings: Settings) -> None:
