@@ -60,7 +60,8 @@ def create_db_engine(database_url: str, sqlite_synchronous: Literal["normal", "f
         event.listen(engine, "begin", writers.begin)
         engine.dialect.do_commit = writers.ending(engine.dialect.do_commit)
         engine.dialect.do_rollback = writers.ending(engine.dialect.do_rollback)
-        event.listen(engine.pool, "checkin", writers.checkin)
+        event.listen(engine.pool, "checkin", writers.let_go)
+        event.listen(engine.pool, "invalidate", writers.let_go)
     return engine
 
 
@@ -145,8 +146,8 @@ class _SqliteWriters:
 
         return end_then_release
 
-    def checkin(self, dbapi_connection, _connection_record) -> None:
-        """A connection back in the pool holds nothing (if its transaction was never ended, say)."""
+    def let_go(self, dbapi_connection, *_args) -> None:
+        """A connection back in the pool, or invalidated (then SQLAlchemy calls no do_rollback), holds nothing."""
         self._release_if_held(dbapi_connection)
 
     def _release_if_held(self, dbapi_connection) -> None:

@@ -503,6 +503,24 @@ def test_sqlite_writers_never_meet_sqlites_own_lock(tmp_path):
     engine.dispose()
 
 
+def test_an_invalidated_sqlite_writer_gives_the_write_slot_back(tmp_path):
+    engine = create_db_engine(f"sqlite:///{tmp_path / 'db.sqlite3'}")
+    with engine.begin() as connection:
+        connection.execute(text("CREATE TABLE counter (n INTEGER)"))
+        connection.execute(text("INSERT INTO counter VALUES (0)"))
+    with engine.connect().execution_options(**{WRITE: True}) as broken:
+        broken.begin()
+        broken.execute(text("UPDATE counter SET n = 1"))
+        broken.invalidate()  # as after an error that loses the connection: no COMMIT or ROLLBACK is sent
+    started = time.monotonic()
+    with engine.connect().execution_options(**{WRITE: True}) as connection, connection.begin():
+        connection.execute(text("UPDATE counter SET n = n + 1"))
+    assert time.monotonic() - started < 2  # not the write slot's 5 s timeout
+    with engine.connect() as connection:
+        assert connection.execute(text("SELECT n FROM counter")).scalar_one() == 1  # the lost write is not kept
+    engine.dispose()
+
+
 def test_sqlite_writers_of_other_processes_queue_on_the_lock_file(tmp_path):
     """Server processes over one SQLite file take turns on the flock of `<file>-writer.lock` (not SQLite's
     sleeping busy handler): a writer waits while another process holds it and goes on when it is let go; three
