@@ -60,6 +60,7 @@ from postgres_cluster import TemporaryPostgres  # noqa: E402
 ADMIN_TOKEN = "load-test-admin-token-0123456789"
 ADMIN = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 # No reply, or one cut off (the server was killed while sending it): the request is sent again.
+FORK = multiprocessing.get_context("fork")  # the attack's process: a copy of this one, servers' bases and all
 CONNECTION_ERRORS = (aiohttp.ClientConnectionError, aiohttp.ClientPayloadError, asyncio.TimeoutError)
 
 
@@ -279,13 +280,13 @@ class Attack:
         self.flood_replies: dict[int, int] = {}  # status -> how many, of the bad tokens' requests
         self.oversize_replies: dict[int | str, int] = {}  # status (or "closed": cut off unanswered) -> how many
         self.flooding = True
-        self._stop = multiprocessing.get_context("fork").Event()
-        self._replies_from, self._replies_to = multiprocessing.get_context("fork").Pipe(duplex=False)
+        self._stop = FORK.Event()
+        self._replies_from, self._replies_to = FORK.Pipe(duplex=False)
         self._process = None
 
     def start(self) -> None:
         if self.clients or self.oversize_clients:
-            self._process = multiprocessing.get_context("fork").Process(target=self._main, daemon=True)
+            self._process = FORK.Process(target=self._main, daemon=True)
             self._process.start()
 
     def stop(self) -> None:
