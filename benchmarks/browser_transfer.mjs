@@ -11,6 +11,8 @@
 // thread idle, while the camera runs and while the photos are read: the interval between its animation
 // frames (median, p95, longest) and its long tasks (busy over 50 ms at a stretch), how many and their ms a
 // second; and the same with the characters animating to new rigs and no picture read (the renders alone).
+// Then the peers on the same photo in the same Chromium (benchmarks/browser_peers.mjs): @vladmandic/face-api
+// and @vladmandic/human, each photo's milliseconds from its file to an expression, and each against ExprGen's.
 //
 //     node benchmarks/browser_transfer.mjs [--rounds 20] [--seconds 10]
 //
@@ -22,6 +24,7 @@ import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
 import { CHROMIUM, CHROMIUM_ARGS, makeTestPhotos, recordWebm, startServer } from '../tests/e2e/harness.mjs';
+import { timePeers } from './browser_peers.mjs';
 
 const { values } = parseArgs({ options: { rounds: { type: 'string', default: '20' }, seconds: { type: 'string', default: '10' } } });
 const rounds = Number(values.rounds);
@@ -142,6 +145,7 @@ try {
   });
   const photo = readFileSync(join(photos, 'one-face.png')).toString('base64');
   console.log(`Chromium, software WebGL, onnxruntime-web WASM; ${rounds} photos, ${seconds} s of camera`);
+  const photoMedians = {};
   for (const query of ['?characters=mira', '']) {
     const context = await browser.newContext({ permissions: ['camera'] });
     // The page's measuring helpers, for the evaluate()s below.
@@ -151,7 +155,7 @@ try {
     await page.waitForFunction(() => window.exprgenViewer?.photos);
     await page.evaluate(() => window.exprgenViewer.ready);
     const threads = await page.evaluate(() => ({ isolated: self.crossOriginIsolated, cores: navigator.hardwareConcurrency }));
-    const [first, times, photoThread] = await page.evaluate(async ([base64, count]) => {
+    const [first, times, photoThread, readAs] = await page.evaluate(async ([base64, count]) => {
       const file = new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], 'face.png', { type: 'image/png' });
       const { photos: panel } = window.exprgenViewer;
       const loading = performance.now();
@@ -160,12 +164,14 @@ try {
       window.exprgenCollectTimings();
       const stop = window.exprgenWatchMainThread();
       const list = [];
+      let detail;
       for (let i = 0; i < count; i += 1) {
         const began = performance.now();
-        await panel.open(file);
+        detail = await panel.open(file);
         list.push(performance.now() - began);
       }
-      return [firstMs, list, stop()];
+      const [top] = Object.entries(detail.expression).sort((a, b) => b[1] - a[1]);
+      return [firstMs, list, stop(), top[0]];
     }, [photo, rounds]);
     const photoTimings = await page.evaluate(() => {
       const { timings, readings, stop } = window.exprgenTimings;
@@ -198,8 +204,9 @@ try {
       return { ...end, ms: performance.now() - began };
     }, webm.toString('base64'));
     const characters = query ? 'one character' : 'every character';
+    photoMedians[characters] = median(times);
     console.log(`  ${characters}: the first photo ${first.toFixed(0)} ms, then a photo ${median(times).toFixed(0)} ms `
-      + `(median; fastest ${Math.min(...times).toFixed(0)}), camera ${(frames / seconds).toFixed(1)} frames read a second; `
+      + `(median; fastest ${Math.min(...times).toFixed(0)}; read as ${readAs}), camera ${(frames / seconds).toFixed(1)} frames read a second; `
       + `a ${video.duration.toFixed(1)} s video read in ${(video.ms / 1000).toFixed(1)} s, ${video.frames} of its `
       + `${video.videoFrames} frames`);
     console.log(`    onnxruntime-web: crossOriginIsolated ${threads.isolated}, ${threads.cores} cores`);
@@ -214,6 +221,13 @@ try {
     console.log(`      camera     ${mainThread(live, seconds)}`);
     console.log(`      photos     ${mainThread(photoThread, times.reduce((sum, ms) => sum + ms, 0) / 1000)}`);
     await context.close();
+  }
+  console.log(`the peers, the same photo in the same Chromium (${rounds} photos each, after one to warm up):`);
+  for (const peer of await timePeers(browser, readFileSync(join(photos, 'one-face.png')), rounds)) {
+    const ratios = Object.entries(photoMedians).map(([characters, ms]) => `${(median(peer.times) / ms).toFixed(1)}x ExprGen's with ${characters}`);
+    console.log(`  ${peer.name} ${peer.version} (TensorFlow.js ${peer.backend}): a photo ${median(peer.times).toFixed(0)} ms `
+      + `(median; fastest ${Math.min(...peer.times).toFixed(0)}, p95 ${quantile(peer.times, 0.95).toFixed(0)}), read as `
+      + `${peer.expression ?? 'no face'}; ${ratios.join(', ')}`);
   }
 } finally {
   await browser?.close();

@@ -28,10 +28,9 @@ import { parseArgs } from 'node:util';
 import { chromium } from 'playwright-core';
 
 import { CHROMIUM, CHROMIUM_ARGS, ROOT } from '../tests/e2e/harness.mjs';
+import { PEER_ORIGIN, openPeerPage } from './peer_page.mjs';
 
 const FACE_API = join(ROOT, 'node_modules/@vladmandic/face-api');
-/** The made-up origin the page is served from, every request answered from the filesystem. */
-const ORIGIN = 'http://peer.local';
 const BACKENDS = ['webgl', 'cpu'];
 const DEFAULT_BACKEND = 'cpu';
 /** Images a page.evaluate reads, so the page's memory stays flat over long lists. */
@@ -49,7 +48,6 @@ const CLASS_OF = {
 };
 const USAGE = 'usage: node benchmarks/face_api_expressions.mjs --images LIST.json --out PREDICTIONS.json [--backend webgl|cpu]';
 const IMAGE_TYPES = { '.png': 'image/png', '.jpg': 'image/jpeg', '.jpeg': 'image/jpeg' };
-const CONTENT_TYPES = { ...IMAGE_TYPES, '.js': 'text/javascript', '.json': 'application/json', '.bin': 'application/octet-stream' };
 
 /** An error for the user: printed after the script's name, no stack. */
 class UsageError extends Error {}
@@ -89,32 +87,6 @@ function readList(path) {
 }
 
 /**
- * Answers the page's requests from the filesystem: `/` a blank page, `/face-api.esm.js` face-api's bundle
- * (TensorFlow.js inside), `/model/<file>` its weights, `/image/<index>` the list's images.
- *
- * @param {import('playwright-core').Page} page
- * @param {{path: string}[]} items
- */
-async function serveLocally(page, items) {
-  await page.route(`${ORIGIN}/**`, async (route) => {
-    const { pathname } = new URL(route.request().url());
-    const [, folder, name] = pathname.split('/');
-    let file;
-    if (pathname === '/') {
-      return route.fulfill({ contentType: 'text/html', body: '<!doctype html><title>face-api</title>' });
-    } else if (pathname === '/face-api.esm.js') {
-      file = join(FACE_API, 'dist/face-api.esm.js');
-    } else if (folder === 'model' && name === basename(name)) {
-      file = join(FACE_API, 'model', name);
-    } else if (folder === 'image' && items[Number(name)]) {
-      file = items[Number(name)].path;
-    }
-    if (!file || !existsSync(file)) return route.fulfill({ status: 404, body: '' });
-    return route.fulfill({ contentType: CONTENT_TYPES[extname(file).toLowerCase()], body: readFileSync(file) });
-  });
-}
-
-/**
  * Opens face-api in a page: its bundle imported, TensorFlow.js on `backend`, the tiny face detector and the
  * expression network loaded, and `window.predictExpressions` defined (see {@link predictBatch}).
  *
@@ -125,9 +97,13 @@ async function serveLocally(page, items) {
  *   TensorFlow.js runs on.
  */
 async function openPeer(browser, items, backend) {
-  const page = await browser.newPage();
-  await serveLocally(page, items);
-  await page.goto(`${ORIGIN}/`);
+  const page = await openPeerPage(browser, (pathname) => {
+    const [, folder, name] = pathname.split('/');
+    if (pathname === '/face-api.esm.js') return join(FACE_API, 'dist/face-api.esm.js');
+    if (folder === 'model' && name === basename(name)) return join(FACE_API, 'model', name);
+    if (folder === 'image' && items[Number(name)]) return items[Number(name)].path;
+    return undefined;
+  });
   const used = await page.evaluate(async ([origin, wanted]) => {
     const faceapi = await import(`${origin}/face-api.esm.js`);
     if (!(await faceapi.tf.setBackend(wanted))) return null;
@@ -160,7 +136,7 @@ async function openPeer(browser, items, backend) {
       return { results, tensors: faceapi.tf.memory().numTensors };
     };
     return faceapi.tf.getBackend();
-  }, [ORIGIN, backend]);
+  }, [PEER_ORIGIN, backend]);
   if (used === null) throw new UsageError(`TensorFlow.js cannot run on ${backend} in this Chromium`);
   return { page, backend: used };
 }

@@ -53,6 +53,27 @@ describe('FaceFollower', () => {
     expect(reading).toMatchObject({ source: 'photo', face: null, expression: null, rigs: null });
   });
 
+  it('gives a photo file to the networks as it is, and shows the pixels they decoded', async () => {
+    const given = [];
+    const decoded = pixels(51);
+    const photos = {
+      async read(picture) {
+        given.push(picture);
+        if (picture.size === 0) return null;
+        const face = { box: [0, 0, 4, 4], score: 0.9, count: 1, timings: { decode: 7, detect: 2 } };
+        return { face, expression: { joy: 1 }, rigs: { mira: { smile: 1 } }, pixels: decoded };
+      },
+    };
+    const follower = new FaceFollower({ networks: async () => photos });
+    const file = new Blob([new Uint8Array([1, 2, 3])], { type: 'image/png' });
+    const reading = await follower.detect(Promise.resolve(file));
+    expect(given).toEqual([file]);
+    expect(reading.pixels).toBe(decoded);
+    expect(reading.timings.decode).toBe(7);
+    const faceless = await follower.detect(new Blob([], { type: 'image/png' }));
+    expect(faceless).toMatchObject({ source: 'photo', pixels: null, face: null });
+  });
+
   it('takes a promise of a picture (one being fetched)', async () => {
     const reading = await new FaceFollower(fakeNetworks()).detect(Promise.resolve(pixels(255)));
     expect(reading.rigs.mira.smile).toBe(1);

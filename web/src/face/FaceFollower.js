@@ -1,6 +1,6 @@
 import { CameraFeed } from './CameraFeed.js';
 import { FaceTracker } from './FaceTracker.js';
-import { readPixels } from './pixels.js';
+import { isFile, readPixels } from './pixels.js';
 import { RigSmoother } from './RigSmoother.js';
 import { VideoFile } from './VideoFile.js';
 
@@ -24,7 +24,7 @@ import { VideoFile } from './VideoFile.js';
  * @property {string} source - `photo`, `camera` or `video`.
  * @property {number} time - Seconds: a video frame's time in the video, a camera frame's on the page's clock
  *   (`performance.now()`); 0 for a photo.
- * @property {ImageData} pixels - The picture that was read.
+ * @property {?ImageData} pixels - The picture that was read; null for a file without a face.
  * @property {?Object} face - The largest face (PhotoTransfer's: `box`, `score`, `count`, `crop`, `landmarks`);
  *   null when the picture has none.
  * @property {?Object<string, number>} expression - Class to probability; null without a face.
@@ -102,8 +102,11 @@ export class FaceFollower extends EventTarget {
   async detect(source) {
     const token = this.#begin();
     return this.#unlessSuperseded(token, null, async () => {
-      const [[pixels, decode], photos] = await Promise.all([
-        source.then ? source.then(timedPixels) : timedPixels(source), this.#networks()]);
+      const [picture, photos] = await Promise.all([source, this.#networks()]);
+      // A file goes to the networks as it is: they decode it (in their worker, off the page's main thread) and
+      // give its pixels back with the reading.
+      if (isFile(picture)) return this.#read(photos, picture, 0, 'photo', 0);
+      const [pixels, decode] = await timedPixels(picture);
       return this.#read(photos, pixels, decode, 'photo', 0);
     });
   }
@@ -233,11 +236,15 @@ export class FaceFollower extends EventTarget {
     });
   }
 
-  /** A picture's reading; a frame's (`source` not `photo`) tracked from the last and its rigs smoothed. */
-  async #read(photos, pixels, decode, source, time) {
+  /**
+   * A picture's reading (its pixels, or a photo file); a frame's (`source` not `photo`) tracked from the last
+   * and its rigs smoothed.
+   */
+  async #read(photos, picture, decode, source, time) {
     const options = { expressiveness: this.#expressiveness(photos) };
     const photo = source === 'photo';
-    const found = photo ? await photos.read(pixels, options) : await photos.readForVideo(pixels, this.#tracker, options);
+    const found = photo ? await photos.read(picture, options) : await photos.readForVideo(picture, this.#tracker, options);
+    const pixels = isFile(picture) ? (found?.pixels ?? null) : picture;
     if (found === null) return { source, time, pixels, face: null, expression: null, rigs: null, timings: null };
     const rigs = photo ? found.rigs : this.#smoother.smooth(found.rigs, time);
     const timings = { ...found.face.timings, decode: decode + (found.face.timings.decode ?? 0) };

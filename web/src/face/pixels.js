@@ -18,6 +18,16 @@ const UNDECODABLE = 'pixels: the browser cannot decode this file as an image; gi
  */
 
 /**
+ * Whether `source` is a file (a `Blob` or `File`) that readPixels() decodes.
+ *
+ * @param {*} source
+ * @returns {boolean}
+ */
+export function isFile(source) {
+  return typeof Blob !== 'undefined' && source instanceof Blob;
+}
+
+/**
  * @param {Blob|ImageBitmap|HTMLImageElement|HTMLVideoElement|HTMLCanvasElement|OffscreenCanvas|RGBAPixels} source
  *   A photo file (`Blob`, `File`), something drawable, or pixels (an `ImageData` is RGBAPixels).
  * @returns {Promise<RGBAPixels>}
@@ -31,7 +41,7 @@ export async function readPixels(source) {
     }
     return checkSize(source);
   }
-  if (typeof Blob !== 'undefined' && source instanceof Blob) {
+  if (isFile(source)) {
     // The size its header declares first: a decompression bomb (a small file of a huge image) is refused
     // before anything allocates its pixels. A format imageHeader.js does not read is checked once decoded.
     const declared = await declaredImageSize(source);

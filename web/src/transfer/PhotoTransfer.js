@@ -1,4 +1,5 @@
 import { FacePipeline } from '../face/FacePipeline.js';
+import { isFile, readPixels } from '../face/pixels.js';
 import { ExpressionTransfer } from './ExpressionTransfer.js';
 
 /**
@@ -12,6 +13,8 @@ import { ExpressionTransfer } from './ExpressionTransfer.js';
  * @property {import('../face/FacePipeline.js').Face} face - The largest face, with its crop and landmarks.
  * @property {Object<string, number>} expression - Class to probability (the HCNN's reading of the face).
  * @property {Object<string, Object<string, number>>} rigs - Character to rig: what each character shows.
+ * @property {ImageData} [pixels] - The picture as decoded, when read() was given a file: the page that gave it
+ *   shows these (in a worker, the file is decoded there, off the page's main thread, and only once).
  */
 
 /**
@@ -85,12 +88,19 @@ export class PhotoTransfer {
    * @param {Parameters<FacePipeline['detect']>[0]} source - A photo file, something drawable, or RGBA pixels.
    * @param {{expressiveness?: number}} [options] - `expressiveness` (default 1): how strongly the characters
    *   show the face's expression, as ExpressionTransfer.transfer() takes it.
-   * @returns {Promise<?PhotoReading>} null when the picture has no face.
+   * @returns {Promise<?PhotoReading>} null when the picture has no face; a file's reading has its `pixels`.
    * @throws {Error} `pixels: ...` for a picture that cannot be read; `FacePipeline: ...` after close();
    *   `ExpressionTransfer: ...` for an expressiveness out of range.
    */
   async read(source, options = {}) {
-    return this.#transferFace(await this.#pipeline.detect(source), options);
+    if (!isFile(source)) return this.#transferFace(await this.#pipeline.detect(source), options);
+    const began = performance.now();
+    const pixels = await readPixels(source);
+    const decode = performance.now() - began;
+    const reading = await this.#transferFace(await this.#pipeline.detect(pixels), options);
+    if (reading === null) return null;
+    reading.face.timings.decode += decode;
+    return { ...reading, pixels };
   }
 
   /**

@@ -1,4 +1,4 @@
-import { readPixels } from '../face/pixels.js';
+import { isFile, readPixels } from '../face/pixels.js';
 import workerUrl from './worker.js?worker&url';
 
 /**
@@ -15,8 +15,9 @@ import workerUrl from './worker.js?worker&url';
 /**
  * PhotoTransfer in a Web Worker: the face pipeline, the transfer networks and the SCNN run off the page's main
  * thread, so the page's renders and input never wait on them; the same methods as PhotoTransfer, each a message
- * to the worker (TransferWorker) and its answer. The pixels go to the worker as copies (a 640x480 frame is 1.2
- * MB, copied in about a millisecond); the page keeps its own for what it shows. A camera's or a video's track
+ * to the worker (TransferWorker) and its answer. A photo file goes to the worker as it is and is decoded there,
+ * its pixels coming back with the reading for the page to show; a frame's pixels go as copies (a 640x480 frame
+ * is 1.2 MB, copied in about a millisecond), the page keeping its own. A camera's or a video's track
  * (FaceTracker) stays the page's: each frame carries a snapshot of it, and the worker's track is adopted back
  * unless the page reset it meanwhile (a new source).
  *
@@ -24,8 +25,9 @@ import workerUrl from './worker.js?worker&url';
  * with software WebGL (`benchmarks/browser_transfer.mjs --rounds 10 --seconds 5`, two A/B pairs, 2026-12-24,
  * load 2.4 to 8): with the camera, the page's frames 117 against 167 ms apart and 67 against 100 (one
  * character), 300 against 283 and 133 against 833 (four); the camera's frames read a second about the same
- * with one character (5.2 and 8.4 against 5.4 and 8.8); a photo no faster (343 against 285 ms, one character,
- * the quieter pair): its decode stays on the page. docs/face-pipeline.md, "The page's main thread".
+ * with one character (5.2 and 8.4 against 5.4 and 8.8). A photo decoded in the worker rather than on the page,
+ * which waits behind its renders: 262 and 502 ms against 488 and 574 (one character), 645 and 511 against 881
+ * and 971 (four; two more A/B pairs, load 3.8 to 4.8). docs/face-pipeline.md, "The page's main thread".
  *
  * ```js
  * const photos = await WorkerPhotoTransfer.create({ manifest, wasmPaths: new URL('ort/', document.baseURI) });
@@ -220,7 +222,7 @@ export class WorkerPhotoTransfer {
 
 /** A picture the worker can take: a file or pixels as they are, anything else read into pixels here. */
 async function cloneable(source) {
-  if (typeof Blob !== 'undefined' && source instanceof Blob) return source;
+  if (isFile(source)) return source;
   if (source?.data && Number.isInteger(source.width)) return source;
   return readPixels(source);
 }
