@@ -61,6 +61,15 @@ class Strict(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
+def body_variant(title: str, given: tuple[str, ...], left_out: tuple[str, ...], **fixed: dict) -> dict:
+    """One entry of a body's `oneOf` in the API's document, for a rule across its fields that the model's
+    validator checks: the fields this variant has (not null), those it leaves out (absent or null), and
+    `fixed`, fields it has with what they must be beyond their own schema (an answer's kind, say)."""
+    return {"title": title, "required": list(dict.fromkeys([*given, *fixed])),
+            "properties": {name: {"not": {"type": "null"}} for name in given}
+            | {name: {"type": "null"} for name in left_out} | fixed}
+
+
 class AttentionCheck(Strict):
     prompt: LongText = Field(description="an instruction with an obvious answer", examples=["Please select Surprise."])
     answer: Expression = Field(description=f"the expression to pick: one of {', '.join(EXPRESSIONS)}",
@@ -182,8 +191,22 @@ class Monitor(BaseModel):
     ratings_completed: int
 
 
+PROLIFIC_FIELDS = ("PROLIFIC_PID", "STUDY_ID", "SESSION_ID")
+MTURK_FIELDS = ("workerId", "assignmentId", "hitId", "turkSubmitTo")
+
+
 class SessionStart(Strict):
-    """The query parameters a platform appends to the study link, passed on by the rater page as they came."""
+    """The query parameters a platform appends to the study link, passed on by the rater page as they came:
+    those of exactly one platform, all of them (but in Mechanical Turk's preview)."""
+
+    model_config = ConfigDict(json_schema_extra={"oneOf": [
+        body_variant("Prolific", PROLIFIC_FIELDS, (*MTURK_FIELDS, "participant")),
+        body_variant("Mechanical Turk", MTURK_FIELDS, (*PROLIFIC_FIELDS, "participant"),
+                     assignmentId={"not": {"enum": [None, MTURK_PREVIEW]}}),
+        body_variant("Mechanical Turk's preview of a HIT not yet accepted: nothing is stored", (),
+                     (*PROLIFIC_FIELDS, "participant"), assignmentId={"const": MTURK_PREVIEW}),
+        body_variant("without a platform", ("participant",), (*PROLIFIC_FIELDS, *MTURK_FIELDS)),
+    ]})
 
     consent: Literal[True] = Field(description="the rater agreed to the consent text")
     PROLIFIC_PID: PlatformId | None = None
@@ -203,8 +226,8 @@ class SessionStart(Strict):
 
     @model_validator(mode="after")
     def _one_platform(self) -> "SessionStart":
-        prolific = [self.PROLIFIC_PID, self.STUDY_ID, self.SESSION_ID]
-        mturk = [self.workerId, self.assignmentId, self.hitId, self.turkSubmitTo]
+        prolific = [getattr(self, name) for name in PROLIFIC_FIELDS]
+        mturk = [getattr(self, name) for name in MTURK_FIELDS]
         given = [any(v is not None for v in group) for group in (prolific, mturk, [self.participant])]
         if sum(given) != 1:
             raise ValueError("give the parameters of exactly one platform: Prolific (PROLIFIC_PID, STUDY_ID, "
@@ -273,6 +296,18 @@ class NextOut(BaseModel):
 
 
 class AnswerIn(Strict):
+    """An answer to the question being asked: a stimulus's (its assignment) with a label, or for closeness a
+    closeness; or an attention check's (its index) with a label."""
+
+    model_config = ConfigDict(json_schema_extra={"oneOf": [
+        body_variant("the character's or the person's expression", ("assignment_id", "label"),
+                     ("check_index", "closeness"), kind={"enum": ["character_label", "human_label"]}),
+        body_variant("how close the two expressions are", ("assignment_id", "closeness"), ("check_index", "label"),
+                     kind={"const": "closeness"}),
+        body_variant("an attention check", ("check_index", "label"), ("assignment_id", "closeness"),
+                     kind={"const": "attention"}),
+    ]})
+
     idempotency_key: IdempotencyKey = Field(description="one per answer; a retry sends the same key")
     kind: Literal["character_label", "human_label", "closeness", "attention"]
     assignment_id: int | None = Field(None, ge=1)

@@ -47,7 +47,9 @@ def session_reply(study: StudyPublic, token: str | None, *, resumed: bool = Fals
     return json_reply(SessionOut(preview=token is None, resumed=resumed, token=token, study=study), status_code)
 
 
-@router.post("", status_code=201, response_model=SessionOut)
+@router.post("", status_code=201, response_model=SessionOut, responses={200: {
+    "model": SessionOut, "description": "Mechanical Turk's preview (nothing stored, no token), or a start sent "
+                                        "again with its session_key: that session resumed"}})
 def start_session(study_id: RowId, body: SessionStart, session: SessionDep, request: Request) -> HTTPResponse:
     public = read_public_study(session, study_id)
     token = body.session_key or secrets.token_urlsafe(32)
