@@ -28,6 +28,7 @@ from exprgen_server.routes import (
     tasks,
 )
 from exprgen_server.routes.unmatched import UnmatchedApi
+from exprgen_server.schemas import MAX_RENDERS
 from exprgen_server.security_headers import FILE_HEADERS, PAGE_HEADERS, ApiHeaders
 from exprgen_server.static import CROSS_ORIGIN_ISOLATION, StaticFolder
 from exprgen_server.supervision import die_with_parent
@@ -88,7 +89,7 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
     # API's headers.
     app.add_middleware(RefusedAddresses, limits=app.state.rate_limits, routes=rater_routes(routers, "/api"))
     # JSON bodies are small; the upload route takes the most renders, every image at its cap, plus the form.
-    upload_cap = (stimuli.MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20)
+    upload_cap = (MAX_RENDERS + 1) * settings.upload_max_bytes + (1 << 20)
     app.add_middleware(BodyLimit, max_bytes=settings.json_max_bytes,
                        routes=(("POST", re.compile(r"^/api/studies/[^/]+/stimuli$"), upload_cap),))
     app.add_middleware(ApiHeaders)

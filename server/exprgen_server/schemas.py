@@ -1,11 +1,23 @@
 """The API's request and reply bodies. Every field is bounded, so bad input is a 422 that names it."""
 
+import json
 from datetime import datetime, timezone
-from typing import Annotated, Literal
+from typing import Annotated, Any, Literal
 
 from fastapi.responses import Response
-from fastapi import Path
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, StringConstraints, model_validator
+from fastapi import Path, UploadFile
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    RootModel,
+    StringConstraints,
+    WithJsonSchema,
+    model_validator,
+)
+from pydantic_core import PydanticCustomError
 
 from exprgen_core.vocabulary import EXPRESSIONS, METHODS
 
@@ -165,6 +177,53 @@ class RenderInfo(Strict):
     rig: dict[Annotated[str, StringConstraints(min_length=1, max_length=64)], Annotated[float, Field(ge=0, le=1)]] = (
         Field(max_length=512)
     )
+
+
+MAX_RENDERS = 64  # an upload's renders, and so the entries of its render_info
+
+
+class RenderInfos(RootModel[Annotated[list[RenderInfo], Field(min_length=1, max_length=MAX_RENDERS)]]):
+    """What each render of an upload shows, in the renders' order."""
+
+
+def json_part(max_length: int) -> BeforeValidator:
+    """A multipart form field that holds its value as JSON text of at most `max_length` characters: parsed
+    here, then validated as the field's type, whose schema is the field's in the API's document (with the
+    part's content type, application/json, in the operation's `encoding`)."""
+
+    def parse(text: Any) -> Any:
+        if not isinstance(text, str):
+            return text
+        if len(text) > max_length:
+            raise PydanticCustomError("string_too_long", "String should have at most {max_length} characters",
+                                      {"max_length": max_length})
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"not JSON ({error.msg} at character {error.pos})") from None
+
+    return BeforeValidator(parse)
+
+
+class StimulusUpload(BaseModel):
+    """An upload, as multipart/form-data: one human image, its consent record, and the renders made from it."""
+
+    human_image: UploadFile = Field(description="the human face: PNG, JPEG or WebP")
+    consent: Annotated[Consent, json_part(4000)] = Field(description="as JSON text of at most 4000 characters")
+    source: str = Field(min_length=1, max_length=200, description="where the image comes from")
+    renders: list[UploadFile] = Field(min_length=1, max_length=MAX_RENDERS,
+                                      description="one render per entry of render_info, in order: PNG, JPEG or "
+                                      "WebP")
+    render_info: Annotated[RenderInfos, json_part(200_000)] = Field(
+        description="as JSON text of at most 200,000 characters: one entry per render, each of a character the "
+        "server's manifest has with rig parameters that character has, and no (character, method) twice")
+    # Checked by the endpoint, for a refusal that names the expressions; the document gives them.
+    known_label: Annotated[str | None, WithJsonSchema({"enum": list(EXPRESSIONS)})] = Field(
+        None, description="the expression, for an image from a labelled set")
+
+
+# The upload's parts that hold JSON, in OpenAPI's terms (the others are files or text).
+UPLOAD_ENCODING = {name: {"contentType": "application/json"} for name in ("consent", "render_info")}
 
 
 class StimulusOut(BaseModel):

@@ -3,11 +3,9 @@ characters' renders and rigs made from it, one stimulus per (character, method).
 before anything is stored: a bad field is a 422 naming it, and nothing of that upload is kept. A picture the
 study holds already (the same pixels, whatever the file's encoding or metadata) is a 409 naming it."""
 
-import json
 from typing import Annotated
 
-from fastapi import APIRouter, File, Form, HTTPException, UploadFile
-from pydantic import TypeAdapter, ValidationError
+from fastapi import APIRouter, File, HTTPException
 from sqlalchemy import select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
@@ -18,14 +16,11 @@ from exprgen_server.deps import AdminDep, SessionDep, SettingsDep
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.models import HumanImage, Image, Stimulus
 from exprgen_server.routes.studies import get_study, stimuli_out
-from exprgen_server.schemas import Consent, RenderInfo, RowId, UploadOut, errors
+from exprgen_server.schemas import UPLOAD_ENCODING, RowId, StimulusUpload, UploadOut, errors
 from exprgen_server.uploads import CheckedImage, UploadRejected, check_image
 
 router = APIRouter(prefix="/studies/{study_id}/stimuli", tags=["stimuli"],
                    responses=errors(400, 401, 403, 404, 409, 413, 422))
-
-MAX_RENDERS = 64
-RENDER_INFOS = TypeAdapter(list[RenderInfo])
 
 
 def invalid(field: str, message: str) -> HTTPException:
@@ -42,40 +37,23 @@ def already_stored(session: Session, study_id: int, pixel_sha256: str) -> HTTPEx
                               f"(source {earlier.source!r}); nothing was stored.")
 
 
-def parse_json_field(field: str, text: str, adapter: TypeAdapter):
-    try:
-        return adapter.validate_python(json.loads(text))
-    except json.JSONDecodeError as error:
-        raise invalid(field, f"not JSON ({error.msg} at character {error.pos})") from None
-    except ValidationError as error:
-        raise HTTPException(422, [
-            {"loc": ["body", field, *e["loc"]], "msg": e["msg"], "type": e["type"]} for e in error.errors()
-        ]) from None
-
-
-@router.post("", status_code=201, response_model=UploadOut)
+@router.post("", status_code=201, response_model=UploadOut,
+             openapi_extra={"requestBody": {"content": {"multipart/form-data": {"encoding": UPLOAD_ENCODING}}}})
 def upload_stimuli(
     study_id: RowId,
+    # File(), not Form(): FastAPI documents a Form() model as urlencoded, and this form holds files.
+    upload: Annotated[StimulusUpload, File()],
     session: SessionDep,
     settings: SettingsDep,
     _admin: AdminDep,
-    human_image: Annotated[UploadFile, File(description="the human face: PNG, JPEG or WebP")],
-    consent: Annotated[str, Form(description="JSON: {subject, given_at, scope, document}", max_length=4000)],
-    source: Annotated[str, Form(min_length=1, max_length=200, description="where the image comes from")],
-    renders: Annotated[list[UploadFile], File(description="one render per entry of render_info, in order")],
-    render_info: Annotated[str, Form(description="JSON: [{character, method, rig}]", max_length=200_000)],
-    known_label: Annotated[str | None, Form(description="the expression, for an image from a labelled set")] = None,
 ) -> UploadOut:
     study = get_study(session, study_id)
     if study.status == "closed":
         raise HTTPException(409, f"Study {study_id} is closed: it takes no new stimuli. Open it again first "
                                  f"(`exprgen study open {study_id}`, or PATCH it with status open).")
-    if known_label is not None and known_label not in EXPRESSIONS:
-        raise invalid("known_label", f"{known_label!r} is not one of {', '.join(EXPRESSIONS)}")
-    consent_record = parse_json_field("consent", consent, TypeAdapter(Consent))
-    infos = parse_json_field("render_info", render_info, RENDER_INFOS)
-    if not 1 <= len(renders) <= MAX_RENDERS:
-        raise invalid("renders", f"give 1 to {MAX_RENDERS} renders, not {len(renders)}")
+    if upload.known_label is not None and upload.known_label not in EXPRESSIONS:
+        raise invalid("known_label", f"{upload.known_label!r} is not one of {', '.join(EXPRESSIONS)}")
+    infos, renders = upload.render_info.root, upload.renders
     if len(infos) != len(renders):
         raise invalid("render_info", f"{len(infos)} entries for {len(renders)} renders: give one per render")
     pairs = [(info.character, info.method) for info in infos]
@@ -92,7 +70,7 @@ def upload_stimuli(
                                          f"{', '.join(unknown)}")
     limits = {"max_bytes": settings.upload_max_bytes, "max_pixels": settings.upload_max_pixels}
     try:
-        human = check_image(human_image, "human_image", **limits)
+        human = check_image(upload.human_image, "human_image", **limits)
         render_images = [check_image(render, f"renders[{i}]", **limits) for i, render in enumerate(renders)]
     except UploadRejected as error:
         field, _, message = str(error).partition(": ")
@@ -110,7 +88,8 @@ def upload_stimuli(
         return row
 
     human_row = HumanImage(study_id=study.id, image=store(human), pixel_sha256=human.pixel_sha256,
-                           known_label=known_label, source=source, consent=consent_record.model_dump(mode="json"))
+                           known_label=upload.known_label, source=upload.source,
+                           consent=upload.consent.model_dump(mode="json"))
     session.add(human_row)
     for info, image in zip(infos, render_images):
         session.add(Stimulus(study_id=study.id, human_image=human_row, character=info.character,
