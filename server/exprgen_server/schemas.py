@@ -1,4 +1,6 @@
-"""The API's request and reply bodies. Every field is bounded, so bad input is a 422 that names it."""
+"""The API's request and reply bodies. Every field is bounded, so bad input is a 422 that names it. The API's
+document says what each request's model takes: a value of the JSON type it gives, and a rule across fields (an
+answer's fields follow its kind, say) as a `oneOf`."""
 
 import json
 from datetime import datetime, timezone
@@ -24,8 +26,9 @@ from exprgen_core.vocabulary import EXPRESSIONS, METHODS
 Expression = Literal[EXPRESSIONS]  # type: ignore[valid-type]
 StudyStatus = Literal["open", "paused", "closed"]  # models.STUDY_STATUSES
 Method = Literal[METHODS]  # type: ignore[valid-type]
-ShortText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200)]
-LongText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=20_000)]
+# Stored without the whitespace around it, so it is more than whitespace (the pattern says so in the document).
+ShortText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=200, pattern=r"\S")]
+LongText = Annotated[str, StringConstraints(strip_whitespace=True, min_length=1, max_length=20_000, pattern=r"\S")]
 PlatformId = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{1,100}$")]
 MTURK_PREVIEW = "ASSIGNMENT_ID_NOT_AVAILABLE"  # Mechanical Turk's assignmentId while a worker previews
 IdempotencyKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{8,64}$")]
@@ -35,6 +38,29 @@ RowId = Annotated[int, Path(ge=1, le=2**63 - 1)]
 UtcTime = Annotated[datetime, AfterValidator(lambda moment: moment if moment.tzinfo else
                                              moment.replace(tzinfo=timezone.utc))]
 SessionKey = Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9_-]{43,128}$")]  # 256 random bits, base64url
+
+
+def of_json_type(error_type: str, message: str, *types: type) -> BeforeValidator:
+    """Takes a body's value only if json.loads gives it as one of `types` (exactly: a bool is no int here)."""
+
+    def check(value: Any) -> Any:
+        if type(value) not in types:
+            raise PydanticCustomError(error_type, message)
+        return value
+
+    return BeforeValidator(check)
+
+
+# A request's values as the JSON types the document gives them: pydantic alone would also take false or "5"
+# for an integer, 1 for true, and a number of seconds for a time. In an optional or nested type, bounds go
+# before the check (`Annotated[int, Field(ge=1), JSON_INTEGER] | None`): after it, pydantic would write them
+# into the document as `ge`, a keyword JSON Schema does not have.
+JSON_INTEGER = of_json_type("int_type", "Input should be a valid integer", int, float)
+JSON_NUMBER = of_json_type("float_type", "Input should be a valid number", int, float)
+Integer = Annotated[int, JSON_INTEGER]
+Agreed = Annotated[Literal[True], of_json_type("bool_type", "Input should be a valid boolean", bool)]
+Time = Annotated[datetime, of_json_type("datetime_type", "Input should be a valid datetime, as ISO 8601 text",
+                                        str)]
 
 
 def json_reply(body: BaseModel, status_code: int = 200) -> Response:
@@ -98,17 +124,19 @@ class StudyCreate(Strict):
     consent_text: LongText = Field(description="what a rater agrees to before starting",
                                    examples=["I agree to take part in this study; my answers are stored without my "
                                              "name."])
-    ratings_per_stimulus: int = Field(ge=1, le=1000, description="raters each stimulus needs", examples=[5])
-    stimuli_per_rater: int = Field(ge=1, le=1000, description="stimuli each rater is shown (three questions each)",
-                                   examples=[20])
-    attention_check_every: int = Field(5, ge=1, le=1000, description="an attention check after every N stimuli")
-    attention_failures_allowed: int = Field(0, ge=0, le=100, description="failed checks a rater may have before "
-                                            "the session ends politely and their answers are kept apart")
+    ratings_per_stimulus: Integer = Field(ge=1, le=1000, description="raters each stimulus needs", examples=[5])
+    stimuli_per_rater: Integer = Field(ge=1, le=1000, description="stimuli each rater is shown (three questions "
+                                       "each)", examples=[20])
+    attention_check_every: Integer = Field(5, ge=1, le=1000, description="an attention check after every N "
+                                           "stimuli")
+    attention_failures_allowed: Integer = Field(0, ge=0, le=100, description="failed checks a rater may have "
+                                                "before the session ends politely and their answers are kept "
+                                                "apart")
     attention_checks: list[AttentionCheck] = Field(default_factory=list, max_length=100,
                                                    description="asked in this order, one every "
                                                    "attention_check_every stimuli")
-    session_timeout_minutes: int = Field(60, ge=5, le=24 * 60, description="a session with no answer for this "
-                                         "long expires and its open stimulus goes to other raters")
+    session_timeout_minutes: Integer = Field(60, ge=5, le=24 * 60, description="a session with no answer for "
+                                             "this long expires and its open stimulus goes to other raters")
     completion_code: Annotated[str, StringConstraints(pattern=r"^[A-Za-z0-9]{4,64}$")] = Field(
         description="the platform's completion code, shown (and sent to Prolific or MTurk) at the end",
         examples=["C0DE1234"])
@@ -166,7 +194,7 @@ class Consent(Strict):
     """The consent of the person in a human image: who, when, to what, under which document."""
 
     subject: ShortText = Field(description="a pseudonymous id of the person, not their name")
-    given_at: datetime
+    given_at: Time
     scope: ShortText = Field(description="what they agreed to, e.g. 'shown to raters in perceptual studies'")
     document: ShortText = Field(description="the consent form's name and version")
 
@@ -174,9 +202,8 @@ class Consent(Strict):
 class RenderInfo(Strict):
     character: Annotated[str, StringConstraints(pattern=r"^[a-z0-9_-]{1,64}$")]
     method: Method
-    rig: dict[Annotated[str, StringConstraints(min_length=1, max_length=64)], Annotated[float, Field(ge=0, le=1)]] = (
-        Field(max_length=512)
-    )
+    rig: dict[Annotated[str, StringConstraints(min_length=1, max_length=64)],
+              Annotated[float, Field(ge=0, le=1), JSON_NUMBER]] = Field(max_length=512)
 
 
 MAX_RENDERS = 64  # an upload's renders, and so the entries of its render_info
@@ -267,7 +294,7 @@ class SessionStart(Strict):
         body_variant("without a platform", ("participant",), (*PROLIFIC_FIELDS, *MTURK_FIELDS)),
     ]})
 
-    consent: Literal[True] = Field(description="the rater agreed to the consent text")
+    consent: Agreed = Field(description="the rater agreed to the consent text")
     PROLIFIC_PID: PlatformId | None = None
     STUDY_ID: PlatformId | None = None
     SESSION_ID: PlatformId | None = None
@@ -369,10 +396,10 @@ class AnswerIn(Strict):
 
     idempotency_key: IdempotencyKey = Field(description="one per answer; a retry sends the same key")
     kind: Literal["character_label", "human_label", "closeness", "attention"]
-    assignment_id: int | None = Field(None, ge=1)
-    check_index: int | None = Field(None, ge=0)
+    assignment_id: Annotated[int, Field(ge=1), JSON_INTEGER] | None = None
+    check_index: Annotated[int, Field(ge=0), JSON_INTEGER] | None = None
     label: Expression | None = None
-    closeness: int | None = Field(None, ge=1, le=5)
+    closeness: Annotated[int, Field(ge=1, le=5), JSON_INTEGER] | None = None
 
     @model_validator(mode="after")
     def _fits_the_kind(self) -> "AnswerIn":

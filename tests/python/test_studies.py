@@ -189,6 +189,8 @@ def test_bad_status_change_is_422_and_changes_nothing(client, body):
 @pytest.mark.parametrize("change, field", [
     ({"ratings_per_stimulus": 0}, "ratings_per_stimulus"),
     ({"stimuli_per_rater": "many"}, "stimuli_per_rater"),
+    ({"stimuli_per_rater": "5"}, "stimuli_per_rater"),  # JSON's types only, as the API's document says
+    ({"attention_failures_allowed": False}, "attention_failures_allowed"),
     ({"completion_code": "has space"}, "completion_code"),
     ({"title": "   "}, "title"),
     ({"attention_checks": [{"prompt": "Pick joy", "answer": "happy"}]}, "attention_checks"),
@@ -246,6 +248,8 @@ def gif() -> bytes:
     ({"info": [{"character": "mira", "method": "exprgen", "rig": {"notAControl": 0.2}}]}, "render_info",
      "no rig parameter notAControl"),
     ({"info": [{"character": "mira", "method": "exprgen", "rig": {"browDown_L": 1.5}}]}, "render_info", "less than"),
+    ({"info": [{"character": "mira", "method": "exprgen", "rig": {"browDown_L": True}}]}, "render_info",
+     "valid number"),
     ({"info": [{"character": "mira", "method": "handmade", "rig": {}}]}, "render_info", "exprgen"),
     ({"characters": [("mira", "exprgen"), ("mira", "exprgen")]}, "render_info", "appears twice"),
     ({"label": "happy"}, "known_label", "not one of"),
@@ -253,6 +257,7 @@ def gif() -> bytes:
     ({"consent": "a string"}, "consent", "valid dictionary"),
     ({"raw_consent": "{not json"}, "consent", "not JSON"),
     ({"consent": CONSENT | {"given_at": "yesterday"}}, "given_at", "datetime"),
+    ({"consent": CONSENT | {"given_at": 1_790_000_000}}, "given_at", "ISO 8601"),
 ])
 def test_bad_upload_is_422_and_stores_nothing(client, kwargs, field, message):
     study_id = new_study(client, n_humans=0)
@@ -329,6 +334,7 @@ def test_mturk_session_and_preview(client):
 @pytest.mark.parametrize("body, message", [
     ({"PROLIFIC_PID": "p1", "STUDY_ID": "s1", "SESSION_ID": "x"}, "consent"),
     ({"consent": False, "PROLIFIC_PID": "p1", "STUDY_ID": "s1", "SESSION_ID": "x"}, "consent"),
+    ({"consent": 1, "PROLIFIC_PID": "p1", "STUDY_ID": "s1", "SESSION_ID": "x"}, "consent"),
     ({"consent": True, "PROLIFIC_PID": "p1", "STUDY_ID": "s1"}, "all of PROLIFIC_PID, STUDY_ID and SESSION_ID"),
     ({"consent": True}, "exactly one platform"),
     ({"consent": True, "PROLIFIC_PID": "p1", "STUDY_ID": "s1", "SESSION_ID": "x", "workerId": "w"},
@@ -414,6 +420,8 @@ def test_retried_answer_counts_once(client):
     ({"idempotency_key": "has spaces in it"}, "idempotency_key"),
     ({"assignment_id": None, "check_index": 0}, "has assignment_id"),
     ({"kind": "closeness", "closeness": 6, "label": None}, "closeness"),
+    ({"kind": "closeness", "closeness": "4", "label": None}, "valid integer"),
+    ({"assignment_id": True}, "valid integer"),
     ({"kind": "closeness"}, "no label"),
     ({"extra": True}, "extra"),
 ])
