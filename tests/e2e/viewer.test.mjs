@@ -746,6 +746,23 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
 });
 
 describe('viewer page, its networks', { timeout: 5 * LOAD_TIMEOUT_MS }, () => {
+  test('load as the page opens, before any picture, all but the SCNN, so that the first photo need not wait', async () => {
+    const page = await openViewer('?characters=mira');
+    await page.evaluate(() => window.exprgenViewer.ready);
+    const loaded = ['/models/face_detection_short_range.onnx', '/models/face_landmark.onnx', '/models/transfer.onnx'];
+    const deadline = Date.now() + LOAD_TIMEOUT_MS;
+    let fetched = [];
+    while (Date.now() < deadline) {
+      const [worker] = page.workers();
+      fetched = worker ? networkFiles(await worker.evaluate(resourceNames)).filter((path) => path.endsWith('.onnx')) : [];
+      if (fetched.length >= loaded.length) break;
+      await new Promise((resolve) => setTimeout(resolve, 200));
+    }
+    assert.deepEqual(fetched, loaded, 'the face and transfer networks, fetched with no picture given');
+    assert.equal(await page.evaluate(() => window.exprgenViewer.photos.state), 'empty');
+    assert.deepEqual(page.errors, []);
+    await page.close();
+  });
   test('run in a worker: the page fetches and runs none of them, the worker each once', async () => {
     const page = await openViewer('?characters=finn');
     await page.locator('.photo-picker input').setInputFiles(join(photos, 'one-face.png'));

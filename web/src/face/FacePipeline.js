@@ -1,4 +1,5 @@
 import { alignedCrop, cropMatrix } from './align.js';
+import { allOrClose } from './allOrClose.js';
 import { BlazeFace, tileMatrices } from './BlazeFace.js';
 import { FaceMesh } from './FaceMesh.js';
 import { readPixels } from './pixels.js';
@@ -87,8 +88,11 @@ export class FacePipeline {
     if (!(minScore > 0 && minScore < 1) || !(nmsThreshold > 0 && nmsThreshold <= 1)) {
       throw new Error('FacePipeline: minScore must be in (0, 1) and nmsThreshold in (0, 1]');
     }
-    const detector = await BlazeFace.create(settings.detectorModel, settings);
-    const mesh = settings.landmarks ? await FaceMesh.create(settings.landmarkModel) : null;
+    // Side by side: each file downloads while the other's session is made.
+    const [detector, mesh] = await allOrClose([
+      BlazeFace.create(settings.detectorModel, settings),
+      settings.landmarks ? FaceMesh.create(settings.landmarkModel) : null,
+    ]);
     return new FacePipeline(settings, detector, mesh);
   }
 

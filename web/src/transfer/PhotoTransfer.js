@@ -1,4 +1,5 @@
 import { FacePipeline } from '../face/FacePipeline.js';
+import { allOrClose } from '../face/allOrClose.js';
 import { isFile, readPixels } from '../face/pixels.js';
 import { ExpressionTransfer } from './ExpressionTransfer.js';
 
@@ -45,17 +46,12 @@ export class PhotoTransfer {
     if (unknown.length > 0) throw new Error(`PhotoTransfer: unknown option ${unknown.join(', ')}`);
     if (!manifest) throw new Error('PhotoTransfer: give the loaded manifest (Manifest.load())');
     const url = (name) => manifest.fileUrl(manifest.network(name));
-    const pipeline = await FacePipeline.create({
-      detectorModel: url('face-detector'),
-      landmarkModel: url('face-landmarker'),
-      landmarks: true,
-    });
-    try {
-      return new PhotoTransfer(pipeline, await ExpressionTransfer.create({ manifest }));
-    } catch (error) {
-      await pipeline.close();
-      throw error;
-    }
+    // The face networks and the transfer network load side by side (allOrClose: all of them, or none kept).
+    const [pipeline, transfer] = await allOrClose([
+      FacePipeline.create({ detectorModel: url('face-detector'), landmarkModel: url('face-landmarker'), landmarks: true }),
+      ExpressionTransfer.create({ manifest }),
+    ]);
+    return new PhotoTransfer(pipeline, transfer);
   }
 
   /**

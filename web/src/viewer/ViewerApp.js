@@ -265,8 +265,8 @@ export class ViewerApp {
   }
 
   /**
-   * The networks, in their worker, shared by the photo panel and the readings: loaded at the first picture or
-   * reading (the page does not pay for them until then), and again after a failure.
+   * The networks, in their worker, shared by the photo panel and the readings: loaded as the viewer connects
+   * (the SCNN at the first reading), and again at the next picture or reading after a failure.
    */
   #loadNetworks() {
     if (!this.#networks) {
@@ -329,6 +329,9 @@ export class ViewerApp {
       );
       return;
     }
+    // Nearly every visit reads a face: the networks load beside the characters, so that the first photo or
+    // camera frame need not wait for them. A failure here is said at the first picture, which loads them again.
+    this.#loadNetworks().catch(() => {});
     this.photos = new PhotoPanel({ networks: () => this.#loadNetworks() });
     this.photos.addEventListener('transfer', this.#handleTransfer);
     this.photos.connect(this.#photoArea);
