@@ -103,7 +103,10 @@ export class ViewerApp {
   #fileMessage = null;
   #photoArea = null;
   #grid = null;
-  /** The networks (a WorkerPhotoTransfer) as they load; null before the first picture or reading. */
+  /**
+   * The networks (a WorkerPhotoTransfer) as they load; null before the manifest is in, and after a failure
+   * until the next picture or reading.
+   */
   #networks = null;
   #reader = new PerceptionReader(() => this.#loadNetworks());
   #readingTimers = new Map();
