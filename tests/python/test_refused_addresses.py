@@ -88,19 +88,22 @@ def test_an_address_over_budget_gets_the_databases_refusal_before_the_app_and_an
 
 
 def test_the_refusal_from_memory_ends_when_the_bucket_holds_a_token_again(database_url, tmp_path):
-    settings = make_settings(database_url, tmp_path, unknown_tokens_per_ip_per_minute=60)  # a token a second
+    # A token every 3 s and none left: the refusals below have 3 s to come before the refill, even on a busy
+    # machine (with half a second, one came late on a loaded CI-like run and got the refilled token's 401).
+    settings = make_settings(database_url, tmp_path, unknown_tokens_per_ip_per_minute=20)
     with app_client(settings) as client:
         flood = TestClient(client.app, client=FLOOD)
-        with client.app.state.session_factory() as session:  # half a token left: a whole one in 0.5 s
-            session.execute(insert(RateBucket).values(key=f"unknown-token:{FLOOD[0]}", tokens=0.5,
-                                                      counted_at=time.time()))
+        counted_at = time.time()
+        with client.app.state.session_factory() as session:
+            session.execute(insert(RateBucket).values(key=f"unknown-token:{FLOOD[0]}", tokens=0.0,
+                                                      counted_at=counted_at))
             session.commit()
         assert guess(flood).status_code == 429
-        refilled_at = time.time() + 0.5
+        refilled_at = counted_at + 3
         limits = client.app.state.rate_limits
         with statements_of(client.app) as sent:
             assert guess(flood).status_code == 429
-        assert sent == [] and limits.refused(limits.unknown_tokens, FLOOD[0]) == 1
+        assert sent == [] and 1 <= limits.refused(limits.unknown_tokens, FLOOD[0]) <= 3  # Retry-After's seconds
         time.sleep(max(0.0, refilled_at - time.time()) + 0.05)
         assert limits.refused(limits.unknown_tokens, FLOOD[0]) is None
         with statements_of(client.app) as sent:
