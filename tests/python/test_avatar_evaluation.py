@@ -9,7 +9,8 @@ from face_photos import needs_data
 
 from exprgen.face.pipeline import FacePipeline, FacePipelineOptions
 from exprgen.render.renderer import CharacterRenderer
-from exprgen.transfer.avatars import AVATARS, SHEET_FACES, keypoint_check, rest_keypoints, sheet_faces
+from exprgen.transfer.avatars import (AVATARS, KEYPOINT_RENDER_SIZE, SHEET_FACES, keypoint_check, rest_keypoints,
+                                      sheet_faces)
 from exprgen_core import paths
 from exprgen_core.cli import main
 from exprgen_core.errors import UserError
@@ -52,9 +53,12 @@ def test_a_file_outside_models_or_a_rig_it_lacks_is_refused(renderer, tmp_path):
 
 
 def test_the_face_mesh_finds_miras_manifest_keypoints_on_her_rest_render(renderer):
-    rest = renderer.render_frames("mira", [{}], 128)[0]
+    rest = renderer.render_frames("mira", [{}], KEYPOINT_RENDER_SIZE)[0]
     with FacePipeline(FacePipelineOptions(tiles=False, landmarks=True)) as pipeline:
         check = keypoint_check(rest_keypoints(pipeline, rest, "Mira"), MIRA, 128)
+        # Finn's wide-set eyes: no face at 128 px, so the keypoints are found on a larger render.
+        finn = renderer.render_frames("finn", [{}], KEYPOINT_RENDER_SIZE)[0]
+        assert rest_keypoints(pipeline, finn, "Finn").shape == (6, 2)
         with pytest.raises(UserError, match="finds no face in the backdrop's rest render"):
             rest_keypoints(pipeline, np.full_like(rest, 128), "the backdrop")
     right_eye, left_eye, nose, mouth = check["distance_interocular"][:4]

@@ -37,6 +37,11 @@ from exprgen_core.paths import AVATARS_DIR
 
 SHEET_FACES = 28
 """Renders per blind sheet: as many as readability's face sheets (four a class)."""
+KEYPOINT_RENDER_SIZE = 2 * RENDER_SIZE
+"""The side of the rest render the face mesh finds an avatar's keypoints on, then scaled to RENDER_SIZE: at
+128 px it found no face on Finn and put Mira's eyes 0.16 of the eye distance from her own keypoints, at 256 px
+0.14 (and her mouth 0.06 against 0.02); the SCNN then read the evaluation's renders as the HCNN's class a point
+or two more often (reports/avatars). web/src/viewer/PerceptionReader.js, the page's twin, does the same."""
 KEYPOINT_NAMES = ("right eye", "left eye", "nose tip", "mouth", "right ear", "left ear")
 
 
@@ -71,7 +76,7 @@ class Stage:
                            else VrmRig.bind(parameters, primary))
         self.primary = primary["name"]
         rest = self.frames([{}], RENDER_SIZE)[0]
-        self.keypoints = rest_keypoints(pipeline, rest, avatar.title)
+        self.keypoints = rest_keypoints(pipeline, self.frames([{}], KEYPOINT_RENDER_SIZE)[0], avatar.title)
         self.matrix = crop_matrix(self.keypoints, IMAGE_SIZE)
         self.rest_crop = crop_renders(rest[None], self.matrix)[0]
 
@@ -85,14 +90,15 @@ class Stage:
         return self.renderer.render_file_frames(self.path, rigs, size)
 
 
-def rest_keypoints(pipeline, rest: np.ndarray, title: str) -> np.ndarray:
-    """(6, 2) alignment keypoints of a rest render, from the face mesh's landmarks (a FacePipeline with
-    `landmarks`): the points a manifest character's keypoints are made of; UserError when no face is found."""
+def rest_keypoints(pipeline, rest: np.ndarray, title: str, size: int = RENDER_SIZE) -> np.ndarray:
+    """(6, 2) alignment keypoints of a rest render (KEYPOINT_RENDER_SIZE square), from the face mesh's
+    landmarks (a FacePipeline with `landmarks`), in pixels of a `size` render of it: the points a manifest
+    character's keypoints are made of; UserError when no face is found."""
     face = pipeline.detect(rest)
     if face is None:
         raise UserError(f"avatars: the face pipeline finds no face in {title}'s rest render; the crop needs its "
                         "eyes and mouth")
-    return alignment_keypoints(human_points(face.landmarks))
+    return alignment_keypoints(human_points(face.landmarks)) * (size / rest.shape[1])
 
 
 def keypoint_check(keypoints: np.ndarray, entry: dict, size: int = RENDER_SIZE) -> dict:
@@ -209,8 +215,9 @@ def markdown(results: dict) -> str:
              "transfer network's rig of the primary drives each avatar through the page's drivers "
              "(`exprgen.transfer.avatar_rigs`, the twins of `web/src/rigs/ArkitRig.js` and `VrmRig.js`); each is "
              f"rendered at {RENDER_SIZE} px in the model's own view and read by the SCNN against its own rest "
-             "render, cropped at the face mesh's eyes, nose and mouth on that rest render (the landmarks a "
-             "manifest character's keypoints are made of; one crop for every render).", ""]
+             "render, cropped at the face mesh's eyes, nose and mouth found on a "
+             f"{KEYPOINT_RENDER_SIZE} px render of that rest (the landmarks a manifest character's keypoints are "
+             "made of; one crop for every render).", ""]
     header = "| avatar | crop | agreement | class mean | " + " | ".join(classes) + " |"
     lines += ["## Agreement with the HCNN's class", "", header, "|---|---|---:|---:|" + "---:|" * len(classes)]
     for avatar in results["avatars"].values():
@@ -227,7 +234,8 @@ def markdown(results: dict) -> str:
         lines.append(f"| {avatar['title']} | " + " | ".join(_percent(per_set[s]) for s in results["sets"]) + " |")
     check = results["keypoints"]
     lines += ["", "## The keypoints found on the primary", "",
-              f"The face mesh on Mira's rest render ({check['size']} px) beside her manifest keypoints "
+              f"The face mesh on Mira's rest render ({KEYPOINT_RENDER_SIZE} px, in pixels of {check['size']}) "
+              "beside her manifest keypoints "
               "(`restKeypoints`, made of the same landmarks of her own mesh: eye corners, nose tip, mouth; the "
               f"'ears' are the outer eye corners); her interocular distance is {check['interocular_px']:.1f} px. "
               "Only the eyes and the mouth place the crop.", "",

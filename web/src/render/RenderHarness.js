@@ -76,13 +76,24 @@ export class RenderHarness {
     return { name: typeof source === 'string' ? source : null, parameters: this.model.schema.parameterNames, size };
   }
 
+  /**
+   * Sizes the images of the character on stage, as load() does.
+   *
+   * @param {number} size - Width and height of the images, in pixels.
+   * @throws {RangeError} `RenderHarness: ...` for a bad size.
+   */
+  setSize(size) {
+    checkSize(size);
+    this.stage.setSize(size, size, 1);
+    this.#size = size;
+  }
+
   /** Puts `model` on stage in place of the one before, at `size` x `size` pixels. */
   #show(model, size) {
     this.model?.dispose();
     this.model = model;
     this.stage.setModel(model);
-    this.stage.setSize(size, size, 1);
-    this.#size = size;
+    this.setSize(size);
   }
 
   /**

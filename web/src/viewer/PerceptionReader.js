@@ -4,6 +4,12 @@ import { RenderHarness } from '../render/RenderHarness.js';
 
 /** The side the SCNN's training renders had (`exprgen render --size 128`, the character databases). */
 const RENDER_SIZE = 128;
+/**
+ * The side of the rest render the face mesh finds a file's keypoints on, scaled to RENDER_SIZE after: at 128 px
+ * it places a stylized head's eyes further from where the head's own keypoints are (Mira's 0.16 of her eye
+ * distance against 0.14; exprgen.transfer.avatars' KEYPOINT_RENDER_SIZE, its twin, has the figures).
+ */
+const KEYPOINT_RENDER_SIZE = 2 * RENDER_SIZE;
 
 /**
  * Milliseconds from the end of one reading to the start of the next: a reading is a render on a software
@@ -126,8 +132,10 @@ export class PerceptionReader {
     this.#harness ??= new RenderHarness(document.createElement('canvas'));
     if (this.#loaded !== file.key) {
       this.#loaded = null;
-      await this.#harness.loadFile(file.bytes, RENDER_SIZE);
-      this.#fileCrop = await this.#restCrop(this.#render({}), file.title, networks);
+      await this.#harness.loadFile(file.bytes, KEYPOINT_RENDER_SIZE);
+      const large = this.#render({}, KEYPOINT_RENDER_SIZE);
+      this.#harness.setSize(RENDER_SIZE);
+      this.#fileCrop = await this.#restCrop(large, this.#render({}), file.title, networks);
       this.#loaded = file.key;
     }
     const { matrix, rest } = this.#fileCrop;
@@ -135,25 +143,28 @@ export class PerceptionReader {
   }
 
   /**
-   * The crop matrix and the rest crop of a character's rest render, from the face mesh on it (the networks'
-   * read(), once a file: the face pipeline the photos use, its transfer's answer unused).
+   * The crop matrix and the rest crop of a character's rest render, from the face mesh on a larger render of
+   * the same rest (the networks' read(), once a file: the face pipeline the photos use, its transfer's answer
+   * unused), its landmarks scaled to `render`'s side.
    */
-  async #restCrop(render, title, networks) {
+  async #restCrop(large, render, title, networks) {
     const { manifest } = networks;
-    const face = (await networks.read(render.rgba))?.face ?? null;
+    const face = (await networks.read(large.rgba))?.face ?? null;
     if (face === null) {
       throw new Error(`PerceptionReader: the face pipeline finds no face on ${title} at rest, so the SCNN has no `
         + 'crop to read; "Reads as" needs a face with eyes and a mouth where a person\'s are');
     }
     const { landmarks: named } = manifest.network('transfer').inputs.find((input) => input.landmarks);
-    const points = Object.fromEntries(Object.entries(named).map(([name, index]) => [name, face.landmarks[index]]));
+    const scale = render.rgba.width / large.rgba.width;
+    const points = Object.fromEntries(Object.entries(named).map(([name, index]) => [name,
+      face.landmarks[index].map((value) => value * scale)]));
     const matrix = cropMatrix(alignmentKeypoints(points), networks.cropSize);
     return { matrix, rest: alignedCrop(render.rgb, matrix, networks.cropSize, true, false) };
   }
 
-  /** A rig of the character on the harness: its RGBA and RGB pixels, rows top first. */
-  #render(rig) {
-    return topRowFirst(Uint8Array.fromBase64(this.#harness.render([rig])), RENDER_SIZE);
+  /** A rig of the character on the harness (at `size`, the harness's): its RGBA and RGB pixels, rows top first. */
+  #render(rig, size = RENDER_SIZE) {
+    return topRowFirst(Uint8Array.fromBase64(this.#harness.render([rig])), size);
   }
 }
 
