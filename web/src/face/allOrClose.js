@@ -12,6 +12,7 @@ export async function allOrClose(loading) {
   const settled = await Promise.allSettled(loading);
   const failed = settled.find(({ status }) => status === 'rejected');
   if (!failed) return settled.map(({ value }) => value);
-  await Promise.allSettled(settled.filter(({ status, value }) => status === 'fulfilled' && value).map(({ value }) => value.close()));
+  const loaded = settled.filter(({ status, value }) => status === 'fulfilled' && value);
+  await Promise.allSettled(loaded.map(({ value }) => value.close()));
   throw failed.reason;
 }

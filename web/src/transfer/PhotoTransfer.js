@@ -48,7 +48,11 @@ export class PhotoTransfer {
     const url = (name) => manifest.fileUrl(manifest.network(name));
     // The face networks and the transfer network load side by side (allOrClose: all of them, or none kept).
     const [pipeline, transfer] = await allOrClose([
-      FacePipeline.create({ detectorModel: url('face-detector'), landmarkModel: url('face-landmarker'), landmarks: true }),
+      FacePipeline.create({
+        detectorModel: url('face-detector'),
+        landmarkModel: url('face-landmarker'),
+        landmarks: true,
+      }),
       ExpressionTransfer.create({ manifest }),
     ]);
     return new PhotoTransfer(pipeline, transfer);
