@@ -65,6 +65,24 @@ async function openViewer(query = '', { route } = {}) {
 
 const panel = (page, key) => page.locator(`.character-panel[data-character="${key}"]`);
 
+/**
+ * Opens a glTF file by `open` (a picker, a drop, a sample) and waits until the file panel shows it: the
+ * last file's panel stays on screen, ready, while the new file loads.
+ */
+async function openModelFile(page, open) {
+  const last = await page.evaluateHandle(() => window.exprgenViewer.panel('file') ?? null);
+  await open();
+  await page.waitForFunction(
+    (previous) => {
+      const shown = window.exprgenViewer.panel('file');
+      return shown !== undefined && shown !== previous && shown.state === 'ready';
+    },
+    last,
+    { timeout: LOAD_TIMEOUT_MS },
+  );
+  await last.dispose();
+}
+
 /** In a page or a worker: the URLs it fetched (Resource Timing, each context its own). */
 const resourceNames = () => performance.getEntriesByType('resource').map((entry) => entry.name);
 
@@ -383,8 +401,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
 
   test('a .glb opened from disk shows its own controls: RobotExpressive, no key poses', async () => {
     const page = await openViewer('?characters=finn');
-    await page.locator('.model-file-picker input').setInputFiles(ROBOT);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(ROBOT));
     const robot = panel(page, 'file');
     assert.equal(await robot.locator('h2').textContent(), 'RobotExpressive.glb');
     assert.equal(await robot.locator('.subtitle').textContent(), 'Opened from your computer · its morph targets are '
@@ -405,14 +422,13 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
       + '.gltf or .vrm file. RobotExpressive.glb stays on screen.');
 
     // Dropped on the page, the same file opens too.
-    await page.evaluate((base64) => {
+    await openModelFile(page, () => page.evaluate((base64) => {
       const bytes = Uint8Array.from(atob(base64), (char) => char.charCodeAt(0));
       const transfer = new DataTransfer();
       transfer.items.add(new File([bytes], 'dropped.glb', { type: 'model/gltf-binary' }));
       document.body.dispatchEvent(new DragEvent('dragover', { dataTransfer: transfer, bubbles: true, cancelable: true }));
       document.body.dispatchEvent(new DragEvent('drop', { dataTransfer: transfer, bubbles: true, cancelable: true }));
-    }, readFileSync(ROBOT).toString('base64'));
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    }, readFileSync(ROBOT).toString('base64')));
     assert.equal(await panel(page, 'file').locator('h2').textContent(), 'dropped.glb');
     assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 1, 'a new file replaces the last one');
     assert.deepEqual(page.errors, []);
@@ -421,8 +437,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
 
   test('a .glb with ARKit blendshape names follows a photo through Mira\'s rig, with no set-up', async () => {
     const page = await openViewer('?characters=mira');
-    await page.locator('.model-file-picker input').setInputFiles({ name: 'arkit-head.glb', mimeType: 'model/gltf-binary', buffer: arkitHead() });
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles({ name: 'arkit-head.glb', mimeType: 'model/gltf-binary', buffer: arkitHead() }));
     const head = panel(page, 'file');
     const shapes = new Set(Object.values(ARKIT_NAMES)).size;
     assert.equal(await head.locator('.subtitle').textContent(),
@@ -449,8 +464,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
 
     // The generator's head with all 52 of ARKit's shapes: each is its controls' sum, the 21 Mira has none for at 0.
     const before = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
-    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`));
     assert.equal(await head.locator('.subtitle').textContent(),
       'Opened from your computer · ARKit blendshapes: 31 of its 52 follow the face through Mira\'s rig');
     await page.locator('.photo-picker input').setInputFiles(join(photos, 'two-faces.png'));
@@ -497,8 +511,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
       return { mira, file: viewer.panel('file').model.getRig(), driven: viewer.fileDriver.rigFromPrimary(mira) };
     });
     // The toolbar's sample opens as a file of the user's own would.
-    await page.locator('.sample-avatars button[data-file="mira.vrm"]').click();
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.sample-avatars button[data-file="mira.vrm"]').click());
     assert.equal(await panel(page, 'file').locator('h2').textContent(), 'mira.vrm');
     await openAvatar('mira.vrm');
     const moves = 'its expressions for anger, disgust, fear, joy, sadness, surprise and its blinkLeft, blinkRight, aa, ou';
@@ -555,8 +568,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
 
   test('a .glb with its own morphs follows faces once posed for a few expressions, kept, saved and loaded', async () => {
     const page = await openViewer('?characters=mira');
-    await page.locator('.model-file-picker input').setInputFiles(ROBOT);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(ROBOT));
     const robot = panel(page, 'file');
     const status = robot.locator('.pose-teacher-status');
     assert.equal(await status.textContent(), 'No pose yet: faces do not drive it.');
@@ -614,8 +626,7 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     await robot.locator('.pose-teacher-load input').setInputFiles({ name: 'other.json', mimeType: 'application/json', buffer: Buffer.from(JSON.stringify(other)) });
     await statusStarting('PoseMap:');
     assert.equal(await status.textContent(), 'PoseMap: this map is for another rig (it has Happy; it lacks Angry, Surprised, Sad). The poses you had are kept.');
-    await page.locator('.model-file-picker input').setInputFiles(ROBOT);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(ROBOT));
     assert.match(await panel(page, 'file').locator('.pose-teacher-status').textContent(), /^Poses for anger, surprise, sadness, joy:/);
 
     // Forgotten, then loaded back from the file.
@@ -793,8 +804,7 @@ describe('viewer page with a video of a performance', { timeout: 5 * LOAD_TIMEOU
     writeFileSync(video, await recordWebm(page, readFileSync(join(photos, 'one-face.png')), 2));
 
     // The generator's ARKit head as a file of the user's own: it follows the video too, and is in the take.
-    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`));
     await page.evaluate(() => {
       window.transfers = [];
       window.exprgenViewer.photos.addEventListener('transfer', ({ detail }) => window.transfers.push(detail));
@@ -1011,8 +1021,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
 
   test('a take includes the user\'s VRM avatar: its expressions in the JSON, its .vrm animated by the weights three-vrm gives', async () => {
     const page = await openCameraViewer(['camera']);
-    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/mira.vrm`);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/mira.vrm`));
     const [first, end] = await recordCameraTake(page, 2);
     await page.locator('.camera-button').click();
     const recorder = page.locator('.take-recorder');
@@ -1051,8 +1060,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
       Object.fromEntries(avatar.parameters.map((name, index) => [name, avatar.values[0][index]])));
     targetNames.forEach((name, index) => assert.ok(Math.abs(keys[index] - weights[name]) < 1e-6, `${name}: key ${keys[index]}, binds ${weights[name]}`));
     assert.ok(keys.some((key) => key > 0.05), 'the animation keeps the face at rest');
-    await page.locator('.model-file-picker input').setInputFiles({ name: 'exprgen-take-mira.vrm', mimeType: 'model/gltf-binary', buffer: vrm });
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles({ name: 'exprgen-take-mira.vrm', mimeType: 'model/gltf-binary', buffer: vrm }));
     assert.match(await panel(page, 'file').locator('.subtitle').textContent(), /VRM 1\.0 avatar/);
     assert.deepEqual(page.errors, []);
     await page.context().close();
@@ -1060,8 +1068,7 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
 
   test('the generator\'s ARKit head follows the camera through Mira\'s rig, with no set-up', async () => {
     const page = await openCameraViewer(['camera']);
-    await page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`);
-    await page.waitForFunction(() => window.exprgenViewer.panel('file')?.state === 'ready', null, { timeout: LOAD_TIMEOUT_MS });
+    await openModelFile(page, () => page.locator('.model-file-picker input').setInputFiles(`${ROOT}models/avatars/arkit-head.glb`));
     await page.locator('.camera-button').click();
     await page.waitForFunction(() => window.transfers.length >= 3, null, { timeout: LOAD_TIMEOUT_MS });
     // Live: the head goes where the latest frame drives it.
