@@ -96,6 +96,6 @@ def test_the_command_reads_every_avatar_writes_blind_sheets_and_scores_names(tmp
     (tmp_path / "names-faces-vrm.txt").write_text("".join(f"{item['number']} {item['hcnn']}\n" for item in items))
     assert main(["evaluate", "avatars", "--score", "--named-by", "the test", "--out", str(tmp_path)]) == 0
     scored = json.loads((tmp_path / "results.json").read_text())
-    assert scored["scores"]["sheets"]["faces-vrm"]["agree_hcnn"] == SHEET_FACES
+    assert [naming["sheets"]["faces-vrm"]["agree_hcnn"] for naming in scored["scores"]] == [SHEET_FACES]
     assert scored["avatars"] == results["avatars"]  # the evaluation stays beside the scores
     assert "Named by: the test." in (tmp_path / "README.md").read_text()

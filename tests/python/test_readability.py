@@ -11,10 +11,9 @@ from exprgen_core.cli import main
 from exprgen.data.expressions import ckplus_held_out
 from exprgen_core.errors import UserError
 from exprgen.transfer import readability
-from exprgen.transfer.readability import (KEY_DIR, Sequence, dissolve, face_pairs, load_sequences, read_names,
-                                          score_sheets, write_results)
+from exprgen.transfer.readability import (KEY_DIR, Sequence, add_naming, dissolve, face_pairs, load_sequences,
+                                          namings_of, read_names, score_sheets, write_results)
 from exprgen.transfer.runtime import TransferNetworks
-
 
 
 def test_a_dissolve_runs_from_one_image_to_the_other_in_even_steps():
@@ -82,9 +81,34 @@ def test_scores_count_agreement_with_the_hcnn_the_true_class_and_each_key_pose_l
     assert (faces["agree_hcnn"], faces["agree_true"]) == (2, 1)
     assert faces["per_hcnn_class"]["anger"] == [0, 1] and faces["per_hcnn_class"]["surprise"] == [1, 1]
     assert scores["poses-mira"]["per_level"] == {"1": [0, 1], "3": [1, 1]}
+    assert faces["names"] == ["joy", "surprise", "disgust"]
     readme = write_results(tmp_path, scores=scores, named_by="a tester")[1].read_text()
     assert "Named by: a tester." in readme and "| faces-mira | 3 | 2 (67%) | 1 |" in readme
     assert "| poses-mira | 2 | 1 | 0/1 | 0/0 | 1/1 |" in readme
+
+    # A second person names the same sheets in the same files: both namings are kept, each with its names.
+    write_names(tmp_path / "names-faces-mira.txt", {1: "joy", 2: "surprise", 3: "anger"})
+    readme = write_results(tmp_path, scores=score_sheets(tmp_path, EXPRESSIONS), named_by="another")[1].read_text()
+    assert "Named by: a tester." in readme and "| faces-mira | 3 | 2 (67%) | 1 |" in readme
+    assert "Named by: another." in readme and "| faces-mira | 3 | 3 (100%) | 2 |" in readme
+    namings = json.loads((tmp_path / "results.json").read_text())["scores"]
+    assert [(n["named_by"], n["sheets"]["faces-mira"]["names"][2]) for n in namings] == [("a tester", "disgust"),
+                                                                                         ("another", "anger")]
+    # The same namer scored again replaces their own naming only.
+    write_results(tmp_path, scores=score_sheets(tmp_path, EXPRESSIONS), named_by="a tester")
+    namings = json.loads((tmp_path / "results.json").read_text())["scores"]
+    assert [(n["named_by"], n["sheets"]["faces-mira"]["agree_hcnn"]) for n in namings] == [("another", 3),
+                                                                                           ("a tester", 3)]
+    # One who named the key poses only gets no table of faces.
+    readme = write_results(tmp_path, scores={"poses-mira": scores["poses-mira"]}, named_by="poses only")[1].read_text()
+    poses_only = readme.split("Named by: poses only.")[1]
+    assert "agree with the HCNN" not in poses_only and "| poses-mira | 2 | 1 |" in poses_only
+
+
+def test_a_single_naming_written_before_several_could_be_is_kept_beside_a_new_one():
+    earlier = {"named_by": "a tester", "sheets": {"faces-mira": {"agree_hcnn": 1}}}
+    assert add_naming(earlier, "another", {}) == [earlier, {"named_by": "another", "sheets": {}}]
+    assert namings_of(None) == [] and namings_of([earlier]) == [earlier]
 
 
 def test_scoring_before_any_sheet_is_written_or_named_says_what_to_do(tmp_path):
@@ -113,7 +137,7 @@ def test_sheets_hide_their_key_and_a_person_naming_the_hcnns_classes_agrees_full
     monkeypatch.chdir(tmp_path)
     assert main(["evaluate", "readability", "--score", "--out", str(tmp_path), "--named-by", "the test"]) == 0
     results = json.loads((tmp_path / "results.json").read_text())
-    assert results["scores"]["sheets"]["faces-mira"]["agree_hcnn"] == 7
+    assert [naming["sheets"]["faces-mira"]["agree_hcnn"] for naming in results["scores"]] == [7]
     # A second run of the sheets keeps what a person wrote.
     readability.write_sheets(networks, sequences, tmp_path, per_class=1)
     assert (tmp_path / "names-faces-mira.txt").read_text() != "".join(f"{n} \n" for n in range(1, 8))

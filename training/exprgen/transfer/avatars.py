@@ -30,7 +30,8 @@ from exprgen.geometry.features import alignment_keypoints, geometric_features, h
 from exprgen.geometry.human import crop_points
 from exprgen.transfer.avatar_rigs import ArkitRig, VrmRig
 from exprgen.transfer.evaluate import RENDER_SIZE, TEST_SETS, agreement, class_mean, sample_test_faces
-from exprgen.transfer.readability import SHEET_SIZE, face_scores_table, write_blind_sheet, write_key
+from exprgen.transfer.readability import (SHEET_SIZE, add_naming, face_scores_table, namings_of, write_blind_sheet,
+                                          write_key)
 from exprgen.transfer.runtime import TransferNetworks
 from exprgen_core.errors import UserError
 from exprgen_core.paths import AVATARS_DIR
@@ -182,15 +183,16 @@ def evaluate_avatars(out_dir: Path, models_dir: Path, per_set: int, sheet_faces_
     return written + write_results(out_dir, results)
 
 
-def write_results(out_dir: Path, results: dict | None = None, scores: dict | None = None) -> list[Path]:
-    """results.json (`results` in place of the evaluation there; `scores`, score_sheets' with who named them,
-    beside it) and README.md from it."""
+def write_results(out_dir: Path, results: dict | None = None, scores: dict | None = None,
+                  named_by: str | None = None) -> list[Path]:
+    """results.json (`results` in place of the evaluation there; `scores`, score_sheets' of what `named_by`
+    wrote, beside it with the other namers') and README.md from it."""
     path = out_dir / "results.json"
     saved = json.loads(path.read_text()) if path.is_file() else {}
     if results is not None:
         saved = {**results, **({"scores": saved["scores"]} if "scores" in saved else {})}
     if scores is not None:
-        saved["scores"] = scores
+        saved["scores"] = add_naming(saved.get("scores"), named_by, scores)
     if "avatars" not in saved:
         raise UserError(f"{path} holds no evaluation: run `exprgen evaluate avatars` before --score")
     path.write_text(json.dumps(saved, indent=2) + "\n")
@@ -248,9 +250,11 @@ def markdown(results: dict) -> str:
               f"`faces-<avatar>.png`: {SHEET_FACES} faces, as even over the HCNN's classes as the faces allow, each "
               "avatar at the face's rig, shuffled and numbered; the key is in `key/` (read it after naming). Write "
               "one `NUMBER CLASS` a line in `names-faces-<avatar>.txt`, then run `exprgen evaluate avatars --score "
-              "--named-by WHO`.", ""]
-    if "scores" in results:
-        lines += face_scores_table(results["scores"])
-    else:
+              "--named-by WHO`. Several people may name the same sheets, one after the other: each naming is kept "
+              "beside the others, its names too (in `results.json`).", ""]
+    namings = namings_of(results.get("scores"))
+    for naming in namings:
+        lines += [*face_scores_table(naming), ""]
+    if not namings:
         lines.append("Not named yet.")
     return "\n".join(lines) + "\n"

@@ -97,7 +97,8 @@ def _add_scoring(parser: argparse.ArgumentParser) -> None:
     """`--score` and `--named-by`, for the commands that write blind sheets."""
     parser.add_argument("--score", action="store_true",
                         help="score the names files (`NUMBER CLASS` a line) against the key")
-    parser.add_argument("--named-by", help="with --score: who named the sheets, for the report")
+    parser.add_argument("--named-by", help="with --score: who named the sheets, for the report; each namer's "
+                        "scores and names are kept beside the others' (the same namer again replaces their own)")
 
 
 def _evaluate_readability(args: argparse.Namespace) -> int:
@@ -131,8 +132,8 @@ def _evaluate_avatars(args: argparse.Namespace) -> int:
     if args.score:
         from exprgen_core.manifest import expression_classes
 
-        scores = score_sheets(args.out, expression_classes(args.models_dir / "manifest.json"))
-        written = write_results(args.out, scores={"named_by": args.named_by, "sheets": scores})
+        classes = expression_classes(args.models_dir / "manifest.json")
+        written = write_results(args.out, scores=score_sheets(args.out, classes), named_by=args.named_by)
     else:
         if args.per_set < 1:
             raise UserError(f"--per-set must be at least 1, not {args.per_set}")

@@ -280,7 +280,7 @@ def read_names(path: Path, count: int, classes: tuple[str, ...]) -> dict[int, st
 
 def score_sheets(out_dir: Path, classes: tuple[str, ...]) -> dict:
     """Every named sheet scored against the key: faces against the HCNN's class (and the true class), per
-    class; key poses per intensity."""
+    class; key poses per intensity. Each sheet's `names` are the names themselves, by number."""
     key_path = out_dir / KEY_DIR / "key.json"
     if not key_path.is_file():
         raise UserError(f"{key_path} is missing: run `exprgen evaluate readability` first to write the sheets")
@@ -306,10 +306,25 @@ def score_sheets(out_dir: Path, classes: tuple[str, ...]) -> dict:
                 tally[1] += 1
             scores[sheet] = {"renders": len(items), "right": sum(v[0] for v in by_level.values()),
                              "per_level": dict(sorted(by_level.items()))}
+        scores[sheet]["names"] = [names[item["number"]] for item in items]
     if not scores:
         raise UserError(f"no sheet in {out_dir} is named yet: write `NUMBER CLASS` lines in its "
                         f"{NAMES_PREFIX}<sheet>.txt")
     return scores
+
+
+def namings_of(scores: list[dict] | dict | None) -> list[dict]:
+    """A results.json's "scores" as its namings, one a namer ({"named_by", "sheets"}); a single naming (a dict)
+    is what results.json held before there could be several."""
+    return [] if scores is None else [scores] if isinstance(scores, dict) else scores
+
+
+def add_naming(scores: list[dict] | dict | None, named_by: str | None, sheets: dict) -> list[dict]:
+    """A results.json's "scores" with `sheets`, score_sheets' scores of what `named_by` wrote, in place of that
+    namer's earlier naming. Every namer writes in the same names files, so the names already scored are kept
+    here (each sheet's `names`), not there."""
+    return [naming for naming in namings_of(scores) if naming["named_by"] != named_by] + [
+        {"named_by": named_by, "sheets": sheets}]
 
 
 def write_results(out_dir: Path, continuity: list[dict] | None = None, faint: dict | None = None,
@@ -323,7 +338,7 @@ def write_results(out_dir: Path, continuity: list[dict] | None = None, faint: di
     if faint is not None:
         results["faint"] = faint
     if scores is not None:
-        results["scores"] = {"named_by": named_by, "sheets": scores}
+        results["scores"] = add_naming(results.get("scores"), named_by, scores)
     path.write_text(json.dumps(results, indent=2) + "\n")
     readme = out_dir / "README.md"
     readme.write_text(markdown(results))
@@ -362,28 +377,33 @@ def markdown(results: dict) -> str:
             lines.append(f"| {name} | {100 * m['key_poses_read_as_their_class']:.0f}% of {m['poses']} | "
                          f"{100 * m['faint_read_as_neutral']:.0f}% |")
         lines.append("")
-    scores = results.get("scores")
-    if scores:
-        lines += ["## Blind sheets, named by a person", "", *face_scores_table(scores)]
-        lines += ["", "| key poses | renders | named right | faint (1) | clear (2) | full (3) |", "|---|---:|---:|---:|---:|---:|"]
-        for sheet, s in scores["sheets"].items():
-            if "per_level" in s:
+    namings = namings_of(results.get("scores"))
+    if namings:
+        lines += ["## Blind sheets, named by a person", ""]
+        for naming in namings:
+            lines += face_scores_table(naming)
+            poses = {sheet: s for sheet, s in naming["sheets"].items() if "per_level" in s}
+            if poses:
+                lines += ["", "| key poses | renders | named right | faint (1) | clear (2) | full (3) |",
+                          "|---|---:|---:|---:|---:|---:|"]
+            for sheet, s in poses.items():
                 levels = [f"{a}/{n}" for a, n in (s["per_level"].get(k, [0, 0]) for k in ("1", "2", "3"))]
                 lines.append(f"| {sheet} | {s['renders']} | {s['right']} | " + " | ".join(levels) + " |")
-        lines.append("")
+            lines.append("")
     return "\n".join(lines) + "\n"
 
 
-def face_scores_table(scores: dict) -> list[str]:
-    """Markdown lines: who named the sheets, and per face sheet of score_sheets' `scores` ({"named_by",
-    "sheets"}) its agreement with the HCNN's class and the true class."""
-    lines = [f"Named by: {scores['named_by'] or 'not said'}. Each sheet's renders were shuffled and numbered; "
-             "the names were written before the key was read.", "",
-             "| sheet | renders | agree with the HCNN | agree with the true class | per HCNN class |",
-             "|---|---:|---:|---:|---|"]
-    for sheet, s in scores["sheets"].items():
-        if "agree_hcnn" in s:
-            per_class = ", ".join(f"{c} {a}/{n}" for c, (a, n) in s["per_hcnn_class"].items() if n)
-            lines.append(f"| {sheet} | {s['renders']} | {s['agree_hcnn']} ({100 * s['agree_hcnn'] / s['renders']:.0f}%) "
-                         f"| {s['agree_true']} | {per_class} |")
+def face_scores_table(naming: dict) -> list[str]:
+    """Markdown lines: who named the sheets, and per face sheet of one naming ({"named_by", "sheets"}: score_sheets'
+    scores) its agreement with the HCNN's class and the true class."""
+    lines = [f"Named by: {naming['named_by'] or 'not said'}. Each sheet's renders were shuffled and numbered; "
+             "the names were written before the key was read."]
+    faces = {sheet: s for sheet, s in naming["sheets"].items() if "agree_hcnn" in s}
+    if faces:
+        lines += ["", "| sheet | renders | agree with the HCNN | agree with the true class | per HCNN class |",
+                  "|---|---:|---:|---:|---|"]
+    for sheet, s in faces.items():
+        per_class = ", ".join(f"{c} {a}/{n}" for c, (a, n) in s["per_hcnn_class"].items() if n)
+        lines.append(f"| {sheet} | {s['renders']} | {s['agree_hcnn']} ({100 * s['agree_hcnn'] / s['renders']:.0f}%) "
+                     f"| {s['agree_true']} | {per_class} |")
     return lines
