@@ -956,12 +956,27 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
       const rig = viewerPanel.model.getRig();
       return Object.entries(window.transfers.at(-1).rigs.mira).every(([name, value]) => Math.abs(rig[name] - value) < 0.05);
     }, null, { timeout: LOAD_TIMEOUT_MS });
+    // With no GPU (Chromium here draws WebGL with SwiftShader) a moving character is drawn at a lower
+    // resolution, and the frame it rests on at the full one.
+    const drawing = () => page.evaluate(() => {
+      const { stage, animator } = window.exprgenViewer.panel('mira');
+      const canvas = stage.renderer.domElement;
+      return { software: stage.software, moving: animator.isAnimating, width: canvas.width, shown: canvas.clientWidth };
+    });
+    assert.equal((await drawing()).software, true);
+    await page.waitForFunction(() => {
+      const { stage, animator } = window.exprgenViewer.panel('mira');
+      return animator.isAnimating && stage.renderer.domElement.width < 0.8 * stage.renderer.domElement.clientWidth;
+    }, null, { timeout: LOAD_TIMEOUT_MS });
 
     // Stopped, the camera's tracks end and the characters keep the last expression.
     await page.locator('.camera-button').click();
     assert.equal(await page.locator('.photo-panel').getAttribute('data-state'), 'ready');
     assert.equal(await page.locator('.camera-button').textContent(), 'Use the camera');
     await page.waitForFunction(() => !window.exprgenViewer.panel('mira').animator.isAnimating);
+    await settle(page);
+    const still = await drawing();
+    assert.equal(still.width, still.shown, `the still frame is drawn at ${still.width} px of ${still.shown}`);
     const count = await page.evaluate(() => window.transfers.length);
     const rig = await page.evaluate(() => window.exprgenViewer.panel('mira').model.getRig());
     await page.waitForTimeout(500);

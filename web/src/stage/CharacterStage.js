@@ -21,6 +21,9 @@ const BACKDROP_TOP = '#9aa5b1';
 const BACKDROP_BOTTOM = '#5f6874';
 const BACKDROP_STEPS = 64;
 
+/** Renderer names of WebGL drawn on the CPU. */
+const SOFTWARE_RENDERERS = /SwiftShader|llvmpipe|softpipe|Software|Basic Render|WARP/i;
+
 /**
  * The one definition of how a character looks: renderer settings, backdrop, lights and the camera built
  * from the character's `view`. The viewer and the headless renderer both draw through this class, so a
@@ -43,6 +46,19 @@ export class CharacterStage {
     } catch (error) {
       throw new Error(`CharacterStage: this browser cannot draw 3D (WebGL 2): ${error.message}`, { cause: error });
     }
+    const gl = renderer.getContext();
+    // Chromium's and Firefox's names for their software rasterizers (SwiftShader, Mesa's llvmpipe, Windows'
+    // WARP), as the unmasked renderer string gives them, else as the masked one does.
+    const debug = gl.getExtension('WEBGL_debug_renderer_info');
+    const rendererName = String(gl.getParameter(debug ? debug.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+
+    /**
+     * Whether the browser draws WebGL on the CPU (no GPU acceleration): each pixel is then the CPU's work,
+     * shared with everything else the page does.
+     *
+     * @type {boolean}
+     */
+    this.software = SOFTWARE_RENDERERS.test(rendererName);
     renderer.outputColorSpace = SRGBColorSpace;
     renderer.toneMapping = NeutralToneMapping;
     renderer.toneMappingExposure = 1;

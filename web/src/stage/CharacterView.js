@@ -8,9 +8,18 @@ import { RigAnimator } from './RigAnimator.js';
 const MAX_PIXEL_RATIO = 2;
 
 /**
+ * The share of the pixel ratio a moving character is drawn at where WebGL is software (CharacterStage#software):
+ * half the pixels, so that characters following the camera leave the CPU to the face networks; the
+ * frame it comes to rest on is drawn whole.
+ */
+const MOVING_PIXEL_SCALE = 0.7;
+
+/**
  * One character drawn live into an element: loading (a later load supersedes an earlier one still under
  * way), its canvas sized to the element, the stage, the rig animator and the frame loop, which draws only
- * while something changes. The viewer's panels and the embeddable widget both show characters through it.
+ * while something changes. Without GPU acceleration, frames in motion are drawn at a lower resolution
+ * (MOVING_PIXEL_SCALE) and the still frame at the full one. The viewer's panels and the embeddable widget
+ * both show characters through it.
  *
  * ```js
  * const view = new CharacterView(viewport);
@@ -58,6 +67,8 @@ export class CharacterView {
   #resizeObserver = null;
   #frameRequest = 0;
   #lastFrameTime = null;
+  #cssSize = null;
+  #moving = false;
 
   /**
    * Starts following the viewport's size.
@@ -185,6 +196,11 @@ export class CharacterView {
     const wasAnimating = this.animator.isAnimating;
     const animating = this.animator.update(dt);
     this.#onFrame(wasAnimating);
+    const moving = animating && this.stage.software;
+    if (moving !== this.#moving) {
+      this.#moving = moving;
+      this.#applySize();
+    }
     this.stage.render();
     this.#lastFrameTime = animating ? time : null;
     if (animating) this.requestRender();
@@ -194,9 +210,16 @@ export class CharacterView {
     if (!this.stage) return;
     const { clientWidth, clientHeight } = this.#viewport;
     if (clientWidth === 0 || clientHeight === 0) return;
-    this.stage.setSize(clientWidth, clientHeight, Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO));
+    this.#cssSize = [clientWidth, clientHeight];
+    this.#applySize();
     this.requestRender();
   };
+
+  #applySize() {
+    if (!this.#cssSize) return;
+    const ratio = Math.min(window.devicePixelRatio, MAX_PIXEL_RATIO) * (this.#moving ? MOVING_PIXEL_SCALE : 1);
+    this.stage.setSize(...this.#cssSize, ratio);
+  }
 
   #cancelFrame() {
     cancelAnimationFrame(this.#frameRequest);
@@ -212,5 +235,6 @@ export class CharacterView {
     this.stage.dispose();
     this.model.dispose();
     this.model = this.stage = this.animator = null;
+    this.#moving = false;
   }
 }
