@@ -9,10 +9,10 @@ const MAX_PIXEL_RATIO = 2;
 
 /**
  * The share of the pixel ratio a moving character is drawn at where WebGL is software (CharacterStage#software):
- * half the pixels, so that characters following the camera leave the CPU to the face networks; the
- * frame it comes to rest on is drawn whole.
+ * a quarter of the pixels, so that characters following the camera leave the CPU to the face networks; the
+ * frame it comes to rest on is drawn whole. 0.7 (half the pixels) drew no faster (docs/face-pipeline.md).
  */
-const MOVING_PIXEL_SCALE = 0.7;
+const MOVING_PIXEL_SCALE = 0.5;
 
 /**
  * One character drawn live into an element: loading (a later load supersedes an earlier one still under
