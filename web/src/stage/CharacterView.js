@@ -10,7 +10,7 @@ const MAX_PIXEL_RATIO = 2;
 /**
  * The share of the pixel ratio a moving character is drawn at where WebGL is software (CharacterStage#software):
  * a quarter of the pixels, so that characters following the camera leave the CPU to the face networks; the
- * frame it comes to rest on is drawn whole. 0.7 (half the pixels) drew no faster (docs/face-pipeline.md).
+ * frame it comes to rest on is drawn whole. 0.7 (half the pixels) was barely faster than 1 (docs/face-pipeline.md).
  */
 const MOVING_PIXEL_SCALE = 0.5;
 
