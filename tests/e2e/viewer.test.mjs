@@ -431,6 +431,22 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     }, readFileSync(ROBOT).toString('base64')));
     assert.equal(await panel(page, 'file').locator('h2').textContent(), 'dropped.glb');
     assert.equal(await page.locator('.character-panel[data-character="file"]').count(), 1, 'a new file replaces the last one');
+
+    // Two files opened one after the other: the toolbar says which is opening, and the later one wins even
+    // when the earlier finishes loading after it.
+    const [opening, shown] = await page.evaluate(async ([robot, head]) => {
+      const file = (base64, name) => new File([Uint8Array.from(atob(base64), (char) => char.charCodeAt(0))], name);
+      const viewer = window.exprgenViewer;
+      const first = viewer.openFile(file(robot, 'first.glb'));
+      const second = viewer.openFile(file(head, 'second.glb'));
+      const message = document.querySelector('.file-message');
+      const said = message.hidden ? null : message.textContent;
+      return [said, await Promise.all([first, second])];
+    }, [readFileSync(ROBOT).toString('base64'), arkitHead().toString('base64')]);
+    assert.equal(opening, 'Opening second.glb…');
+    assert.deepEqual(shown, [false, true]);
+    assert.equal(await panel(page, 'file').locator('h2').textContent(), 'second.glb');
+    assert.equal(await page.locator('.file-message').isHidden(), true);
     assert.deepEqual(page.errors, []);
     await page.close();
   });

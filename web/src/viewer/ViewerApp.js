@@ -101,6 +101,7 @@ export class ViewerApp {
   #samples;
   #drop;
   #fileMessage = null;
+  #fileCalls = 0;
   #photoArea = null;
   #grid = null;
   /**
@@ -162,24 +163,32 @@ export class ViewerApp {
   }
 
   /**
-   * Shows a glTF file in the file panel, replacing the previous file.
+   * Shows a glTF file in the file panel, replacing the previous file, which stays on screen while this one
+   * loads (the toolbar says so). A file opened while another still loads supersedes it.
    *
    * @param {File} file - A .glb, a self-contained .gltf, or a .vrm avatar.
-   * @returns {Promise<boolean>} Whether it is on screen.
+   * @returns {Promise<boolean>} Whether it is on screen (false too when a later file superseded it).
    */
   async openFile(file) {
+    const call = ++this.#fileCalls;
+    this.#sayFile('opening', `Opening ${file.name}…`);
     let bytes;
     let model;
     try {
       bytes = await file.arrayBuffer();
+      if (call !== this.#fileCalls) return false;
     } catch (error) {
-      this.#refuseFile(file.name, `Could not read ${file.name}: ${error.message}`);
+      if (call === this.#fileCalls) this.#refuseFile(file.name, `Could not read ${file.name}: ${error.message}`);
       return false;
     }
     try {
       model = await CharacterModel.load(bytes);
     } catch (error) {
-      this.#refuseFile(file.name, error.message);
+      if (call === this.#fileCalls) this.#refuseFile(file.name, error.message);
+      return false;
+    }
+    if (call !== this.#fileCalls) {
+      model.dispose();
       return false;
     }
     const panel = this.#filePanel(file.name);
@@ -389,11 +398,18 @@ export class ViewerApp {
   #refuseFile(title, message) {
     const shown = this.panels.get(FILE_PANEL_KEY);
     if (shown?.state === 'ready' && shown === this.#fileRig?.panel) {
-      this.#fileMessage.textContent = `${message.replace(/\.$/, '')}. ${this.#fileRig.file.name} stays on screen.`;
-      this.#fileMessage.hidden = false;
+      this.#sayFile('refused', `${message.replace(/\.$/, '')}. ${this.#fileRig.file.name} stays on screen.`);
     } else {
       this.#filePanel(title).showError(message);
     }
+  }
+
+  /** The toolbar's line about the user's file: which is opening (a status), or why one was refused (an alert). */
+  #sayFile(state, text) {
+    this.#fileMessage.dataset.state = state;
+    this.#fileMessage.setAttribute('role', state === 'opening' ? 'status' : 'alert');
+    this.#fileMessage.textContent = text;
+    this.#fileMessage.hidden = false;
   }
 
   #filePanel(title) {
