@@ -572,7 +572,9 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
 
     // A file that says it is a VRM but has no avatar in it gets the reason; the avatar on screen stays.
     await page.locator('.model-file-picker input').setInputFiles({ name: 'broken.vrm', mimeType: 'model/gltf-binary', buffer: brokenVrm() });
-    await page.waitForFunction(() => !document.querySelector('.file-message').hidden, null, { timeout: LOAD_TIMEOUT_MS });
+    // The toolbar says it is opening, then why it was refused.
+    await page.waitForFunction(() => document.querySelector('.file-message').dataset.state === 'refused', null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.locator('.file-message').isHidden(), false);
     assert.equal(await page.locator('.file-message').textContent(), 'CharacterModel: the file says it is a VRM (its '
       + 'VRMC_vrm extension), but its avatar could not be read from it (three-vrm found no meta or humanoid). '
       + 'mira-vrm0.vrm stays on screen.');
