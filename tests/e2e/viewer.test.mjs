@@ -977,9 +977,9 @@ describe('viewer page with a camera (Chromium\'s fake one, playing a photo)', { 
     // With no GPU (Chromium here draws WebGL with SwiftShader) a moving character is drawn at a lower
     // resolution, and the frame it rests on at the full one.
     const drawing = () => page.evaluate(() => {
-      const { stage, animator } = window.exprgenViewer.panel('mira');
+      const { stage } = window.exprgenViewer.panel('mira');
       const canvas = stage.renderer.domElement;
-      return { software: stage.software, moving: animator.isAnimating, width: canvas.width, shown: canvas.clientWidth };
+      return { software: stage.software, width: canvas.width, shown: canvas.clientWidth };
     });
     assert.equal((await drawing()).software, true);
     await page.waitForFunction(() => {
