@@ -6,7 +6,8 @@ For SQLite (a temporary file) and PostgreSQL (a temporary cluster, tests/python/
    rater page does, then pausing THINK seconds (uniform 0.5x-1.5x) before each answer as a person would.
    THINK is 4 s by default: looking at a face or a character and picking one of seven expressions, or a
    closeness from 1 to 5; `--think 2` is the stress case of raters clicking through twice as fast.
-   Prints p50/p99 latency of the requests, requests per second, and errors (any reply but 200/201).
+   Prints p50/p99 latency of the requests, requests per second, errors (any reply but 200/201), and the CPU a
+   request costs in the servers, in PostgreSQL and in the raters' client (class CpuUse).
    `--flood-bad-tokens N`: meanwhile N clients, each from an address of its own (X-Forwarded-For, which the
    server believes from 127.0.0.1 here), send rater requests with random tokens, FLOOD_RATE a second in all
    (or as fast as they are answered, if slower); the latency printed is still the real raters' alone. The
@@ -35,6 +36,7 @@ import json
 import multiprocessing
 import os
 import random
+import resource
 import secrets
 import signal
 import socket
@@ -108,16 +110,8 @@ class Server:
 
     def worker_pids(self) -> list[int]:
         """The worker processes of `--workers N` (uvicorn's, multiprocessing children of the main process)."""
-        pids = []
-        for stat in Path("/proc").glob("[0-9]*/stat"):
-            try:
-                parent = int(stat.read_text().rpartition(")")[2].split()[1])
-                line = (stat.parent / "cmdline").read_bytes().decode(errors="replace")
-            except OSError:
-                continue
-            if parent == self.process.pid and "multiprocessing.spawn" in line and "resource_tracker" not in line:
-                pids.append(int(stat.parent.name))
-        return pids
+        return [pid for pid, line in children_of(self.process.pid)
+                if "multiprocessing.spawn" in line and "resource_tracker" not in line]
 
     def kill(self, what: str = "main") -> None:
         """SIGKILL of the main process, of one worker, or of all; waits until the killed processes are gone."""
@@ -143,6 +137,52 @@ class Server:
                 self.process.wait(timeout=20)
             except subprocess.TimeoutExpired:
                 self.kill()
+
+
+def children_of(pid: int) -> list[tuple[int, str]]:
+    """(pid, command line) of the running processes whose parent is `pid`."""
+    children = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            parent = int(stat.read_text().rpartition(")")[2].split()[1])
+            line = (stat.parent / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if parent == pid:
+            children.append((int(stat.parent.name), line))
+    return children
+
+
+def cpu_seconds(pid: int, ended_children: bool = False) -> float:
+    """The user plus system CPU time of a process (with `ended_children`, plus that of its children that have
+    ended), in seconds; 0 for a process that is gone."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    except OSError:
+        return 0.0
+    ticks = sum(int(field) for field in fields[11:15 if ended_children else 13])  # utime stime (cutime cstime)
+    return ticks / os.sysconf("SC_CLK_TCK")
+
+
+class CpuUse:
+    """CPU seconds used so far by the servers (each main process, its workers and those that ended), by
+    PostgreSQL (its postmaster, its backends and those that ended) and by this process, the raters' client:
+    where the CPU of a request goes."""
+
+    def __init__(self, servers: list[Server], postgres: TemporaryPostgres | None) -> None:
+        self.servers, self.postgres = servers, postgres
+
+    @staticmethod
+    def tree(pid: int) -> float:
+        return cpu_seconds(pid, ended_children=True) + sum(cpu_seconds(child) for child, _ in children_of(pid))
+
+    def now(self) -> dict[str, float]:
+        use = {"servers": sum(self.tree(server.process.pid) for server in self.servers)}
+        if self.postgres is not None:
+            use["PostgreSQL"] = self.tree(int((self.postgres.data / "postmaster.pid").read_text().split()[0]))
+        client = resource.getrusage(resource.RUSAGE_SELF)
+        use["the raters' client"] = client.ru_utime + client.ru_stime
+        return use
 
 
 def make_study(base: str, stimuli: int) -> int:
@@ -409,12 +449,14 @@ def run_backend(name: str, database_url: str, args) -> None:
                 started = time.perf_counter()
                 uvloop.run(both())
             else:
+                cpu = CpuUse(servers, args.postgres if name == "postgresql" else None)
                 attack.start()
-                started = time.perf_counter()
+                cpu_before, started = cpu.now(), time.perf_counter()
                 try:
                     uvloop.run(load.run(args.raters))
                 finally:
                     attack.stop()
+                cpu_used = {part: seconds - cpu_before[part] for part, seconds in cpu.now().items()}
             wall = time.perf_counter() - started
         finally:
             for server in servers:
@@ -429,6 +471,10 @@ def run_backend(name: str, database_url: str, args) -> None:
                   f"{len(lat) / wall:.0f} requests/s; latency p50 {percentile(lat, 50) * 1000:.1f} ms, "
                   f"p99 {percentile(lat, 99) * 1000:.1f} ms, max {lat[-1] * 1000:.1f} ms; "
                   f"{load.finished} finished; errors {len(load.errors)}")
+            per_request = ", ".join(f"{part} {seconds * 1000 / len(lat):.2f} ms" for part, seconds in cpu_used.items())
+            busy = sum(cpu_used.values()) / (wall * os.cpu_count())
+            print(f"{'':12s}        CPU a request: {per_request} (the {os.cpu_count()} cores {busy:.0%} busy in all"
+                  f"{', the attack besides' if args.flood_bad_tokens or args.flood_oversize else ''})")
             if args.flood_bad_tokens:
                 replies = ", ".join(f"{n} {status}" for status, n in sorted(attack.flood_replies.items()))
                 print(f"{'':12s}        meanwhile {args.flood_bad_tokens} clients sent "

@@ -159,6 +159,22 @@ class _SqliteWriters:
         self._lock.release()
 
 
+def _standalone_options(bind: Engine | Connection) -> dict:
+    # On SQLite none: SQLAlchemy's AUTOCOMMIT there would hand transactions back to the driver, which this
+    # engine has taken them from (_configure_sqlite); its reads run in a deferred transaction, which never waits.
+    return {"isolation_level": "AUTOCOMMIT"} if bind.dialect.name == "postgresql" else {}
+
+
+def read_alone(session: Session) -> None:
+    """Run the session's next statement outside any transaction, where the database allows it (PostgreSQL:
+    autocommit), for a request that reads with one statement, which sees one snapshot either way. A transaction
+    that only read ends in a ROLLBACK, and at every ROLLBACK psycopg forgets the statements it has prepared on
+    the connection and deallocates them on the server: the read would be planned again each time, and so would
+    every statement of the requests that next use the connection (benchmarks/ratings_load.py: half of
+    PostgreSQL's CPU a request under the raters' load). Call it before the session's first statement."""
+    session.connection(execution_options=_standalone_options(session.get_bind()))
+
+
 def begin_write(session: Session) -> None:
     """End the session's transaction, if any (its objects stay loaded), and start one that will write."""
     session.commit()
@@ -219,6 +235,6 @@ class Schema:
 
 
 def ping(engine: Engine) -> None:
-    """Raise if the database cannot answer `SELECT 1`."""
-    with engine.connect() as connection:
+    """Raise if the database cannot answer `SELECT 1` (outside a transaction, as `read_alone`)."""
+    with engine.connect().execution_options(**_standalone_options(engine)) as connection:
         connection.execute(text("SELECT 1")).scalar_one()

@@ -565,6 +565,29 @@ def test_a_claim_in_progress_does_not_hold_up_another_raters_claim(postgres_serv
         assert [s["assigned_count"] for s in monitor["stimuli"]] == [1, 1]
 
 
+def test_a_raters_images_leave_the_connections_prepared_statements_in_place(postgres_server, tmp_path):
+    """PostgreSQL: a rater's image is read outside a transaction, so no ROLLBACK makes psycopg forget the
+    statements it has prepared on the connection: after the sixth read of an image its query is prepared, and
+    so is the rater query of the requests between them. Each pooled connection is asked (checked out at once)."""
+    with app_client(make_settings(postgres_server(), tmp_path)) as client:
+        study_id = new_study(client, stimuli_per_rater=1, attention_checks=[])
+        rater = join(client, study_id)
+        for _ in range(6):
+            task = client.post("/api/tasks/next", headers=rater.headers).json()["task"]
+            image = client.get(f"/api/tasks/{task['assignment_id']}/images/character", headers=rater.headers)
+            assert image.status_code == 200
+        engine = client.app.state.engine
+        connections = [engine.connect() for _ in range(engine.pool.checkedin())]
+        try:
+            prepared = [statement for connection in connections for (statement,) in
+                        connection.exec_driver_sql("SELECT statement FROM pg_prepared_statements").all()]
+        finally:
+            for connection in connections:
+                connection.close()
+    assert any("images.data" in statement for statement in prepared), prepared
+    assert any("FOR UPDATE" in statement and "raters.token_hash" in statement for statement in prepared), prepared
+
+
 def test_a_raters_limit_holds_across_servers_and_a_request_over_it_changes_nothing(database_url, tmp_path):
     """Two app instances over one database (two processes, or two machines) take from the rater's one bucket;
     a refused answer counts as well; the request over the limit is a 429 that stores and changes nothing."""

@@ -7,6 +7,7 @@ from fastapi import APIRouter, HTTPException
 from fastapi.responses import Response as HTTPResponse
 from sqlalchemy import bindparam, case, select
 
+from exprgen_server.db import read_alone
 from exprgen_server.deps import RaterCallDep, rater_request
 from exprgen_server.models import Assignment, HumanImage, Image, Rater, Response, Stimulus
 from exprgen_server.ratelimit import ADDRESS_LEFT, OverLimit
@@ -30,7 +31,7 @@ def next_task(call: RaterCallDep) -> HTTPResponse:
 # against hold, their assignment (if it is theirs), whether its character was answered, and the image of the role
 # asked for. An image is refused while the rater's bucket is empty but takes nothing from it: taking would make
 # every image a writing transaction (on SQLite one more commit synced to disk, queued for the write lock),
-# where it is a read of one row by its key.
+# where it is a read of one row by its key, and outside a transaction (db.read_alone).
 _assignment = (
     select(Assignment.id, Assignment.rater_id, Stimulus.render_image_id, HumanImage.image_id.label("human_image_id"))
     .join(Stimulus, Stimulus.id == Assignment.stimulus_id)
@@ -56,6 +57,7 @@ TASK_IMAGE = (
     200: {"content": {"image/png": {}, "image/jpeg": {}, "image/webp": {}}, "description": "the image"},
     **errors(404, 409)})
 def task_image(assignment_id: RowId, role: Literal["human", "character"], call: RaterCallDep) -> HTTPResponse:
+    read_alone(call.session)
     found = call.session.execute(TASK_IMAGE, {"assignment_id": assignment_id, "role": role,
                                               "token_hash": call.token_hash,
                                               **call.limits.request_params(time.time(), call.address)}
