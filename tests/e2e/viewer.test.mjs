@@ -420,6 +420,12 @@ describe('viewer page', { timeout: 10 * LOAD_TIMEOUT_MS }, () => {
     assert.equal(await panel(page, 'file').getAttribute('data-state'), 'ready');
     assert.equal(await page.locator('.file-message').textContent(), '"notes.txt" is not a glTF or VRM file; open a .glb, '
       + '.gltf or .vrm file. RobotExpressive.glb stays on screen.');
+    // Named .glb but holding text: refused by what it is, not with the JSON parser's words.
+    await page.locator('.model-file-picker input').setInputFiles({ name: 'notes.glb', mimeType: 'model/gltf-binary', buffer: Buffer.from('not a glb') });
+    await page.waitForFunction(() => document.querySelector('.file-message').textContent.includes('not a glTF model'), null, { timeout: LOAD_TIMEOUT_MS });
+    assert.equal(await page.locator('.file-message').textContent(), 'CharacterModel: the file is not a glTF model (a .glb '
+      + 'starts with the bytes "glTF", a .gltf is JSON); open a .glb, .gltf or .vrm file. RobotExpressive.glb stays on screen.');
+    assert.equal(await page.locator('.file-message').getAttribute('role'), 'alert');
 
     // Dropped on the page, the same file opens too.
     await openModelFile(page, () => page.evaluate((base64) => {

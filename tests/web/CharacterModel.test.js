@@ -119,6 +119,16 @@ describe('CharacterModel', () => {
     await expect(CharacterModel.load(garbage)).rejects.toThrow(/^CharacterModel: could not load the file: /);
   });
 
+  it.each([
+    ['text', new TextEncoder().encode('not a glb').buffer],
+    ['a PNG', Uint8Array.of(0x89, 0x50, 0x4e, 0x47, 0x0d, 0x0a, 0x1a, 0x0a, 0, 0, 0, 13).buffer],
+    ['nothing', new ArrayBuffer(0)],
+  ])('says that a file of %s is not a glTF model, and what to open', async (_kind, bytes) => {
+    await expect(CharacterModel.load(bytes)).rejects.toThrow(
+      'CharacterModel: the file is not a glTF model (a .glb starts with the bytes "glTF", a .gltf is JSON); '
+      + 'open a .glb, .gltf or .vrm file');
+  });
+
   it('rigs a VRM avatar by its expressions, 1.0 and 0.x alike, and frames its face', async () => {
     const [vrm1, vrm0] = await Promise.all(['mira.vrm', 'mira-vrm0.vrm']
       .map((file) => CharacterModel.load(bytesOf(new URL(`models/avatars/${file}`, repo)))));

@@ -31,7 +31,8 @@ export class CharacterModel {
    *
    * @param {string|ArrayBuffer} source - URL of a .glb/.gltf, or the contents of a .glb.
    * @returns {Promise<CharacterModel>}
-   * @throws {Error} `CharacterModel: ...` when the file cannot be fetched or parsed, or holds no morph targets.
+   * @throws {Error} `CharacterModel: ...` when the file cannot be fetched, is not glTF, cannot be parsed, or
+   *   holds no morph targets.
    */
   static async load(source) {
     const what = typeof source === 'string' ? source : 'the file';
@@ -45,6 +46,10 @@ export class CharacterModel {
         throw new Error(`CharacterModel: could not load ${what}: ${reason(error)}`, { cause: error });
       }
       resourcePath = LoaderUtils.extractUrlBase(url);
+    }
+    if (!looksLikeGltf(bytes)) {
+      throw new Error(`CharacterModel: ${what} is not a glTF model (a .glb starts with the bytes "glTF", a .gltf `
+        + 'is JSON); open a .glb, .gltf or .vrm file');
     }
     const loader = new GLTFLoader();
     const vrmExtension = vrmExtensionOf(bytes);
@@ -252,6 +257,13 @@ export class CharacterModel {
     if (!(distance > 0)) throw new Error('CharacterModel: the model has no extent to frame');
     return { target: box.getCenter(new Vector3()).toArray(), distance, fov: FOREIGN_FOV };
   }
+}
+
+/** Whether `bytes` can be glTF at all: a .glb's first four bytes, or text that opens a JSON object (a .gltf). */
+function looksLikeGltf(bytes) {
+  if (bytes.byteLength >= 4 && new DataView(bytes).getUint32(0, true) === GLB_MAGIC) return true;
+  const head = new TextDecoder().decode(new Uint8Array(bytes, 0, Math.min(bytes.byteLength, 256)));
+  return head.replace(/^\uFEFF/, '').trimStart().startsWith('{');
 }
 
 /**
