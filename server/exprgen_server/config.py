@@ -58,12 +58,14 @@ class Settings(BaseSettings):
     # writes changes whose limit a request counts against.
     trusted_proxies: str = Field("", validation_alias="EXPRGEN_TRUSTED_PROXIES")
 
-    # Threads per server process that run the endpoints' blocking work (database, image checks). Few: SQLite
-    # takes one writer at a time, and every thread beyond the few that can progress competes for the GIL with
-    # the one holding the write lock, which then takes several times longer to let go of it.
-    # benchmarks/ratings_load.py, 500 raters on one process: p99 0.26-1.4 s with 40 threads (the default of
-    # Starlette's pool), 17-250 ms with 4, and 18-154 ms once main.freeze_startup_objects came too.
-    worker_threads: int = Field(4, ge=1, le=256, validation_alias="EXPRGEN_WORKER_THREADS")
+    # Threads per server process that run the endpoints' blocking work (database, image checks). One: a request
+    # then runs to its end without sibling threads competing for the GIL, which would make the one holding
+    # SQLite's write lock or a PostgreSQL row lock take several times longer to let go of it; run one process
+    # per core (`--workers`) for more at once. An upload's images are checked on threads of their own
+    # (main.UPLOAD_CHECK_THREADS); an admin's export holds the thread while it runs. benchmarks/ratings_load.py --raters 500 --workers 2 (docs/rating-server.md): p99 20-78 ms on SQLite
+    # and 22-252 ms on PostgreSQL with 1, 40-177 and 48-336 ms with 2, 231-308 and 54-306 ms with 4; one process
+    # with Starlette's 40 threads 0.26-1.4 s.
+    worker_threads: int = Field(1, ge=1, le=256, validation_alias="EXPRGEN_WORKER_THREADS")
 
     @model_validator(mode="after")
     def _production_needs_an_admin_token(self) -> "Settings":

@@ -5,7 +5,7 @@ import logging
 import re
 from contextlib import asynccontextmanager
 
-from anyio import to_thread
+from anyio import CapacityLimiter, to_thread
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from sqlalchemy.exc import SQLAlchemyError
@@ -35,6 +35,7 @@ from exprgen_server.supervision import die_with_parent
 from exprgen_server.validation import validation_error_reply
 
 logger = logging.getLogger("exprgen_server")
+UPLOAD_CHECK_THREADS = 2  # the threads that decode uploaded images, apart from the requests' (routes/stimuli.py)
 NOT_BUILT = "The web app is not built (no {dist}). Run `npm start`, which builds it and starts the server."
 
 
@@ -79,6 +80,7 @@ def create_app(settings: Settings, *, freeze_after_start: bool = False) -> FastA
     app.state.schema = schema
     app.state.session_factory = create_session_factory(engine)
     app.state.rate_limits = RateLimits(settings)
+    app.state.upload_checks = CapacityLimiter(UPLOAD_CHECK_THREADS)
 
     routers = [module.router for module in (tasks, answers, sessions, health, studies, stimuli, exports, results,
                                             raters)]

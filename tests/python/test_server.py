@@ -589,7 +589,7 @@ def test_worker_threads_setting_sizes_the_pool_of_sync_endpoints(site, monkeypat
     async def threads_of_the_pool() -> int:
         return anyio.to_thread.current_default_thread_limiter().total_tokens
 
-    assert Settings().worker_threads == 4
+    assert Settings().worker_threads == 1
     for threads in (1, 7):
         with TestClient(create_app(site.settings.model_copy(update={"worker_threads": threads}))) as client:
             assert client.portal.call(threads_of_the_pool) == threads

@@ -19,6 +19,7 @@ from exprgen_server.db import WRITE, create_db_engine, upgrade
 from exprgen_core.vocabulary import EXPRESSIONS
 from exprgen_server.models import Assignment, Image, Rater, Response, Stimulus, Study
 from exprgen_server.ratings import begin_rater_request, next_step, save
+from exprgen_server.routes import stimuli
 
 from study_client import ADMIN, CONSENT, answer_for, app_client, count, image_bytes, join, make_settings, \
     new_study, noisy_png, study_body, upload
@@ -293,6 +294,39 @@ def test_upload_caps_bytes_and_pixels(database_url, tmp_path):
         assert too_many_pixels.status_code == 422 and "300x300 pixels" in too_many_pixels.text
         assert upload(client, study_id, human=image_bytes(size=(10, 10)),
                       renders=[image_bytes(size=(10, 10))]).status_code == 201
+
+
+def test_an_upload_being_checked_holds_no_thread_of_the_raters_requests(database_url, tmp_path, monkeypatch):
+    """With one thread for requests (the default), a rater is answered while an upload's images are still
+    being decoded: the checks run on threads of their own. The upload is then stored as usual."""
+    released, checking = threading.Event(), threading.Event()
+    check_image = stimuli.check_image
+
+    def held_check(*args, **kwargs):
+        checking.set()
+        assert released.wait(20), "the test never let the check go on"
+        return check_image(*args, **kwargs)
+
+    with app_client(make_settings(database_url, tmp_path)) as client:
+        study_id = new_study(client)
+        rater = join(client, study_id)
+        monkeypatch.setattr(stimuli, "check_image", held_check)
+        uploads, raters = [], []
+        uploading = threading.Thread(target=lambda: uploads.append(upload(client, study_id)))
+        asking = threading.Thread(target=lambda: raters.append(client.post("/api/tasks/next", headers=rater.headers)))
+        uploading.start()
+        try:
+            assert checking.wait(20)
+            asking.start()
+            asking.join(timeout=10)
+            answered_meanwhile = not asking.is_alive()
+        finally:
+            released.set()
+            uploading.join()
+            asking.join()
+    assert answered_meanwhile, "the rater waited for the upload's checks"
+    assert raters[0].status_code == 200 and raters[0].json()["task"] is not None
+    assert uploads[0].status_code == 201
 
 
 def test_upload_to_a_missing_study_is_404(client):
