@@ -62,9 +62,10 @@ class Settings(BaseSettings):
     # then runs to its end without sibling threads competing for the GIL, which would make the one holding
     # SQLite's write lock or a PostgreSQL row lock take several times longer to let go of it; run one process
     # per core (`--workers`) for more at once. An upload's images are checked on threads of their own
-    # (main.UPLOAD_CHECK_THREADS); an admin's export holds the thread while it runs. benchmarks/ratings_load.py --raters 500 --workers 2 (docs/rating-server.md): p99 20-78 ms on SQLite
-    # and 22-252 ms on PostgreSQL with 1, 40-177 and 48-336 ms with 2, 231-308 and 54-306 ms with 4; one process
-    # with Starlette's 40 threads 0.26-1.4 s.
+    # (main.UPLOAD_CHECK_THREADS); an admin's export holds the thread while it runs.
+    # benchmarks/ratings_load.py --raters 500 --workers 2 (docs/rating-server.md): p99 21-78 ms on SQLite and
+    # 22-252 ms on PostgreSQL with 1 thread, 40-177 and 48-336 ms with 2, 231-308 and 54-306 ms with 4; one
+    # process with Starlette's 40 threads 0.26-1.4 s.
     worker_threads: int = Field(1, ge=1, le=256, validation_alias="EXPRGEN_WORKER_THREADS")
 
     @model_validator(mode="after")

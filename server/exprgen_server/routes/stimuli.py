@@ -52,9 +52,9 @@ async def upload_stimuli(
     _admin: AdminDep,
     request: Request,
 ) -> UploadOut:
-    """The study is looked up first (a missing or closed one is refused before any image is decoded); the
-    images are checked on the upload threads (UPLOAD_CHECK_THREADS), not on the thread that runs the raters'
-    requests: decoding a large picture takes a few hundred milliseconds, and Pillow lets go of the GIL meanwhile."""
+    # The study is looked up first (a missing or closed one is refused before any image is decoded); the images
+    # are checked on the upload threads (main.UPLOAD_CHECK_THREADS), not on the thread that runs the raters'
+    # requests: decoding a large picture takes a few hundred milliseconds, and Pillow lets go of the GIL meanwhile.
     study = await run_in_threadpool(open_study, session, study_id)
     human, render_images = await to_thread.run_sync(partial(check_upload, upload, settings),
                                                     limiter=request.app.state.upload_checks)
